@@ -1,0 +1,186 @@
+//! Zenoh session configuration.
+//!
+//! Zenoh's default config scouts by multicast and listens on every interface. We never use
+//! it: every session is built from [`ZenohEndpoints`], which names its listen and connect
+//! endpoints and keeps scouting off unless explicitly enabled (field deployments only).
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("invalid Zenoh endpoint {endpoint:?}: {reason}")]
+    BadEndpoint { endpoint: String, reason: String },
+    #[error("building the Zenoh config ({key}): {reason}")]
+    Config { key: String, reason: String },
+    #[error("opening the Zenoh session: {0}")]
+    Open(String),
+    #[error("declaring on key {key:?}: {reason}")]
+    Declare { key: String, reason: String },
+    #[error("publishing on {key:?}: {reason}")]
+    Publish { key: String, reason: String },
+    #[error(transparent)]
+    Encode(#[from] aircap_protocol::EncodeError),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SessionMode {
+    #[default]
+    Peer,
+    Client,
+    Router,
+}
+
+/// Where a node listens and whom it connects to.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ZenohEndpoints {
+    #[serde(default)]
+    pub mode: SessionMode,
+    /// e.g. `tcp/127.0.0.1:7447`
+    #[serde(default)]
+    pub listen: Vec<String>,
+    #[serde(default)]
+    pub connect: Vec<String>,
+    /// Multicast scouting (UDP 224.0.0.224). Off unless a field config turns it on.
+    #[serde(default)]
+    pub multicast_scouting: bool,
+    /// Gossip scouting (peers tell each other about peers). Off unless turned on.
+    #[serde(default)]
+    pub gossip: bool,
+}
+
+impl ZenohEndpoints {
+    /// A peer on loopback: listens on `127.0.0.1:listen_port` (0 = do not listen) and
+    /// connects to the given loopback ports. Scouting and gossip off.
+    pub fn loopback(listen_port: u16, connect_ports: &[u16]) -> Self {
+        ZenohEndpoints {
+            mode: SessionMode::Peer,
+            listen: if listen_port == 0 { vec![] } else { vec![format!("tcp/127.0.0.1:{listen_port}")] },
+            connect: connect_ports.iter().map(|p| format!("tcp/127.0.0.1:{p}")).collect(),
+            multicast_scouting: false,
+            gossip: false,
+        }
+    }
+
+    /// Checks each endpoint's shape (`proto/host:port`, proto one of tcp, udp, tls, quic).
+    pub fn validate(&self) -> Result<(), TransportError> {
+        for e in self.listen.iter().chain(&self.connect) {
+            let bad = |reason: &str| TransportError::BadEndpoint { endpoint: e.clone(), reason: reason.into() };
+            let (proto, addr) = e.split_once('/').ok_or_else(|| bad("expected proto/host:port"))?;
+            if !["tcp", "udp", "tls", "quic"].contains(&proto) {
+                return Err(bad("protocol must be tcp, udp, tls or quic"));
+            }
+            let addr = addr.split(['?', '#']).next().unwrap_or(addr);
+            let (host, port) = addr.rsplit_once(':').ok_or_else(|| bad("missing :port"))?;
+            if host.is_empty() {
+                return Err(bad("missing host"));
+            }
+            port.parse::<u16>().map_err(|_| bad("port is not a number 0–65535"))?;
+        }
+        if self.listen.is_empty() && self.connect.is_empty() && !self.multicast_scouting {
+            return Err(TransportError::BadEndpoint {
+                endpoint: String::new(),
+                reason: "no listen or connect endpoint and scouting is off: this node could reach no one".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Whether every endpoint is on the loopback interface and nothing scouts.
+    pub fn is_loopback_only(&self) -> bool {
+        !self.multicast_scouting
+            && self.listen.iter().chain(&self.connect).all(|e| {
+                let host = e.split_once('/').map(|(_, a)| a).unwrap_or("");
+                host.starts_with("127.") || host.starts_with("[::1]") || host.starts_with("localhost:")
+            })
+    }
+
+    /// The Zenoh config for these endpoints.
+    pub fn to_config(&self) -> Result<zenoh::Config, TransportError> {
+        self.validate()?;
+        let mut c = zenoh::Config::default();
+        let mode = match self.mode {
+            SessionMode::Peer => "peer",
+            SessionMode::Client => "client",
+            SessionMode::Router => "router",
+        };
+        let json = |v: &dyn erased::ToJson| v.to_json();
+        let set = |c: &mut zenoh::Config, key: &str, value: String| {
+            c.insert_json5(key, &value).map_err(|e| TransportError::Config { key: key.into(), reason: e.to_string() })
+        };
+        set(&mut c, "mode", json(&mode.to_string()))?;
+        set(&mut c, "listen/endpoints", json(&self.listen))?;
+        set(&mut c, "connect/endpoints", json(&self.connect))?;
+        set(&mut c, "scouting/multicast/enabled", json(&self.multicast_scouting))?;
+        set(&mut c, "scouting/gossip/enabled", json(&self.gossip))?;
+        Ok(c)
+    }
+}
+
+mod erased {
+    pub trait ToJson {
+        fn to_json(&self) -> String;
+    }
+    impl<T: serde::Serialize> ToJson for T {
+        fn to_json(&self) -> String {
+            serde_json::to_string(self).unwrap_or_else(|_| "null".into())
+        }
+    }
+}
+
+/// Open a session for these endpoints.
+pub async fn open_session(endpoints: &ZenohEndpoints) -> Result<zenoh::Session, TransportError> {
+    let config = endpoints.to_config()?;
+    zenoh::open(config).await.map_err(|e| TransportError::Open(e.to_string()))
+}
+
+/// A TCP port on 127.0.0.1 that was free a moment ago (for tests and local demos).
+pub fn free_loopback_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or(17447)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn loopback_endpoints_are_loopback_and_valid() {
+        let e = ZenohEndpoints::loopback(7447, &[7448, 7449]);
+        e.validate().unwrap();
+        assert!(e.is_loopback_only());
+        assert_eq!(e.connect, vec!["tcp/127.0.0.1:7448", "tcp/127.0.0.1:7449"]);
+        assert!(e.to_config().is_ok());
+    }
+
+    #[test]
+    fn bad_endpoints_are_named() {
+        for bad in ["127.0.0.1:7447", "http/1.2.3.4:80", "tcp/127.0.0.1", "tcp/:7447", "tcp/127.0.0.1:99999"] {
+            let e = ZenohEndpoints { listen: vec![bad.into()], ..ZenohEndpoints::loopback(0, &[]) };
+            let err = e.validate().unwrap_err().to_string();
+            assert!(err.contains(bad), "{err}");
+        }
+        let lonely = ZenohEndpoints::loopback(0, &[]);
+        assert!(lonely.validate().is_err());
+        let field = ZenohEndpoints { listen: vec!["tcp/0.0.0.0:7447".into()], ..ZenohEndpoints::loopback(0, &[]) };
+        assert!(!field.is_loopback_only());
+    }
+
+    #[test]
+    fn toml_defaults_keep_scouting_off() {
+        #[derive(serde::Deserialize)]
+        struct W {
+            zenoh: ZenohEndpoints,
+        }
+        let w: W = toml_like(r#"{"zenoh": {"listen": ["tcp/127.0.0.1:7447"]}}"#);
+        assert!(!w.zenoh.multicast_scouting && !w.zenoh.gossip);
+        assert_eq!(w.zenoh.mode, SessionMode::Peer);
+    }
+
+    fn toml_like<T: serde::de::DeserializeOwned>(json: &str) -> T {
+        serde_json::from_str(json).unwrap()
+    }
+}
