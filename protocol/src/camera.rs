@@ -137,7 +137,9 @@ impl Intrinsics {
         let j_point = jp * rt;
         let mut j_pose = PoseJacobian::zeros();
         // p_opt = Rᵀ exp(−δθ)(X − c − δc) ⇒ ∂p/∂δθ = Rᵀ[d]×, ∂p/∂δc = −Rᵀ.
-        j_pose.fixed_view_mut::<2, 3>(0, 0).copy_from(&(jp * rt * d.cross_matrix()));
+        j_pose
+            .fixed_view_mut::<2, 3>(0, 0)
+            .copy_from(&(jp * rt * d.cross_matrix()));
         j_pose.fixed_view_mut::<2, 3>(0, 3).copy_from(&(-j_point));
         Some((px, j_point, j_pose))
     }
@@ -172,7 +174,11 @@ mod tests {
     #[test]
     fn unproject_inverts_project() {
         let c = cam();
-        for p in [Vector3::new(0.3, -0.2, 1.0), Vector3::new(-1.5, 1.0, 4.0), Vector3::new(2.0, 1.4, 3.0)] {
+        for p in [
+            Vector3::new(0.3, -0.2, 1.0),
+            Vector3::new(-1.5, 1.0, 4.0),
+            Vector3::new(2.0, 1.4, 3.0),
+        ] {
             let px = c.project(&p).unwrap();
             let ray = c.unproject(&px);
             assert!((ray - p.normalize()).norm() < 1e-9, "{p:?}");
@@ -189,7 +195,11 @@ mod tests {
             let mut dp = Vector3::zeros();
             dp[k] = h;
             let num = (c.project(&(p + dp)).unwrap() - c.project(&(p - dp)).unwrap()) / (2.0 * h);
-            assert!((num - j.column(k)).norm() < 1e-5, "axis {k}: {num:?} vs {:?}", j.column(k));
+            assert!(
+                (num - j.column(k)).norm() < 1e-5,
+                "axis {k}: {num:?} vs {:?}",
+                j.column(k)
+            );
         }
     }
 
@@ -204,16 +214,33 @@ mod tests {
         for k in 0..3 {
             let mut d = Vector3::zeros();
             d[k] = h;
-            let num = (c.project_world(&pose, &(x + d)).unwrap() - c.project_world(&pose, &(x - d)).unwrap()) / (2.0 * h);
+            let num =
+                (c.project_world(&pose, &(x + d)).unwrap() - c.project_world(&pose, &(x - d)).unwrap()) / (2.0 * h);
             assert!((num - jx.column(k)).norm() < 1e-4);
             // rotation perturbation
-            let rp = CameraPose { enu_from_optical: Rot::from_scaled_axis(d) * pose.enu_from_optical, ..pose };
-            let rm = CameraPose { enu_from_optical: Rot::from_scaled_axis(-d) * pose.enu_from_optical, ..pose };
+            let rp = CameraPose {
+                enu_from_optical: Rot::from_scaled_axis(d) * pose.enu_from_optical,
+                ..pose
+            };
+            let rm = CameraPose {
+                enu_from_optical: Rot::from_scaled_axis(-d) * pose.enu_from_optical,
+                ..pose
+            };
             let num = (c.project_world(&rp, &x).unwrap() - c.project_world(&rm, &x).unwrap()) / (2.0 * h);
-            assert!((num - jpose.column(k)).norm() < 1e-3, "rot {k}: {num:?} vs {:?}", jpose.column(k));
+            assert!(
+                (num - jpose.column(k)).norm() < 1e-3,
+                "rot {k}: {num:?} vs {:?}",
+                jpose.column(k)
+            );
             // translation perturbation
-            let tp = CameraPose { position_enu_m: pose.position_enu_m + d, ..pose };
-            let tm = CameraPose { position_enu_m: pose.position_enu_m - d, ..pose };
+            let tp = CameraPose {
+                position_enu_m: pose.position_enu_m + d,
+                ..pose
+            };
+            let tm = CameraPose {
+                position_enu_m: pose.position_enu_m - d,
+                ..pose
+            };
             let num = (c.project_world(&tp, &x).unwrap() - c.project_world(&tm, &x).unwrap()) / (2.0 * h);
             assert!((num - jpose.column(k + 3)).norm() < 1e-4);
         }

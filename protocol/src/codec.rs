@@ -134,10 +134,13 @@ pub enum DecodeError {
 
 /// Encode with header; fails if the content is invalid.
 pub fn encode<M: WireMessage>(msg: &M) -> Result<Vec<u8>, EncodeError> {
-    msg.validate().map_err(|source| EncodeError::Invalid { kind: M::KIND, source })?;
+    msg.validate()
+        .map_err(|source| EncodeError::Invalid { kind: M::KIND, source })?;
     let mut out = vec![MAGIC[0], MAGIC[1], WIRE_VERSION, M::KIND as u8];
-    let body = postcard::to_allocvec(msg)
-        .map_err(|e| EncodeError::Serialize { kind: M::KIND, reason: e.to_string() })?;
+    let body = postcard::to_allocvec(msg).map_err(|e| EncodeError::Serialize {
+        kind: M::KIND,
+        reason: e.to_string(),
+    })?;
     out.extend_from_slice(&body);
     Ok(out)
 }
@@ -148,7 +151,9 @@ pub fn peek_kind(bytes: &[u8]) -> Result<MessageKind, DecodeError> {
         return Err(DecodeError::TooShort { got: bytes.len() });
     }
     if bytes[0..2] != MAGIC {
-        return Err(DecodeError::BadMagic { got: [bytes[0], bytes[1]] });
+        return Err(DecodeError::BadMagic {
+            got: [bytes[0], bytes[1]],
+        });
     }
     if bytes[2] != WIRE_VERSION {
         return Err(DecodeError::UnsupportedVersion { got: bytes[2] });
@@ -165,10 +170,16 @@ pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
     let kind = M::KIND;
     let (msg, rest) = postcard::take_from_bytes::<M>(&bytes[HEADER_LEN..]).map_err(|e| match e {
         postcard::Error::DeserializeUnexpectedEnd => DecodeError::Truncated { kind },
-        other => DecodeError::Malformed { kind, reason: other.to_string() },
+        other => DecodeError::Malformed {
+            kind,
+            reason: other.to_string(),
+        },
     })?;
     if !rest.is_empty() {
-        return Err(DecodeError::TrailingBytes { kind, extra: rest.len() });
+        return Err(DecodeError::TrailingBytes {
+            kind,
+            extra: rest.len(),
+        });
     }
     msg.validate().map_err(|source| DecodeError::Invalid { kind, source })?;
     Ok(msg)

@@ -30,11 +30,21 @@ pub struct Quat {
 }
 
 impl Quat {
-    pub const IDENTITY: Quat = Quat { w: 1.0, x: 0.0, y: 0.0, z: 0.0 };
+    pub const IDENTITY: Quat = Quat {
+        w: 1.0,
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+    };
 
     pub fn from_rot(r: &Rot) -> Self {
         let q = r.quaternion();
-        Quat { w: q.w, x: q.i, y: q.j, z: q.k }
+        Quat {
+            w: q.w,
+            x: q.i,
+            y: q.j,
+            z: q.k,
+        }
     }
 
     /// Normalises; a zero or non-finite quaternion gives `None`.
@@ -120,7 +130,10 @@ impl CameraMount {
         let r = Rot::from_axis_angle(&Vector3::z_axis(), yaw_right_rad)
             * Rot::from_axis_angle(&Vector3::y_axis(), -pitch_down_rad)
             * frd_from_optical_forward();
-        CameraMount { translation_frd_m, frd_from_optical: Quat::from_rot(&r) }
+        CameraMount {
+            translation_frd_m,
+            frd_from_optical: Quat::from_rot(&r),
+        }
     }
 
     pub fn frd_from_optical(&self) -> Rot {
@@ -149,7 +162,8 @@ pub struct CameraPose {
 impl CameraPose {
     /// World point → optical frame.
     pub fn world_to_optical(&self, p_enu_m: &Vector3<f64>) -> Vector3<f64> {
-        self.enu_from_optical.inverse_transform_vector(&(p_enu_m - self.position_enu_m))
+        self.enu_from_optical
+            .inverse_transform_vector(&(p_enu_m - self.position_enu_m))
     }
 
     /// Optical frame point → world.
@@ -236,7 +250,25 @@ mod tests {
         let r = Rot::from_euler_angles(0.1, -0.2, 2.0);
         let back = Quat::from_rot(&r).to_rot().unwrap();
         assert!(r.angle_to(&back) < 1e-12);
-        assert!(Quat { w: 0.0, x: 0.0, y: 0.0, z: 0.0 }.to_rot().is_none());
-        assert!(Quat { w: f64::NAN, x: 0.0, y: 0.0, z: 0.0 }.to_rot().is_none());
+        assert!(
+            Quat {
+                w: 0.0,
+                x: 0.0,
+                y: 0.0,
+                z: 0.0
+            }
+            .to_rot()
+            .is_none()
+        );
+        assert!(
+            Quat {
+                w: f64::NAN,
+                x: 0.0,
+                y: 0.0,
+                z: 0.0
+            }
+            .to_rot()
+            .is_none()
+        );
     }
 }

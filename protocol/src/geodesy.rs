@@ -26,7 +26,11 @@ pub struct Geodetic {
 
 impl Geodetic {
     pub fn new(lat_deg: f64, lon_deg: f64, alt_m: f64) -> Self {
-        Geodetic { lat_deg, lon_deg, alt_m }
+        Geodetic {
+            lat_deg,
+            lon_deg,
+            alt_m,
+        }
     }
 
     /// Geodetic → Earth-centred Earth-fixed (metres).
@@ -55,8 +59,7 @@ impl Geodetic {
         // Bowring's initial guess via the parametric latitude.
         let ep2 = WGS84_E2 / (1.0 - WGS84_E2);
         let beta = (WGS84_A_M * z).atan2(WGS84_B_M * p);
-        let mut lat = (z + ep2 * WGS84_B_M * beta.sin().powi(3))
-            .atan2(p - WGS84_E2 * WGS84_A_M * beta.cos().powi(3));
+        let mut lat = (z + ep2 * WGS84_B_M * beta.sin().powi(3)).atan2(p - WGS84_E2 * WGS84_A_M * beta.cos().powi(3));
         for _ in 0..5 {
             let sl = lat.sin();
             let n = WGS84_A_M / (1.0 - WGS84_E2 * sl * sl).sqrt();
@@ -70,7 +73,11 @@ impl Geodetic {
         let (sl, cl) = lat.sin_cos();
         let n = WGS84_A_M / (1.0 - WGS84_E2 * sl * sl).sqrt();
         // Height formula that stays accurate near the poles.
-        let alt = if cl.abs() > 1e-3 { p / cl - n } else { z / sl - n * (1.0 - WGS84_E2) };
+        let alt = if cl.abs() > 1e-3 {
+            p / cl - n
+        } else {
+            z / sl - n * (1.0 - WGS84_E2)
+        };
         Geodetic::new(lat.to_degrees(), lon.to_degrees(), alt)
     }
 }
@@ -97,16 +104,29 @@ impl FleetOrigin {
         let (sl, cl) = lat.sin_cos();
         let (so, co) = lon.sin_cos();
         let enu_from_ecef = Matrix3::new(
-            -so, co, 0.0, //
-            -sl * co, -sl * so, cl, //
-            cl * co, cl * so, sl,
+            -so,
+            co,
+            0.0, //
+            -sl * co,
+            -sl * so,
+            cl, //
+            cl * co,
+            cl * so,
+            sl,
         );
-        FleetOrigin { origin, cache: Some(OriginCache { ecef_m: origin.to_ecef(), enu_from_ecef }) }
+        FleetOrigin {
+            origin,
+            cache: Some(OriginCache {
+                ecef_m: origin.to_ecef(),
+                enu_from_ecef,
+            }),
+        }
     }
 
     fn cache(&self) -> OriginCache {
         // A deserialised origin has no cache yet; recompute (cheap, and keeps serde simple).
-        self.cache.unwrap_or_else(|| FleetOrigin::new(self.origin).cache.expect("set by new"))
+        self.cache
+            .unwrap_or_else(|| FleetOrigin::new(self.origin).cache.expect("set by new"))
     }
 
     pub fn ecef_to_enu(&self, ecef: &Vector3<f64>) -> Vector3<f64> {
@@ -159,9 +179,18 @@ mod tests {
     fn published_reference_pairs() {
         // Reference values computed with PROJ 9.5.1 (pyproj 3.7.2, EPSG:4979 → EPSG:4978).
         let cases = [
-            ((48.137_154, 11.576_124, 519.0), (4_177_969.886_034, 855_799.825_721, 4_727_453.774_308)),
-            ((-33.856_784, 151.215_297, 5.0), (-4_646_973.009_343, 2_553_079.638_935, -3_533_268.439_302)),
-            ((47.397_742, 8.545_594, 488.0), (4_277_551.168_822, 642_764.676_214, 4_672_168.685_565)),
+            (
+                (48.137_154, 11.576_124, 519.0),
+                (4_177_969.886_034, 855_799.825_721, 4_727_453.774_308),
+            ),
+            (
+                (-33.856_784, 151.215_297, 5.0),
+                (-4_646_973.009_343, 2_553_079.638_935, -3_533_268.439_302),
+            ),
+            (
+                (47.397_742, 8.545_594, 488.0),
+                (4_277_551.168_822, 642_764.676_214, 4_672_168.685_565),
+            ),
         ];
         for ((lat, lon, h), (x, y, z)) in cases {
             let g = Geodetic::new(lat, lon, h);

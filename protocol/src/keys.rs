@@ -123,8 +123,16 @@ impl FleetKeys {
     pub fn new(fleet: &str) -> Result<Self, BadFleetName> {
         let ok = !fleet.is_empty()
             && fleet.len() <= 64
-            && fleet.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
-        if ok { Ok(FleetKeys { fleet: fleet.to_string() }) } else { Err(BadFleetName(fleet.to_string())) }
+            && fleet
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+        if ok {
+            Ok(FleetKeys {
+                fleet: fleet.to_string(),
+            })
+        } else {
+            Err(BadFleetName(fleet.to_string()))
+        }
     }
 
     pub fn fleet(&self) -> &str {
@@ -175,7 +183,13 @@ mod tests {
         let k = FleetKeys::new("alpha").unwrap();
         assert_eq!(k.mav(MavId(2), Topic::Detections), "aircap/alpha/mav2/detections");
         assert_eq!(k.every_node(Topic::State), "aircap/alpha/*/state");
-        for node in [Node::Mav(MavId(0)), Node::Mav(MavId(65535)), Node::AllMavs, Node::GroundStation, Node::Simulator] {
+        for node in [
+            Node::Mav(MavId(0)),
+            Node::Mav(MavId(65535)),
+            Node::AllMavs,
+            Node::GroundStation,
+            Node::Simulator,
+        ] {
             for topic in Topic::ALL {
                 assert_eq!(k.parse(&k.key(node, topic)), Some((node, topic)));
             }

@@ -249,9 +249,13 @@ pub enum CommandTarget {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum CommandKind {
     /// Start recording; files are named after the session.
-    RecordStart { session: String },
+    RecordStart {
+        session: String,
+    },
     RecordStop,
-    Takeoff { altitude_m: f64 },
+    Takeoff {
+        altitude_m: f64,
+    },
     /// Search for and follow the person in formation.
     Follow,
     /// Hold the current position.
@@ -277,9 +281,13 @@ pub struct OperatorCommand {
 pub enum AckResult {
     Accepted,
     /// Refused in the current state (e.g. takeoff while flying), with why.
-    Rejected { reason: String },
+    Rejected {
+        reason: String,
+    },
     /// Accepted but failed while executing (e.g. autopilot refused to arm).
-    Failed { reason: String },
+    Failed {
+        reason: String,
+    },
     Completed,
 }
 

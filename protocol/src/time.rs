@@ -58,7 +58,12 @@ impl Timestamp {
 
 impl std::fmt::Display for Timestamp {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}.{:09}", self.0.div_euclid(1_000_000_000), self.0.rem_euclid(1_000_000_000))
+        write!(
+            f,
+            "{}.{:09}",
+            self.0.div_euclid(1_000_000_000),
+            self.0.rem_euclid(1_000_000_000)
+        )
     }
 }
 
@@ -74,7 +79,10 @@ mod tests {
         assert_eq!(Timestamp::from_micros(7).as_nanos(), 7_000);
         assert_eq!(Timestamp::from_nanos(2_500_000_000).as_micros(), 2_500_000);
         assert!((Timestamp::from_millis(2500).seconds_since(Timestamp::from_millis(1000)) - 1.5).abs() < 1e-12);
-        assert_eq!(Timestamp::from_millis(1000).plus_secs(0.25), Timestamp::from_millis(1250));
+        assert_eq!(
+            Timestamp::from_millis(1000).plus_secs(0.25),
+            Timestamp::from_millis(1250)
+        );
         assert_eq!(Timestamp::from_millis(-1500).to_string(), "-2.500000000");
         assert_eq!(Timestamp::from_millis(1500).to_string(), "1.500000000");
     }

@@ -14,7 +14,10 @@ pub struct InvalidValue {
 }
 
 fn bad(field: &str, reason: impl Into<String>) -> InvalidValue {
-    InvalidValue { field: field.to_string(), reason: reason.into() }
+    InvalidValue {
+        field: field.to_string(),
+        reason: reason.into(),
+    }
 }
 
 pub type Checked = Result<(), InvalidValue>;
@@ -25,17 +28,29 @@ pub trait Validate {
 }
 
 pub fn finite(field: &str, x: f64) -> Checked {
-    if x.is_finite() { Ok(()) } else { Err(bad(field, format!("{x} is not finite"))) }
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(field, format!("{x} is not finite")))
+    }
 }
 
 pub fn non_negative(field: &str, x: f64) -> Checked {
     finite(field, x)?;
-    if x >= 0.0 { Ok(()) } else { Err(bad(field, format!("{x} is negative"))) }
+    if x >= 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, format!("{x} is negative")))
+    }
 }
 
 pub fn positive(field: &str, x: f64) -> Checked {
     finite(field, x)?;
-    if x > 0.0 { Ok(()) } else { Err(bad(field, format!("{x} is not positive"))) }
+    if x > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, format!("{x} is not positive")))
+    }
 }
 
 pub fn finite_all(field: &str, xs: &[f64]) -> Checked {
@@ -83,7 +98,11 @@ pub fn rect(field: &str, r: &PixelRect) -> Checked {
 
 pub fn unit_interval(field: &str, x: f64) -> Checked {
     finite(field, x)?;
-    if (0.0..=1.0).contains(&x) { Ok(()) } else { Err(bad(field, format!("{x} is outside 0..1"))) }
+    if (0.0..=1.0).contains(&x) {
+        Ok(())
+    } else {
+        Err(bad(field, format!("{x} is outside 0..1")))
+    }
 }
 
 pub fn name(field: &str, s: &str) -> Checked {
@@ -249,7 +268,15 @@ impl Validate for CameraFrame {
         if self.encoding == ImageEncoding::Rgb8 {
             let want = self.width_px as u64 * self.height_px as u64 * 3;
             if self.data.len() as u64 != want {
-                return Err(bad("data", format!("{} bytes for a {}×{} RGB8 image (want {want})", self.data.len(), self.width_px, self.height_px)));
+                return Err(bad(
+                    "data",
+                    format!(
+                        "{} bytes for a {}×{} RGB8 image (want {want})",
+                        self.data.len(),
+                        self.width_px,
+                        self.height_px
+                    ),
+                ));
             }
         }
         if let Some(t) = &self.truth {

@@ -20,7 +20,12 @@ fn v3() -> impl Strategy<Value = [f64; 3]> {
 fn quat() -> impl Strategy<Value = Quat> {
     (-1f64..1.0, -1f64..1.0, -1f64..1.0, 0.1f64..1.0).prop_map(|(x, y, z, w)| {
         let n = (x * x + y * y + z * z + w * w).sqrt();
-        Quat { w: w / n, x: x / n, y: y / n, z: z / n }
+        Quat {
+            w: w / n,
+            x: x / n,
+            y: y / n,
+            z: z / n,
+        }
     })
 }
 fn cov3() -> impl Strategy<Value = [[f64; 3]; 3]> {
@@ -33,11 +38,18 @@ fn mav() -> impl Strategy<Value = MavId> {
     any::<u16>().prop_map(MavId)
 }
 fn pose() -> impl Strategy<Value = WirePose> {
-    (v3(), quat()).prop_map(|(p, q)| WirePose { position_enu_m: p, orientation: q })
+    (v3(), quat()).prop_map(|(p, q)| WirePose {
+        position_enu_m: p,
+        orientation: q,
+    })
 }
 fn rect() -> impl Strategy<Value = PixelRect> {
-    (0f64..2000.0, 0f64..2000.0, 0f64..500.0, 0f64..500.0)
-        .prop_map(|(x, y, w, h)| PixelRect { x_min_px: x, y_min_px: y, x_max_px: x + w, y_max_px: y + h })
+    (0f64..2000.0, 0f64..2000.0, 0f64..500.0, 0f64..500.0).prop_map(|(x, y, w, h)| PixelRect {
+        x_min_px: x,
+        y_min_px: y,
+        x_max_px: x + w,
+        y_max_px: y + h,
+    })
 }
 fn text() -> impl Strategy<Value = String> {
     "[a-zA-Z0-9 _.-]{0,40}"
@@ -45,32 +57,78 @@ fn text() -> impl Strategy<Value = String> {
 
 fn vehicle_state() -> impl Strategy<Value = VehicleState> {
     (
-        (mav(), stamp(), v3(), (-90f64..90.0, -180f64..180.0, -500f64..9000.0), v3(), quat()),
-        (cov3(), cov3(), any::<bool>(), any::<u32>(), prop::option::of(0f64..1.0), 0f64..60.0),
+        (
+            mav(),
+            stamp(),
+            v3(),
+            (-90f64..90.0, -180f64..180.0, -500f64..9000.0),
+            v3(),
+            quat(),
+        ),
+        (
+            cov3(),
+            cov3(),
+            any::<bool>(),
+            any::<u32>(),
+            prop::option::of(0f64..1.0),
+            0f64..60.0,
+        ),
         (any::<u8>(), prop::option::of(nn()), any::<bool>(), nn(), any::<u64>()),
     )
-        .prop_map(|((mav, stamp, p, (lat, lon, alt), v, q), (pc, vc, armed, cm, rem, volt), (sats, hacc, ok, sil, errs))| {
-            VehicleState {
-                mav,
-                stamp,
-                position_enu_m: p,
-                geodetic: Geodetic::new(lat, lon, alt),
-                velocity_enu_mps: v,
-                attitude: q,
-                position_cov_m2: pc,
-                velocity_cov_m2ps2: vc,
-                autopilot: AutopilotStatus { family: AutopilotFamily::Px4, mode: FlightMode::Guided, custom_mode: cm, armed },
-                battery: BatteryStatus { voltage_v: volt, remaining_frac: rem },
-                gps: GpsStatus { fix: GpsFix::RtkFixed, satellites: sats, h_acc_m: hacc, v_acc_m: None },
-                link: LinkHealth { autopilot_link_ok: ok, autopilot_silence_s: sil, mavlink_errors: errs },
-            }
-        })
+        .prop_map(
+            |((mav, stamp, p, (lat, lon, alt), v, q), (pc, vc, armed, cm, rem, volt), (sats, hacc, ok, sil, errs))| {
+                VehicleState {
+                    mav,
+                    stamp,
+                    position_enu_m: p,
+                    geodetic: Geodetic::new(lat, lon, alt),
+                    velocity_enu_mps: v,
+                    attitude: q,
+                    position_cov_m2: pc,
+                    velocity_cov_m2ps2: vc,
+                    autopilot: AutopilotStatus {
+                        family: AutopilotFamily::Px4,
+                        mode: FlightMode::Guided,
+                        custom_mode: cm,
+                        armed,
+                    },
+                    battery: BatteryStatus {
+                        voltage_v: volt,
+                        remaining_frac: rem,
+                    },
+                    gps: GpsStatus {
+                        fix: GpsFix::RtkFixed,
+                        satellites: sats,
+                        h_acc_m: hacc,
+                        v_acc_m: None,
+                    },
+                    link: LinkHealth {
+                        autopilot_link_ok: ok,
+                        autopilot_silence_s: sil,
+                        mavlink_errors: errs,
+                    },
+                }
+            },
+        )
 }
 
 fn detections() -> impl Strategy<Value = PersonDetections> {
-    let det = (rect(), 0f64..1.0, [nn(), nn(), nn(), nn()])
-        .prop_map(|(rect, score, v)| BoxDetection { rect, score, corner_var_px2: v });
-    (mav(), stamp(), any::<u64>(), 1u32..4000, 1u32..4000, rect(), prop::collection::vec(det, 0..8), pose(), text())
+    let det = (rect(), 0f64..1.0, [nn(), nn(), nn(), nn()]).prop_map(|(rect, score, v)| BoxDetection {
+        rect,
+        score,
+        corner_var_px2: v,
+    });
+    (
+        mav(),
+        stamp(),
+        any::<u64>(),
+        1u32..4000,
+        1u32..4000,
+        rect(),
+        prop::collection::vec(det, 0..8),
+        pose(),
+        text(),
+    )
         .prop_map(|(mav, s, seq, w, h, roi, d, pose, name)| PersonDetections {
             mav,
             image_stamp: s,
@@ -104,16 +162,22 @@ fn estimate() -> impl Strategy<Value = PersonEstimate> {
 }
 
 fn formation() -> impl Strategy<Value = FormationSettings> {
-    (0.1f64..50.0, 0.1f64..50.0, 0.1f64..10.0, 0f64..10.0, 0.1f64..20.0, 0.1f64..5.0).prop_map(|(r, a, s, k, h, v)| {
-        FormationSettings {
+    (
+        0.1f64..50.0,
+        0.1f64..50.0,
+        0.1f64..10.0,
+        0f64..10.0,
+        0.1f64..20.0,
+        0.1f64..5.0,
+    )
+        .prop_map(|(r, a, s, k, h, v)| FormationSettings {
             radius_m: r,
             altitude_above_person_m: a,
             min_separation_m: s,
             person_keepout_m: k,
             max_horizontal_speed_mps: h,
             max_vertical_speed_mps: v,
-        }
-    })
+        })
 }
 
 fn command() -> impl Strategy<Value = OperatorCommand> {
@@ -129,7 +193,12 @@ fn command() -> impl Strategy<Value = OperatorCommand> {
         formation().prop_map(CommandKind::SetFormation),
     ];
     let target = prop_oneof![Just(CommandTarget::AllMavs), mav().prop_map(CommandTarget::Mav)];
-    (any::<u64>(), target, stamp(), kind).prop_map(|(id, target, issued, kind)| OperatorCommand { request_id: id, target, issued, kind })
+    (any::<u64>(), target, stamp(), kind).prop_map(|(id, target, issued, kind)| OperatorCommand {
+        request_id: id,
+        target,
+        issued,
+        kind,
+    })
 }
 
 fn ack() -> impl Strategy<Value = CommandAck> {
@@ -139,21 +208,39 @@ fn ack() -> impl Strategy<Value = CommandAck> {
         text().prop_map(|r| AckResult::Rejected { reason: r }),
         text().prop_map(|r| AckResult::Failed { reason: r }),
     ];
-    (any::<u64>(), mav(), stamp(), result).prop_map(|(id, mav, stamp, result)| CommandAck { request_id: id, mav, stamp, result })
+    (any::<u64>(), mav(), stamp(), result).prop_map(|(id, mav, stamp, result)| CommandAck {
+        request_id: id,
+        mav,
+        stamp,
+        result,
+    })
 }
 
 fn trajectory() -> impl Strategy<Value = PlannedTrajectory> {
-    let pt = (v3(), v3()).prop_map(|(p, v)| TrajectoryPoint { position_enu_m: p, velocity_enu_mps: v });
-    (mav(), stamp(), 0.01f64..1.0, prop::collection::vec(pt, 0..20)).prop_map(|(mav, stamp, dt, points)| PlannedTrajectory {
-        mav,
-        stamp,
-        dt_s: dt,
-        points,
+    let pt = (v3(), v3()).prop_map(|(p, v)| TrajectoryPoint {
+        position_enu_m: p,
+        velocity_enu_mps: v,
+    });
+    (mav(), stamp(), 0.01f64..1.0, prop::collection::vec(pt, 0..20)).prop_map(|(mav, stamp, dt, points)| {
+        PlannedTrajectory {
+            mav,
+            stamp,
+            dt_s: dt,
+            points,
+        }
     })
 }
 
 fn frame() -> impl Strategy<Value = CameraFrame> {
-    (mav(), stamp(), any::<u64>(), 1u32..8, 1u32..8, any::<u8>(), prop::option::of((prop::option::of(rect()), pose())))
+    (
+        mav(),
+        stamp(),
+        any::<u64>(),
+        1u32..8,
+        1u32..8,
+        any::<u8>(),
+        prop::option::of((prop::option::of(rect()), pose())),
+    )
         .prop_map(|(mav, stamp, seq, w, h, fill, truth)| CameraFrame {
             mav,
             stamp,
@@ -162,13 +249,26 @@ fn frame() -> impl Strategy<Value = CameraFrame> {
             height_px: h,
             encoding: ImageEncoding::Rgb8,
             data: vec![fill; (w * h * 3) as usize],
-            truth: truth.map(|(b, p)| FrameTruth { person_box: b, joints_px: vec![Some([1.0, 2.0]), None], camera_pose: p }),
+            truth: truth.map(|(b, p)| FrameTruth {
+                person_box: b,
+                joints_px: vec![Some([1.0, 2.0]), None],
+                camera_pose: p,
+            }),
         })
 }
 
 fn calibration() -> impl Strategy<Value = CameraCalibration> {
-    (mav(), text(), 1u32..4000, 1u32..4000, 1f64..5000.0, [f(), f(), f(), f(), f()], quat(), v3()).prop_map(
-        |(mav, cam, w, h, fpx, d, q, t)| CameraCalibration {
+    (
+        mav(),
+        text(),
+        1u32..4000,
+        1u32..4000,
+        1f64..5000.0,
+        [f(), f(), f(), f(), f()],
+        quat(),
+        v3(),
+    )
+        .prop_map(|(mav, cam, w, h, fpx, d, q, t)| CameraCalibration {
             mav,
             camera: cam,
             intrinsics: Intrinsics {
@@ -180,15 +280,28 @@ fn calibration() -> impl Strategy<Value = CameraCalibration> {
                 cy_px: h as f64 / 2.0,
                 distortion: d,
             },
-            mount: CameraMount { translation_frd_m: t, frd_from_optical: q },
-        },
-    )
+            mount: CameraMount {
+                translation_frd_m: t,
+                frd_from_optical: q,
+            },
+        })
 }
 
 fn heartbeat() -> impl Strategy<Value = Heartbeat> {
-    let alert = (text(), text()).prop_map(|(c, t)| Alert { severity: Severity::Warning, code: c, text: t });
-    (text(), prop::option::of(mav()), stamp(), nn(), any::<bool>(), prop::collection::vec(alert, 0..3)).prop_map(
-        |(node, mav, stamp, up, rec, alerts)| Heartbeat {
+    let alert = (text(), text()).prop_map(|(c, t)| Alert {
+        severity: Severity::Warning,
+        code: c,
+        text: t,
+    });
+    (
+        text(),
+        prop::option::of(mav()),
+        stamp(),
+        nn(),
+        any::<bool>(),
+        prop::collection::vec(alert, 0..3),
+    )
+        .prop_map(|(node, mav, stamp, up, rec, alerts)| Heartbeat {
             node,
             role: NodeRole::Companion,
             mav,
@@ -197,12 +310,18 @@ fn heartbeat() -> impl Strategy<Value = Heartbeat> {
             mission: Some(MissionState::Following),
             recording: rec,
             alerts,
-        },
-    )
+        })
 }
 
 fn person_truth() -> impl Strategy<Value = PersonTruth> {
-    (stamp(), v3(), quat(), prop::collection::vec(v3(), 24), prop::collection::vec(v3(), 24), prop::collection::vec(f(), 10))
+    (
+        stamp(),
+        v3(),
+        quat(),
+        prop::collection::vec(v3(), 24),
+        prop::collection::vec(v3(), 24),
+        prop::collection::vec(f(), 10),
+    )
         .prop_map(|(s, r, q, p, j, b)| PersonTruth {
             stamp: s,
             root_position_enu_m: r,
@@ -290,24 +409,47 @@ fn sample_estimate() -> PersonEstimate {
 #[test]
 fn typed_errors_for_each_corruption() {
     let bytes = encode(&sample_estimate()).unwrap();
-    assert_eq!(decode::<PersonEstimate>(&bytes[..2]), Err(DecodeError::TooShort { got: 2 }));
+    assert_eq!(
+        decode::<PersonEstimate>(&bytes[..2]),
+        Err(DecodeError::TooShort { got: 2 })
+    );
     let mut b = bytes.clone();
     b[0] = b'X';
-    assert!(matches!(decode::<PersonEstimate>(&b), Err(DecodeError::BadMagic { .. })));
+    assert!(matches!(
+        decode::<PersonEstimate>(&b),
+        Err(DecodeError::BadMagic { .. })
+    ));
     let mut b = bytes.clone();
     b[2] = WIRE_VERSION + 1;
-    assert_eq!(decode::<PersonEstimate>(&b), Err(DecodeError::UnsupportedVersion { got: WIRE_VERSION + 1 }));
+    assert_eq!(
+        decode::<PersonEstimate>(&b),
+        Err(DecodeError::UnsupportedVersion { got: WIRE_VERSION + 1 })
+    );
     let mut b = bytes.clone();
     b[3] = 200;
     assert_eq!(decode::<PersonEstimate>(&b), Err(DecodeError::UnknownKind(200)));
     assert_eq!(
         decode::<VehicleTruth>(&bytes),
-        Err(DecodeError::WrongKind { expected: MessageKind::VehicleTruth, got: MessageKind::PersonEstimate })
+        Err(DecodeError::WrongKind {
+            expected: MessageKind::VehicleTruth,
+            got: MessageKind::PersonEstimate
+        })
     );
-    assert_eq!(decode::<PersonEstimate>(&bytes[..bytes.len() - 3]), Err(DecodeError::Truncated { kind: MessageKind::PersonEstimate }));
+    assert_eq!(
+        decode::<PersonEstimate>(&bytes[..bytes.len() - 3]),
+        Err(DecodeError::Truncated {
+            kind: MessageKind::PersonEstimate
+        })
+    );
     let mut b = bytes.clone();
     b.push(0);
-    assert_eq!(decode::<PersonEstimate>(&b), Err(DecodeError::TrailingBytes { kind: MessageKind::PersonEstimate, extra: 1 }));
+    assert_eq!(
+        decode::<PersonEstimate>(&b),
+        Err(DecodeError::TrailingBytes {
+            kind: MessageKind::PersonEstimate,
+            extra: 1
+        })
+    );
 }
 
 #[test]
@@ -350,13 +492,26 @@ fn detection_message_is_compact() {
         image_seq: 1234,
         image_width_px: 1920,
         image_height_px: 1080,
-        roi: PixelRect { x_min_px: 0.0, y_min_px: 0.0, x_max_px: 1920.0, y_max_px: 1080.0 },
+        roi: PixelRect {
+            x_min_px: 0.0,
+            y_min_px: 0.0,
+            x_max_px: 1920.0,
+            y_max_px: 1080.0,
+        },
         detections: vec![BoxDetection {
-            rect: PixelRect { x_min_px: 900.0, y_min_px: 400.0, x_max_px: 960.0, y_max_px: 560.0 },
+            rect: PixelRect {
+                x_min_px: 900.0,
+                y_min_px: 400.0,
+                x_max_px: 960.0,
+                y_max_px: 560.0,
+            },
             score: 0.9,
             corner_var_px2: [4.0, 4.0, 4.0, 4.0],
         }],
-        camera_pose: WirePose { position_enu_m: [0.0, -8.0, 8.0], orientation: Quat::IDENTITY },
+        camera_pose: WirePose {
+            position_enu_m: [0.0, -8.0, 8.0],
+            orientation: Quat::IDENTITY,
+        },
         detector: "ssd".into(),
     };
     let n = encode(&d).unwrap().len();

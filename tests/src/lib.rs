@@ -8,7 +8,10 @@ use std::process::{Child, Command};
 pub fn target_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("the test binary knows its own path");
     // target/<profile>/deps/<test-binary>
-    exe.parent().and_then(Path::parent).map(Path::to_path_buf).expect("test binary lives in target/<profile>/deps")
+    exe.parent()
+        .and_then(Path::parent)
+        .map(Path::to_path_buf)
+        .expect("test binary lives in target/<profile>/deps")
 }
 
 /// Path of a workspace binary, with a clear message when it was not built.
@@ -17,13 +20,19 @@ pub fn bin_path(name: &str) -> anyhow::Result<PathBuf> {
     if p.is_file() {
         Ok(p)
     } else {
-        anyhow::bail!("binary {name} not found at {} — run the tests with `cargo test --workspace` so every binary is built", p.display())
+        anyhow::bail!(
+            "binary {name} not found at {} — run the tests with `cargo test --workspace` so every binary is built",
+            p.display()
+        )
     }
 }
 
 /// The workspace root (for scenario and config files).
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ sits in the workspace root").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ sits in the workspace root")
+        .to_path_buf()
 }
 
 /// A child process that is killed when dropped, so a failing test never leaks daemons.
@@ -35,7 +44,10 @@ pub struct ChildGuard {
 impl ChildGuard {
     pub fn spawn(name: &str, cmd: &mut Command) -> anyhow::Result<Self> {
         let child = cmd.spawn().map_err(|e| anyhow::anyhow!("starting {name}: {e}"))?;
-        Ok(ChildGuard { name: name.to_string(), child })
+        Ok(ChildGuard {
+            name: name.to_string(),
+            child,
+        })
     }
 
     /// Whether the process is still running.

@@ -22,12 +22,16 @@ pub enum TransportError {
     Encode(#[from] aircap_protocol::EncodeError),
 }
 
+/// Zenoh's node role. AirCap nodes are routers by default: Zenoh peers do not forward for
+/// each other, so a fleet whose nodes are not fully meshed (MAVs out of each other's radio
+/// range, a hub on the ground) would silently lose messages; routers relay over any
+/// connected graph. Clients (e.g. a laptop tool) attach to one router.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum SessionMode {
-    #[default]
     Peer,
     Client,
+    #[default]
     Router,
 }
 
@@ -51,12 +55,16 @@ pub struct ZenohEndpoints {
 }
 
 impl ZenohEndpoints {
-    /// A peer on loopback: listens on `127.0.0.1:listen_port` (0 = do not listen) and
+    /// A router on loopback: listens on `127.0.0.1:listen_port` (0 = do not listen) and
     /// connects to the given loopback ports. Scouting and gossip off.
     pub fn loopback(listen_port: u16, connect_ports: &[u16]) -> Self {
         ZenohEndpoints {
-            mode: SessionMode::Peer,
-            listen: if listen_port == 0 { vec![] } else { vec![format!("tcp/127.0.0.1:{listen_port}")] },
+            mode: SessionMode::Router,
+            listen: if listen_port == 0 {
+                vec![]
+            } else {
+                vec![format!("tcp/127.0.0.1:{listen_port}")]
+            },
             connect: connect_ports.iter().map(|p| format!("tcp/127.0.0.1:{p}")).collect(),
             multicast_scouting: false,
             gossip: false,
@@ -66,7 +74,10 @@ impl ZenohEndpoints {
     /// Checks each endpoint's shape (`proto/host:port`, proto one of tcp, udp, tls, quic).
     pub fn validate(&self) -> Result<(), TransportError> {
         for e in self.listen.iter().chain(&self.connect) {
-            let bad = |reason: &str| TransportError::BadEndpoint { endpoint: e.clone(), reason: reason.into() };
+            let bad = |reason: &str| TransportError::BadEndpoint {
+                endpoint: e.clone(),
+                reason: reason.into(),
+            };
             let (proto, addr) = e.split_once('/').ok_or_else(|| bad("expected proto/host:port"))?;
             if !["tcp", "udp", "tls", "quic"].contains(&proto) {
                 return Err(bad("protocol must be tcp, udp, tls or quic"));
@@ -107,7 +118,10 @@ impl ZenohEndpoints {
         };
         let json = |v: &dyn erased::ToJson| v.to_json();
         let set = |c: &mut zenoh::Config, key: &str, value: String| {
-            c.insert_json5(key, &value).map_err(|e| TransportError::Config { key: key.into(), reason: e.to_string() })
+            c.insert_json5(key, &value).map_err(|e| TransportError::Config {
+                key: key.into(),
+                reason: e.to_string(),
+            })
         };
         set(&mut c, "mode", json(&mode.to_string()))?;
         set(&mut c, "listen/endpoints", json(&self.listen))?;
@@ -132,7 +146,9 @@ mod erased {
 /// Open a session for these endpoints.
 pub async fn open_session(endpoints: &ZenohEndpoints) -> Result<zenoh::Session, TransportError> {
     let config = endpoints.to_config()?;
-    zenoh::open(config).await.map_err(|e| TransportError::Open(e.to_string()))
+    zenoh::open(config)
+        .await
+        .map_err(|e| TransportError::Open(e.to_string()))
 }
 
 /// A TCP port on 127.0.0.1 that was free a moment ago (for tests and local demos).
@@ -158,14 +174,26 @@ mod tests {
 
     #[test]
     fn bad_endpoints_are_named() {
-        for bad in ["127.0.0.1:7447", "http/1.2.3.4:80", "tcp/127.0.0.1", "tcp/:7447", "tcp/127.0.0.1:99999"] {
-            let e = ZenohEndpoints { listen: vec![bad.into()], ..ZenohEndpoints::loopback(0, &[]) };
+        for bad in [
+            "127.0.0.1:7447",
+            "http/1.2.3.4:80",
+            "tcp/127.0.0.1",
+            "tcp/:7447",
+            "tcp/127.0.0.1:99999",
+        ] {
+            let e = ZenohEndpoints {
+                listen: vec![bad.into()],
+                ..ZenohEndpoints::loopback(0, &[])
+            };
             let err = e.validate().unwrap_err().to_string();
             assert!(err.contains(bad), "{err}");
         }
         let lonely = ZenohEndpoints::loopback(0, &[]);
         assert!(lonely.validate().is_err());
-        let field = ZenohEndpoints { listen: vec!["tcp/0.0.0.0:7447".into()], ..ZenohEndpoints::loopback(0, &[]) };
+        let field = ZenohEndpoints {
+            listen: vec!["tcp/0.0.0.0:7447".into()],
+            ..ZenohEndpoints::loopback(0, &[])
+        };
         assert!(!field.is_loopback_only());
     }
 
@@ -177,7 +205,7 @@ mod tests {
         }
         let w: W = toml_like(r#"{"zenoh": {"listen": ["tcp/127.0.0.1:7447"]}}"#);
         assert!(!w.zenoh.multicast_scouting && !w.zenoh.gossip);
-        assert_eq!(w.zenoh.mode, SessionMode::Peer);
+        assert_eq!(w.zenoh.mode, SessionMode::Router);
     }
 
     fn toml_like<T: serde::de::DeserializeOwned>(json: &str) -> T {

@@ -22,8 +22,15 @@ impl<M: WireMessage> TypedPublisher<M> {
         let publisher = session
             .declare_publisher(key.clone())
             .await
-            .map_err(|e| TransportError::Declare { key: key.clone(), reason: e.to_string() })?;
-        Ok(TypedPublisher { key, publisher, _m: PhantomData })
+            .map_err(|e| TransportError::Declare {
+                key: key.clone(),
+                reason: e.to_string(),
+            })?;
+        Ok(TypedPublisher {
+            key,
+            publisher,
+            _m: PhantomData,
+        })
     }
 
     pub fn key(&self) -> &str {
@@ -33,10 +40,10 @@ impl<M: WireMessage> TypedPublisher<M> {
     /// Encode (refusing invalid content) and publish.
     pub async fn put(&self, msg: &M) -> Result<(), TransportError> {
         let bytes = encode(msg)?;
-        self.publisher
-            .put(bytes)
-            .await
-            .map_err(|e| TransportError::Publish { key: self.key.clone(), reason: e.to_string() })
+        self.publisher.put(bytes).await.map_err(|e| TransportError::Publish {
+            key: self.key.clone(),
+            reason: e.to_string(),
+        })
     }
 }
 
@@ -71,7 +78,11 @@ impl<M: WireMessage + Send + 'static> TypedSubscriber<M> {
         Self::with_capacity(session, key_expr, 1024).await
     }
 
-    pub async fn with_capacity(session: &zenoh::Session, key_expr: String, capacity: usize) -> Result<Self, TransportError> {
+    pub async fn with_capacity(
+        session: &zenoh::Session,
+        key_expr: String,
+        capacity: usize,
+    ) -> Result<Self, TransportError> {
         let (tx, rx) = mpsc::channel(capacity.max(1));
         let stats = Arc::new(SubscriberStats::default());
         let cb_stats = stats.clone();
@@ -100,8 +111,16 @@ impl<M: WireMessage + Send + 'static> TypedSubscriber<M> {
                 }
             })
             .await
-            .map_err(|e| TransportError::Declare { key: key_expr.clone(), reason: e.to_string() })?;
-        Ok(TypedSubscriber { rx, stats, key_expr, _subscriber: subscriber })
+            .map_err(|e| TransportError::Declare {
+                key: key_expr.clone(),
+                reason: e.to_string(),
+            })?;
+        Ok(TypedSubscriber {
+            rx,
+            stats,
+            key_expr,
+            _subscriber: subscriber,
+        })
     }
 
     pub fn key_expr(&self) -> &str {
