@@ -84,7 +84,8 @@ impl Intrinsics {
 
     /// Pixel and its Jacobian w.r.t. the optical-frame point.
     pub fn project_with_jacobian(&self, p: &Vector3<f64>) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
-        if !(p.z > MIN_DEPTH_M) {
+        // Written so that a NaN depth is rejected too.
+        if p.z.is_nan() || p.z <= MIN_DEPTH_M {
             return None;
         }
         let iz = 1.0 / p.z;

@@ -78,8 +78,8 @@ pub fn covariance<const N: usize>(field: &str, c: &[[f64; N]; N]) -> Checked {
         if row[i] < 0.0 {
             return Err(bad(field, format!("negative variance {} at {i}", row[i])));
         }
-        for j in 0..i {
-            let (a, b) = (c[i][j], c[j][i]);
+        for (j, other) in c.iter().enumerate().take(i) {
+            let (a, b) = (row[j], other[i]);
             if (a - b).abs() > 1e-6 * (1.0 + a.abs().max(b.abs())) {
                 return Err(bad(field, format!("not symmetric at ({i},{j}): {a} vs {b}")));
             }

@@ -1,0 +1,75 @@
+//! Listens to a simulated capture and prints each MAV's person-tracking error against the
+//! simulator's ground truth (hil only: the truth topic does not exist in the field).
+
+use std::time::Duration;
+
+use aircap_groundstation::tracking_eval::{TrackingEvaluator, format_table};
+use aircap_protocol::keys::{FleetKeys, Node, Topic};
+use aircap_protocol::{PersonEstimate, PersonTruth, Timestamp};
+use aircap_transport::{TypedSubscriber, ZenohEndpoints, open_session};
+use anyhow::Context;
+use clap::Parser;
+
+#[derive(Parser)]
+#[command(about = "Measure each MAV's person-tracking error against hil ground truth")]
+struct Args {
+    #[arg(long, default_value = "default")]
+    fleet: String,
+    /// Zenoh endpoints to connect to (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long = "connect", required = true)]
+    connect: Vec<String>,
+    /// How long to listen.
+    #[arg(long, default_value_t = 30.0)]
+    duration_s: f64,
+    /// Estimates in the first seconds are ignored (filter convergence).
+    #[arg(long, default_value_t = 5.0)]
+    warmup_s: f64,
+    /// Fail (exit 1) when any MAV's median horizontal error exceeds this.
+    #[arg(long)]
+    max_median_error_m: Option<f64>,
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::from_default_env()).init();
+    let args = Args::parse();
+    let keys = FleetKeys::new(&args.fleet)?;
+    let endpoints = ZenohEndpoints { connect: args.connect.clone(), ..ZenohEndpoints::loopback(0, &[]) };
+    let session = open_session(&endpoints).await.context("opening the Zenoh session")?;
+    let mut truth = TypedSubscriber::<PersonTruth>::new(&session, keys.key(Node::Simulator, Topic::PersonTruth)).await?;
+    let mut estimates = TypedSubscriber::<PersonEstimate>::new(&session, keys.every_node(Topic::Estimate)).await?;
+
+    let mut eval: Option<TrackingEvaluator> = None;
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(args.duration_s);
+    let mut first_truth: Option<Timestamp> = None;
+    loop {
+        tokio::select! {
+            _ = tokio::time::sleep_until(deadline) => break,
+            Some(t) = truth.recv() => {
+                // Simulation time, not wall time: warm-up counts from the first truth seen.
+                let start = *first_truth.get_or_insert(t.msg.stamp);
+                eval.get_or_insert_with(|| TrackingEvaluator::new(Some(start.plus_secs(args.warmup_s)))).add_truth(&t.msg);
+            }
+            Some(e) = estimates.recv() => {
+                if let Some(ev) = eval.as_mut() { ev.add_estimate(&e.msg); }
+            }
+        }
+    }
+    let stats = eval.map(|e| e.stats()).unwrap_or_default();
+    if stats.is_empty() {
+        anyhow::bail!(
+            "no evaluable estimates in {} s (truth messages: {}, estimates: {}, undecodable: {})",
+            args.duration_s,
+            truth.received(),
+            estimates.received(),
+            truth.decode_errors() + estimates.decode_errors()
+        );
+    }
+    print!("{}", format_table(&stats));
+    if let Some(limit) = args.max_median_error_m
+        && let Some(bad) = stats.iter().find(|s| s.horizontal_median_m > limit)
+    {
+        anyhow::bail!("{} median horizontal error {:.2} m exceeds {limit} m", bad.mav, bad.horizontal_median_m);
+    }
+    Ok(())
+}

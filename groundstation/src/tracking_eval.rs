@@ -1,0 +1,193 @@
+//! Online tracking evaluation against simulator ground truth (pure): pairs each MAV's
+//! `PersonEstimate` with the person's true position at the estimate's own time.
+
+use std::collections::BTreeMap;
+
+use aircap_protocol::{MavId, PersonEstimate, PersonTruth, Timestamp, TrackStatus};
+
+/// Truth samples further than this from an estimate's stamp are not interpolated across.
+const MAX_TRUTH_GAP_S: f64 = 0.25;
+
+/// Error statistics of one MAV's estimates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackingStats {
+    pub mav: MavId,
+    pub samples: usize,
+    /// Horizontal (east-north) error, metres.
+    pub horizontal_median_m: f64,
+    pub horizontal_p95_m: f64,
+    pub horizontal_max_m: f64,
+    /// 3D error, metres.
+    pub error_3d_median_m: f64,
+    /// Fraction of estimates that were `Tracking` (not coasting or searching).
+    pub tracking_fraction: f64,
+}
+
+#[derive(Debug, Default)]
+pub struct TrackingEvaluator {
+    /// Pelvis position by stamp (ns).
+    truth: BTreeMap<i64, [f64; 3]>,
+    /// (stamp, estimate) per MAV, kept until truth covers them.
+    estimates: BTreeMap<MavId, Vec<(Timestamp, [f64; 3], TrackStatus)>>,
+    /// Estimates before this time are ignored (filter convergence).
+    ignore_before: Option<Timestamp>,
+}
+
+impl TrackingEvaluator {
+    pub fn new(ignore_before: Option<Timestamp>) -> Self {
+        TrackingEvaluator { ignore_before, ..Default::default() }
+    }
+
+    pub fn add_truth(&mut self, t: &PersonTruth) {
+        self.truth.insert(t.stamp.as_nanos(), t.root_position_enu_m);
+    }
+
+    pub fn add_estimate(&mut self, e: &PersonEstimate) {
+        if self.ignore_before.is_some_and(|t| e.stamp < t) || e.status == TrackStatus::Searching {
+            return;
+        }
+        self.estimates.entry(e.producer).or_default().push((e.stamp, e.position_enu_m, e.status));
+    }
+
+    /// True pelvis position at `t`, linearly interpolated between neighbouring samples.
+    pub fn truth_at(&self, t: Timestamp) -> Option<[f64; 3]> {
+        let ns = t.as_nanos();
+        let before = self.truth.range(..=ns).next_back();
+        let after = self.truth.range(ns..).next();
+        match (before, after) {
+            (Some((&t0, p0)), Some((&t1, p1))) => {
+                if (t1 - t0) as f64 * 1e-9 > 2.0 * MAX_TRUTH_GAP_S {
+                    return None;
+                }
+                if t1 == t0 {
+                    return Some(*p0);
+                }
+                let a = (ns - t0) as f64 / (t1 - t0) as f64;
+                Some([0, 1, 2].map(|i| p0[i] + a * (p1[i] - p0[i])))
+            }
+            _ => None,
+        }
+    }
+
+    /// Statistics per MAV, over the estimates that truth covers.
+    pub fn stats(&self) -> Vec<TrackingStats> {
+        let mut out = vec![];
+        for (&mav, list) in &self.estimates {
+            let mut h = vec![];
+            let mut d3 = vec![];
+            let mut tracking = 0usize;
+            for (t, p, status) in list {
+                let Some(truth) = self.truth_at(*t) else { continue };
+                let (dx, dy, dz) = (p[0] - truth[0], p[1] - truth[1], p[2] - truth[2]);
+                h.push((dx * dx + dy * dy).sqrt());
+                d3.push((dx * dx + dy * dy + dz * dz).sqrt());
+                tracking += usize::from(*status == TrackStatus::Tracking);
+            }
+            if h.is_empty() {
+                continue;
+            }
+            let n = h.len();
+            out.push(TrackingStats {
+                mav,
+                samples: n,
+                horizontal_median_m: quantile(&mut h, 0.5),
+                horizontal_p95_m: quantile(&mut h, 0.95),
+                horizontal_max_m: quantile(&mut h, 1.0),
+                error_3d_median_m: quantile(&mut d3, 0.5),
+                tracking_fraction: tracking as f64 / n as f64,
+            });
+        }
+        out
+    }
+}
+
+/// Nearest-rank quantile (sorts in place).
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    v[i]
+}
+
+/// A plain-text table of the statistics.
+pub fn format_table(stats: &[TrackingStats]) -> String {
+    let mut s = String::from("MAV    samples  tracking  horiz median  horiz p95  horiz max  3D median\n");
+    for t in stats {
+        s += &format!(
+            "{:<6} {:>7}  {:>7.0}%  {:>10.2} m  {:>7.2} m  {:>7.2} m  {:>7.2} m\n",
+            t.mav.to_string(),
+            t.samples,
+            100.0 * t.tracking_fraction,
+            t.horizontal_median_m,
+            t.horizontal_p95_m,
+            t.horizontal_max_m,
+            t.error_3d_median_m
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aircap_protocol::frames::Quat;
+
+    fn truth(t_s: f64, x: f64) -> PersonTruth {
+        PersonTruth {
+            stamp: Timestamp::from_secs_f64(t_s),
+            root_position_enu_m: [x, 0.0, 1.0],
+            root_orientation: Quat::IDENTITY,
+            pose_axis_angle: vec![],
+            joints_enu_m: vec![],
+            shape: vec![],
+        }
+    }
+
+    fn est(mav: u16, t_s: f64, x: f64, y: f64, status: TrackStatus) -> PersonEstimate {
+        PersonEstimate {
+            producer: MavId(mav),
+            stamp: Timestamp::from_secs_f64(t_s),
+            status,
+            position_enu_m: [x, y, 1.0],
+            velocity_enu_mps: [0.0; 3],
+            covariance: [[0.0; 6]; 6],
+            self_offset_enu_m: [0.0; 3],
+            last_update: Timestamp::from_secs_f64(t_s),
+        }
+    }
+
+    #[test]
+    fn errors_are_measured_against_interpolated_truth() {
+        let mut ev = TrackingEvaluator::new(Some(Timestamp::from_secs_f64(1.0)));
+        for i in 0..=100 {
+            let t = i as f64 * 0.1;
+            ev.add_truth(&truth(t, t)); // walking east at 1 m/s
+        }
+        // MAV 1: exact in x, 0.3 m off in y; MAV 2: 1 m behind.
+        for i in 0..50 {
+            let t = 0.05 + i as f64 * 0.2;
+            ev.add_estimate(&est(1, t, t, 0.3, TrackStatus::Tracking));
+            ev.add_estimate(&est(2, t, t - 1.0, 0.0, TrackStatus::Coasting));
+        }
+        ev.add_estimate(&est(3, 5.0, 0.0, 0.0, TrackStatus::Searching));
+        ev.add_estimate(&est(3, 50.0, 0.0, 0.0, TrackStatus::Tracking)); // no truth there
+        let s = ev.stats();
+        assert_eq!(s.len(), 2, "MAV 3 has nothing evaluable");
+        assert!((s[0].horizontal_median_m - 0.3).abs() < 1e-9);
+        assert!((s[0].tracking_fraction - 1.0).abs() < 1e-12);
+        assert!((s[1].horizontal_max_m - 1.0).abs() < 1e-9);
+        assert_eq!(s[1].tracking_fraction, 0.0);
+        // Estimates before 1 s are ignored.
+        assert_eq!(s[0].samples, 45);
+        assert!(format_table(&s).contains("mav2"));
+    }
+
+    #[test]
+    fn no_truth_no_interpolation_across_gaps() {
+        let mut ev = TrackingEvaluator::new(None);
+        ev.add_truth(&truth(0.0, 0.0));
+        ev.add_truth(&truth(5.0, 5.0));
+        assert_eq!(ev.truth_at(Timestamp::from_secs_f64(2.0)), None);
+        assert_eq!(ev.truth_at(Timestamp::from_secs_f64(6.0)), None);
+        assert_eq!(ev.truth_at(Timestamp::from_secs_f64(5.0)), Some([5.0, 0.0, 1.0]));
+    }
+}
