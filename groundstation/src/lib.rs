@@ -1,1 +1,9 @@
-//! placeholder
+//! `aircap-groundstation`: the operator side and the offline jobs.
+//!
+//! [`fit`] is the pure fitting core (body fit, pose prior, camera refinement, evaluation);
+//! [`operator`] sends operator commands and follows their acknowledgements.
+
+pub mod fit;
+pub mod operator;
+pub mod tracking_eval;
+pub mod keypoints2d;

@@ -266,6 +266,13 @@ pub enum CommandKind {
     /// Emergency: stop following and land immediately.
     Abort,
     SetFormation(FormationSettings),
+    /// Fly to a position in the fleet frame (ENU about the fleet origin) and hold there,
+    /// optionally facing `yaw_deg` (NED yaw: 0 = north, clockwise positive); the
+    /// companion's safety layer still applies.
+    GoTo {
+        position_enu_m: [f64; 3],
+        yaw_deg: Option<f64>,
+    },
 }
 
 /// An operator command; every receiver acknowledges it with the same `request_id`.

@@ -1,0 +1,397 @@
+//! Detector keypoint layouts and where each keypoint sits on an SMPL-24 body.
+//!
+//! A keypoint is either a model joint or a landmark rigidly attached to a joint's frame (nose,
+//! eyes, ears, toes, heels, knuckles): `X = P_joint + G_joint · offset`, with the offset given in
+//! the body-model frame at rest (T-pose, facing +z, x = the body's left). Left/right are the
+//! person's own, as in every detector's convention.
+
+use nalgebra::Vector3;
+
+use crate::joints::*;
+use crate::model::Skeleton;
+
+/// Supported detector layouts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum KeypointLayout {
+    /// COCO-17 (MoveNet, most top-down detectors).
+    Coco17,
+    /// OpenPose BODY_25.
+    Body25,
+    /// AlphaPose Halpe-26.
+    Halpe26,
+    /// MediaPipe BlazePose 33.
+    MediaPipe33,
+}
+
+/// Where a keypoint sits on the body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum KeypointSource {
+    Joint(usize),
+    Landmark { joint: usize, offset_m: Vector3<f64> },
+}
+
+impl KeypointSource {
+    /// The joint whose frame carries the keypoint.
+    pub fn joint(&self) -> usize {
+        match *self {
+            KeypointSource::Joint(j) => j,
+            KeypointSource::Landmark { joint, .. } => joint,
+        }
+    }
+
+    /// Position on a posed skeleton (body-model frame).
+    pub fn position(&self, sk: &Skeleton) -> Vector3<f64> {
+        match *self {
+            KeypointSource::Joint(j) => sk.joints_m[j],
+            KeypointSource::Landmark { joint, offset_m } => sk.joints_m[joint] + sk.global_rotation[joint] * offset_m,
+        }
+    }
+}
+
+const COCO17: [&str; 17] = [
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+];
+const BODY25: [&str; 25] = [
+    "Nose",
+    "Neck",
+    "RShoulder",
+    "RElbow",
+    "RWrist",
+    "LShoulder",
+    "LElbow",
+    "LWrist",
+    "MidHip",
+    "RHip",
+    "RKnee",
+    "RAnkle",
+    "LHip",
+    "LKnee",
+    "LAnkle",
+    "REye",
+    "LEye",
+    "REar",
+    "LEar",
+    "LBigToe",
+    "LSmallToe",
+    "LHeel",
+    "RBigToe",
+    "RSmallToe",
+    "RHeel",
+];
+const HALPE26: [&str; 26] = [
+    "Nose",
+    "LEye",
+    "REye",
+    "LEar",
+    "REar",
+    "LShoulder",
+    "RShoulder",
+    "LElbow",
+    "RElbow",
+    "LWrist",
+    "RWrist",
+    "LHip",
+    "RHip",
+    "LKnee",
+    "RKnee",
+    "LAnkle",
+    "RAnkle",
+    "Head",
+    "Neck",
+    "Hip",
+    "LBigToe",
+    "RBigToe",
+    "LSmallToe",
+    "RSmallToe",
+    "LHeel",
+    "RHeel",
+];
+const MEDIAPIPE33: [&str; 33] = [
+    "nose",
+    "left_eye_inner",
+    "left_eye",
+    "left_eye_outer",
+    "right_eye_inner",
+    "right_eye",
+    "right_eye_outer",
+    "left_ear",
+    "right_ear",
+    "mouth_left",
+    "mouth_right",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_pinky",
+    "right_pinky",
+    "left_index",
+    "right_index",
+    "left_thumb",
+    "right_thumb",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+    "left_heel",
+    "right_heel",
+    "left_foot_index",
+    "right_foot_index",
+];
+
+/// Named landmarks (left side; the right one mirrors x).
+#[derive(Clone, Copy)]
+enum Mark {
+    Nose,
+    Eye,
+    EyeInner,
+    EyeOuter,
+    Ear,
+    Mouth,
+    HeadTop,
+    BigToe,
+    SmallToe,
+    Heel,
+    ToeTip,
+    Pinky,
+    Index,
+    Thumb,
+}
+
+fn mark(m: Mark, left: bool) -> KeypointSource {
+    let (joint_l, joint_r, o) = match m {
+        Mark::Nose => (HEAD, HEAD, [0.0, 0.06, 0.11]),
+        Mark::Eye => (HEAD, HEAD, [0.033, 0.1, 0.09]),
+        Mark::EyeInner => (HEAD, HEAD, [0.018, 0.1, 0.095]),
+        Mark::EyeOuter => (HEAD, HEAD, [0.048, 0.1, 0.08]),
+        Mark::Ear => (HEAD, HEAD, [0.075, 0.08, 0.0]),
+        Mark::Mouth => (HEAD, HEAD, [0.025, 0.01, 0.1]),
+        Mark::HeadTop => (HEAD, HEAD, [0.0, 0.2, 0.0]),
+        Mark::BigToe => (L_FOOT, R_FOOT, [-0.02, -0.02, 0.06]),
+        Mark::SmallToe => (L_FOOT, R_FOOT, [0.035, -0.02, 0.03]),
+        Mark::Heel => (L_ANKLE, R_ANKLE, [0.0, -0.07, -0.06]),
+        Mark::ToeTip => (L_FOOT, R_FOOT, [0.0, -0.02, 0.07]),
+        Mark::Pinky => (L_HAND, R_HAND, [0.0, 0.0, -0.035]),
+        Mark::Index => (L_HAND, R_HAND, [0.01, 0.0, 0.035]),
+        Mark::Thumb => (L_WRIST, R_WRIST, [0.05, -0.01, 0.05]),
+    };
+    let joint = if left { joint_l } else { joint_r };
+    let x = if left { o[0] } else { -o[0] };
+    KeypointSource::Landmark {
+        joint,
+        offset_m: Vector3::new(x, o[1], o[2]),
+    }
+}
+
+fn j(i: usize) -> KeypointSource {
+    KeypointSource::Joint(i)
+}
+
+impl KeypointLayout {
+    pub const ALL: [KeypointLayout; 4] = [
+        KeypointLayout::Coco17,
+        KeypointLayout::Body25,
+        KeypointLayout::Halpe26,
+        KeypointLayout::MediaPipe33,
+    ];
+
+    pub fn names(&self) -> &'static [&'static str] {
+        match self {
+            KeypointLayout::Coco17 => &COCO17,
+            KeypointLayout::Body25 => &BODY25,
+            KeypointLayout::Halpe26 => &HALPE26,
+            KeypointLayout::MediaPipe33 => &MEDIAPIPE33,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.names().len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// A stable lower-case name ("coco17", "body25", "halpe26", "mediapipe33").
+    pub fn id(&self) -> &'static str {
+        match self {
+            KeypointLayout::Coco17 => "coco17",
+            KeypointLayout::Body25 => "body25",
+            KeypointLayout::Halpe26 => "halpe26",
+            KeypointLayout::MediaPipe33 => "mediapipe33",
+        }
+    }
+
+    pub fn from_id(id: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.id().eq_ignore_ascii_case(id))
+    }
+
+    /// Where each keypoint sits on an SMPL-24 body, in layout order.
+    pub fn sources(&self) -> Vec<KeypointSource> {
+        use Mark::*;
+        let limbs_coco = [
+            j(L_SHOULDER),
+            j(R_SHOULDER),
+            j(L_ELBOW),
+            j(R_ELBOW),
+            j(L_WRIST),
+            j(R_WRIST),
+            j(L_HIP),
+            j(R_HIP),
+            j(L_KNEE),
+            j(R_KNEE),
+            j(L_ANKLE),
+            j(R_ANKLE),
+        ];
+        match self {
+            KeypointLayout::Coco17 => {
+                let mut v = vec![
+                    mark(Nose, true),
+                    mark(Eye, true),
+                    mark(Eye, false),
+                    mark(Ear, true),
+                    mark(Ear, false),
+                ];
+                v.extend(limbs_coco);
+                v
+            }
+            KeypointLayout::Halpe26 => {
+                let mut v = vec![
+                    mark(Nose, true),
+                    mark(Eye, true),
+                    mark(Eye, false),
+                    mark(Ear, true),
+                    mark(Ear, false),
+                ];
+                v.extend(limbs_coco);
+                v.extend([
+                    mark(HeadTop, true),
+                    j(NECK),
+                    j(PELVIS),
+                    mark(BigToe, true),
+                    mark(BigToe, false),
+                    mark(SmallToe, true),
+                    mark(SmallToe, false),
+                    mark(Heel, true),
+                    mark(Heel, false),
+                ]);
+                v
+            }
+            KeypointLayout::Body25 => vec![
+                mark(Nose, true),
+                j(NECK),
+                j(R_SHOULDER),
+                j(R_ELBOW),
+                j(R_WRIST),
+                j(L_SHOULDER),
+                j(L_ELBOW),
+                j(L_WRIST),
+                j(PELVIS),
+                j(R_HIP),
+                j(R_KNEE),
+                j(R_ANKLE),
+                j(L_HIP),
+                j(L_KNEE),
+                j(L_ANKLE),
+                mark(Eye, false),
+                mark(Eye, true),
+                mark(Ear, false),
+                mark(Ear, true),
+                mark(BigToe, true),
+                mark(SmallToe, true),
+                mark(Heel, true),
+                mark(BigToe, false),
+                mark(SmallToe, false),
+                mark(Heel, false),
+            ],
+            KeypointLayout::MediaPipe33 => {
+                let mut v = vec![
+                    mark(Nose, true),
+                    mark(EyeInner, true),
+                    mark(Eye, true),
+                    mark(EyeOuter, true),
+                    mark(EyeInner, false),
+                    mark(Eye, false),
+                    mark(EyeOuter, false),
+                    mark(Ear, true),
+                    mark(Ear, false),
+                    mark(Mouth, true),
+                    mark(Mouth, false),
+                ];
+                v.extend(limbs_coco[..6].iter().copied());
+                v.extend([
+                    mark(Pinky, true),
+                    mark(Pinky, false),
+                    mark(Index, true),
+                    mark(Index, false),
+                    mark(Thumb, true),
+                    mark(Thumb, false),
+                ]);
+                v.extend(limbs_coco[6..].iter().copied());
+                v.extend([
+                    mark(Heel, true),
+                    mark(Heel, false),
+                    mark(ToeTip, true),
+                    mark(ToeTip, false),
+                ]);
+                v
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_layout_maps_every_keypoint_and_sides_match() {
+        for layout in KeypointLayout::ALL {
+            let names = layout.names();
+            let src = layout.sources();
+            assert_eq!(names.len(), src.len(), "{layout:?}");
+            for (name, s) in names.iter().zip(&src) {
+                let joint_name = SMPL24_NAMES[s.joint()];
+                // Names like "LShoulder"/"left_shoulder" must land on L_ joints, "R…" on R_ joints.
+                let side_l = name.starts_with("left")
+                    || (name.starts_with('L') && name.as_bytes().get(1).is_some_and(|c| c.is_ascii_uppercase()));
+                let side_r = name.starts_with("right")
+                    || (name.starts_with('R') && name.as_bytes().get(1).is_some_and(|c| c.is_ascii_uppercase()));
+                if side_l && !matches!(s, KeypointSource::Landmark { joint: HEAD, .. }) {
+                    assert!(joint_name.starts_with("L_"), "{layout:?} {name} -> {joint_name}");
+                }
+                if side_r && !matches!(s, KeypointSource::Landmark { joint: HEAD, .. }) {
+                    assert!(joint_name.starts_with("R_"), "{layout:?} {name} -> {joint_name}");
+                }
+                if let KeypointSource::Landmark { joint: HEAD, offset_m } = s {
+                    if side_l {
+                        assert!(offset_m.x > 0.0, "{layout:?} {name}");
+                    }
+                    if side_r {
+                        assert!(offset_m.x < 0.0, "{layout:?} {name}");
+                    }
+                }
+            }
+        }
+        assert_eq!(KeypointLayout::from_id("BODY25"), Some(KeypointLayout::Body25));
+    }
+}

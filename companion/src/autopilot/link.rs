@@ -1,0 +1,511 @@
+//! The async shell around the link core: connection and reconnection, our HEARTBEAT, stream
+//! requests, the setpoint streamer, commands with ACK/timeout/retries.
+//!
+//! Tasks: a supervisor (connect → read until silent or broken → reconnect), a 1 Hz
+//! heartbeat sender and a fixed-rate setpoint streamer. Malformed frames are counted and
+//! skipped, never fatal.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use aircap_protocol::geodesy::FleetOrigin;
+use aircap_protocol::{AutopilotFamily, FlightMode, LinkHealth, MavId, Timestamp, VehicleState};
+use mavlink::error::MessageReadError;
+use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
+use tokio::sync::{broadcast, watch};
+use tokio::task::JoinHandle;
+
+use super::command::{AckOutcome, Command, CommandError, command_long, interpret_ack};
+use super::endpoint::parse_endpoint;
+use super::family::{PX4_PRESTREAM_S, needs_setpoints_before_guided};
+use super::mav::{self, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType};
+use super::setpoint::local_ned_target;
+use super::state::StateBuilder;
+use crate::config::AutopilotConfig;
+use crate::safety::Setpoint;
+
+type Conn = mavlink::AsyncConnection<MavMessage>;
+
+/// Wall clock → protocol time (shell only).
+pub fn wall_now() -> Timestamp {
+    let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap_or_default();
+    Timestamp::from_nanos(d.as_nanos() as i64)
+}
+
+/// Message ids we ask the autopilot to stream.
+pub mod msg_id {
+    pub const SYS_STATUS: u32 = 1;
+    pub const GPS_RAW_INT: u32 = 24;
+    pub const ATTITUDE: u32 = 30;
+    pub const LOCAL_POSITION_NED: u32 = 32;
+    pub const GLOBAL_POSITION_INT: u32 = 33;
+    pub const GPS_GLOBAL_ORIGIN: u32 = 49;
+    pub const BATTERY_STATUS: u32 = 147;
+}
+
+/// Setpoint send times, for rate and jitter figures.
+#[derive(Debug, Clone, Default)]
+pub struct SetpointStats {
+    pub sent: u64,
+    pub intervals_s: Vec<f64>,
+    last: Option<Instant>,
+}
+
+impl SetpointStats {
+    const KEEP: usize = 10_000;
+    fn record(&mut self, t: Instant) {
+        self.sent += 1;
+        if let Some(l) = self.last
+            && self.intervals_s.len() < Self::KEEP
+        {
+            self.intervals_s.push((t - l).as_secs_f64());
+        }
+        self.last = Some(t);
+    }
+}
+
+struct Shared {
+    cfg: AutopilotConfig,
+    mav_id: MavId,
+    origin: FleetOrigin,
+    boot: Instant,
+    conn: Mutex<Option<Arc<Conn>>>,
+    /// (system, component) of the autopilot, from its HEARTBEAT.
+    target: Mutex<Option<(u8, u8)>>,
+    builder: Mutex<StateBuilder>,
+    last_heartbeat: Mutex<Option<Instant>>,
+    errors: AtomicU64,
+    state_tx: watch::Sender<Option<VehicleState>>,
+    states: broadcast::Sender<VehicleState>,
+    acks: broadcast::Sender<mav::COMMAND_ACK_DATA>,
+    link_up: watch::Sender<bool>,
+    setpoint: Mutex<Option<(Setpoint, Instant)>>,
+    streaming_since: Mutex<Option<Instant>>,
+    stats: Mutex<SetpointStats>,
+}
+
+/// Handle to a running link (cheap to clone).
+#[derive(Clone)]
+pub struct AutopilotLink {
+    sh: Arc<Shared>,
+}
+
+/// A setpoint older than this is not streamed: the autopilot then holds by itself.
+const SETPOINT_FRESH_S: f64 = 0.5;
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // A panicked holder cannot leave these plain values half-updated in a harmful way.
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl AutopilotLink {
+    /// Start the link tasks. The endpoint is validated here; connecting happens in the
+    /// background and is retried for ever.
+    pub fn start(
+        cfg: AutopilotConfig,
+        mav_id: MavId,
+        origin: FleetOrigin,
+    ) -> Result<(AutopilotLink, Vec<JoinHandle<()>>), String> {
+        parse_endpoint(&cfg.endpoint)?;
+        let sh = Arc::new(Shared {
+            cfg,
+            mav_id,
+            origin,
+            boot: Instant::now(),
+            conn: Mutex::new(None),
+            target: Mutex::new(None),
+            builder: Mutex::new(StateBuilder::new()),
+            last_heartbeat: Mutex::new(None),
+            errors: AtomicU64::new(0),
+            state_tx: watch::channel(None).0,
+            states: broadcast::channel(1024).0,
+            acks: broadcast::channel(64).0,
+            link_up: watch::channel(false).0,
+            setpoint: Mutex::new(None),
+            streaming_since: Mutex::new(None),
+            stats: Mutex::new(SetpointStats::default()),
+        });
+        let link = AutopilotLink { sh };
+        let tasks = vec![
+            tokio::spawn(link.clone().supervise()),
+            tokio::spawn(link.clone().heartbeat_loop()),
+            tokio::spawn(link.clone().setpoint_loop()),
+        ];
+        Ok((link, tasks))
+    }
+
+    pub fn state(&self) -> watch::Receiver<Option<VehicleState>> {
+        self.sh.state_tx.subscribe()
+    }
+
+    /// Every state, at the autopilot's rate (for recording).
+    pub fn states(&self) -> broadcast::Receiver<VehicleState> {
+        self.sh.states.subscribe()
+    }
+
+    pub fn link_up(&self) -> watch::Receiver<bool> {
+        self.sh.link_up.subscribe()
+    }
+
+    pub fn is_up(&self) -> bool {
+        *self.sh.link_up.borrow()
+    }
+
+    pub fn family(&self) -> Option<AutopilotFamily> {
+        lock(&self.sh.builder).family()
+    }
+
+    pub fn mavlink_errors(&self) -> u64 {
+        self.sh.errors.load(Ordering::Relaxed)
+    }
+
+    pub fn setpoint_stats(&self) -> SetpointStats {
+        lock(&self.sh.stats).clone()
+    }
+
+    pub fn health(&self) -> LinkHealth {
+        let silence = lock(&self.sh.last_heartbeat)
+            .map(|t| t.elapsed().as_secs_f64())
+            .unwrap_or(f64::INFINITY);
+        LinkHealth {
+            autopilot_link_ok: self.is_up(),
+            autopilot_silence_s: if silence.is_finite() { silence } else { 1e9 },
+            mavlink_errors: self.mavlink_errors(),
+        }
+    }
+
+    /// Set the setpoint to stream (`None` stops streaming).
+    pub fn set_setpoint(&self, sp: Option<Setpoint>) {
+        let mut g = lock(&self.sh.setpoint);
+        match sp {
+            Some(s) => *g = Some((s, Instant::now())),
+            None => *g = None,
+        }
+    }
+
+    fn time_boot_ms(&self) -> u32 {
+        self.sh.boot.elapsed().as_millis() as u32
+    }
+
+    fn our_header(&self) -> MavHeader {
+        MavHeader {
+            system_id: self.sh.cfg.system_id as u32,
+            component_id: self.sh.cfg.component_id,
+            sequence: 0,
+        }
+    }
+
+    async fn send(&self, msg: &MavMessage) -> Result<(), CommandError> {
+        let conn = lock(&self.sh.conn)
+            .clone()
+            .ok_or_else(|| CommandError::Link("not connected".into()))?;
+        conn.send(&self.our_header(), msg)
+            .await
+            .map(|_| ())
+            .map_err(|e| CommandError::Link(e.to_string()))
+    }
+
+    async fn supervise(self) {
+        let mut backoff = Duration::from_millis(200);
+        loop {
+            let addr = match parse_endpoint(&self.sh.cfg.endpoint) {
+                Ok(a) => a,
+                Err(e) => {
+                    tracing::error!(%e, "bad autopilot endpoint");
+                    return;
+                }
+            };
+            match mavlink::connect_async::<MavMessage>(&addr).await {
+                Ok(mut c) => {
+                    c.set_protocol_version(MavlinkVersion::V2);
+                    c.set_allow_recv_any_version(true);
+                    tracing::info!(endpoint = %addr, "autopilot connection open");
+                    let c = Arc::new(c);
+                    *lock(&self.sh.conn) = Some(c.clone());
+                    backoff = Duration::from_millis(200);
+                    self.read_until_lost(&c).await;
+                    *lock(&self.sh.conn) = None;
+                    *lock(&self.sh.target) = None;
+                    lock(&self.sh.builder).clear();
+                    self.sh.link_up.send_replace(false);
+                    tracing::warn!("autopilot link lost; reconnecting");
+                }
+                Err(e) => {
+                    tracing::warn!(endpoint = %addr, %e, "autopilot connect failed; retrying");
+                    backoff = (backoff * 2).min(Duration::from_secs(2));
+                }
+            }
+            tokio::time::sleep(backoff).await;
+        }
+    }
+
+    /// Read and dispatch until the autopilot is silent for the heartbeat timeout or the
+    /// transport fails.
+    async fn read_until_lost(&self, conn: &Arc<Conn>) {
+        let timeout = Duration::from_secs_f64(self.sh.cfg.heartbeat_timeout_s);
+        let connected_at = Instant::now();
+        let mut last_global: Option<Instant> = None;
+        let mut last_stream_request: Option<Instant> = None;
+        loop {
+            let silent_for = lock(&self.sh.last_heartbeat)
+                .map(|t| t.elapsed())
+                .unwrap_or(connected_at.elapsed());
+            let had_link = *self.sh.link_up.borrow();
+            if had_link && silent_for > timeout {
+                return;
+            }
+            // Never heard anything on this connection for long: reopen (e.g. serial replugged).
+            if !had_link && connected_at.elapsed() > timeout * 4 && lock(&self.sh.last_heartbeat).is_none() {
+                return;
+            }
+            // Streams stopped (autopilot rebooted, or it ignored the first request): ask again.
+            if had_link
+                && last_global.is_none_or(|t| t.elapsed() > Duration::from_secs(2))
+                && last_stream_request.is_none_or(|t| t.elapsed() > Duration::from_secs(3))
+            {
+                last_stream_request = Some(Instant::now());
+                tokio::spawn(self.clone().request_streams());
+            }
+            let recv = tokio::time::timeout(Duration::from_millis(250), conn.try_recv()).await;
+            let (hdr, msg) = match recv {
+                Err(_) => continue,
+                Ok(Ok(m)) => m,
+                Ok(Err(MessageReadError::Parse(e))) => {
+                    self.sh.errors.fetch_add(1, Ordering::Relaxed);
+                    tracing::debug!(%e, "undecodable MAVLink frame skipped");
+                    continue;
+                }
+                Ok(Err(MessageReadError::Io(e))) => {
+                    tracing::warn!(%e, "autopilot transport error");
+                    self.sh.errors.fetch_add(1, Ordering::Relaxed);
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted
+                    ) {
+                        continue;
+                    }
+                    return;
+                }
+            };
+            if self.accept(&hdr, &msg) && matches!(msg, MavMessage::GLOBAL_POSITION_INT(_)) {
+                last_global = Some(Instant::now());
+            }
+        }
+    }
+
+    /// Feed one message from the link; returns whether it came from our autopilot.
+    fn accept(&self, hdr: &MavHeader, msg: &MavMessage) -> bool {
+        let sys = hdr.system_id as u8;
+        if let MavMessage::HEARTBEAT(h) = msg {
+            let is_autopilot = h.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID
+                && !matches!(h.mavtype, MavType::MAV_TYPE_GCS | MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+            if !is_autopilot {
+                return false;
+            }
+            let mut target = lock(&self.sh.target);
+            match *target {
+                None => {
+                    *target = Some((sys, hdr.component_id));
+                    tracing::info!(system = sys, component = hdr.component_id, autopilot = ?h.autopilot, "autopilot found");
+                }
+                Some((s, c)) if s != sys || c != hdr.component_id => return false,
+                _ => {}
+            }
+            drop(target);
+            *lock(&self.sh.last_heartbeat) = Some(Instant::now());
+            if !*self.sh.link_up.borrow() {
+                self.sh.link_up.send_replace(true);
+                tokio::spawn(self.clone().request_streams());
+            }
+        } else if lock(&self.sh.target).is_none_or(|(s, c)| s != sys || c != hdr.component_id) {
+            return false;
+        }
+        if let MavMessage::COMMAND_ACK(a) = msg {
+            let _ = self.sh.acks.send(a.clone());
+        }
+        if let MavMessage::STATUSTEXT(t) = msg {
+            let text: String = t.text.iter().take_while(|&&b| b != 0).map(|&b| b as char).collect();
+            tracing::info!(severity = ?t.severity, "autopilot: {text}");
+        }
+        let health = self.health();
+        let st = lock(&self.sh.builder).on_message(self.sh.mav_id, &self.sh.origin, msg, wall_now(), health);
+        if let Some(s) = st {
+            let _ = self.sh.states.send(s.clone());
+            self.sh.state_tx.send_replace(Some(s));
+        }
+        true
+    }
+
+    async fn request_streams(self) {
+        let pos = self.sh.cfg.position_rate_hz;
+        let status = self.sh.cfg.status_rate_hz;
+        for (id, rate) in [
+            (msg_id::GLOBAL_POSITION_INT, pos),
+            (msg_id::ATTITUDE, pos),
+            (msg_id::LOCAL_POSITION_NED, pos),
+            (msg_id::GPS_RAW_INT, status),
+            (msg_id::SYS_STATUS, status),
+            (msg_id::BATTERY_STATUS, status),
+        ] {
+            if let Err(e) = self
+                .command(Command::MessageInterval {
+                    message_id: id,
+                    rate_hz: rate,
+                })
+                .await
+            {
+                tracing::warn!(message_id = id, %e, "stream request not acknowledged");
+            }
+        }
+        // One-shot: the EKF origin, for exact local-frame setpoints (the paired-position
+        // estimate is used until it arrives).
+        let req = MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
+            param1: msg_id::GPS_GLOBAL_ORIGIN as f32,
+            command: mav::MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            target_system: self.target().map(|t| t.0).unwrap_or(1),
+            target_component: self.target().map(|t| t.1).unwrap_or(1),
+            ..Default::default()
+        });
+        let _ = self.send(&req).await;
+    }
+
+    fn target(&self) -> Option<(u8, u8)> {
+        *lock(&self.sh.target)
+    }
+
+    async fn heartbeat_loop(self) {
+        let mut tick = tokio::time::interval(Duration::from_secs(1));
+        loop {
+            tick.tick().await;
+            let hb = MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+                custom_mode: 0,
+                mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: MavModeFlag::empty(),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            });
+            if let Err(e) = self.send(&hb).await {
+                tracing::trace!(%e, "heartbeat not sent");
+            }
+        }
+    }
+
+    async fn setpoint_loop(self) {
+        let period = Duration::from_secs_f64(1.0 / self.sh.cfg.setpoint_rate_hz);
+        let mut tick = tokio::time::interval(period);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            tick.tick().await;
+            let sp = *lock(&self.sh.setpoint);
+            let fresh = sp.filter(|(_, t)| t.elapsed().as_secs_f64() <= SETPOINT_FRESH_S);
+            let (Some((sp, _)), Some((sys, comp)), Some(frame)) =
+                (fresh, self.target(), lock(&self.sh.builder).local_frame())
+            else {
+                *lock(&self.sh.streaming_since) = None;
+                continue;
+            };
+            let Some(msg) = local_ned_target(&sp, &frame, sys, comp, self.time_boot_ms()) else {
+                continue;
+            };
+            match self.send(&MavMessage::SET_POSITION_TARGET_LOCAL_NED(msg)).await {
+                Ok(()) => {
+                    lock(&self.sh.stats).record(Instant::now());
+                    lock(&self.sh.streaming_since).get_or_insert_with(Instant::now);
+                }
+                Err(e) => tracing::debug!(%e, "setpoint not sent"),
+            }
+        }
+    }
+
+    /// Send a command and wait for its ACK, retrying on silence.
+    pub async fn command(&self, cmd: Command) -> Result<(), CommandError> {
+        let (sys, comp) = self
+            .target()
+            .ok_or_else(|| CommandError::Link("no autopilot heartbeat yet".into()))?;
+        let family = self.family().unwrap_or(AutopilotFamily::Other);
+        let amsl = self.sh.state_tx.borrow().as_ref().map(|s| s.geodetic.alt_m);
+        let mut long = command_long(&cmd, family, sys, comp, amsl)?;
+        let mut acks = self.sh.acks.subscribe();
+        let per_try = Duration::from_secs_f64(self.sh.cfg.command_timeout_s);
+        let attempts = self.sh.cfg.command_attempts;
+        for attempt in 0..attempts {
+            long.confirmation = attempt.min(255) as u8;
+            self.send(&MavMessage::COMMAND_LONG(long.clone())).await?;
+            let mut deadline = tokio::time::Instant::now() + per_try;
+            loop {
+                match tokio::time::timeout_at(deadline, acks.recv()).await {
+                    Err(_) => break,
+                    Ok(Err(broadcast::error::RecvError::Lagged(_))) => continue,
+                    Ok(Err(broadcast::error::RecvError::Closed)) => return Err(CommandError::Link("closed".into())),
+                    Ok(Ok(ack)) => {
+                        match interpret_ack(long.command, &ack, self.sh.cfg.system_id, self.sh.cfg.component_id) {
+                            AckOutcome::Unrelated => continue,
+                            AckOutcome::InProgress => deadline = tokio::time::Instant::now() + per_try,
+                            AckOutcome::Accepted => return Ok(()),
+                            AckOutcome::Refused(result) => {
+                                return Err(CommandError::Refused {
+                                    command: long.command,
+                                    result,
+                                });
+                            }
+                        }
+                    }
+                }
+            }
+            tracing::debug!(?cmd, attempt, "no COMMAND_ACK yet");
+        }
+        Err(CommandError::NoAck {
+            command: long.command,
+            attempts,
+        })
+    }
+
+    /// Arm, retrying while the autopilot refuses for reasons that clear (GPS, EKF).
+    pub async fn arm(&self) -> Result<(), CommandError> {
+        let start = Instant::now();
+        loop {
+            match self.command(Command::Arm).await {
+                Ok(()) => return Ok(()),
+                Err(e) if e.is_transient_refusal() && start.elapsed().as_secs_f64() < self.sh.cfg.arm_timeout_s => {
+                    tracing::info!(%e, "arming refused; retrying");
+                    tokio::time::sleep(Duration::from_secs_f64(self.sh.cfg.arm_retry_interval_s)).await;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// Enter the mode that accepts our setpoints. PX4 refuses OFFBOARD unless setpoints have
+    /// streamed for ≥ 1 s: hold the current position until they have.
+    pub async fn set_guided(&self) -> Result<(), CommandError> {
+        let family = self.family().unwrap_or(AutopilotFamily::Other);
+        if needs_setpoints_before_guided(family) {
+            if lock(&self.sh.setpoint).is_none()
+                && let Some(s) = self.sh.state_tx.borrow().clone()
+            {
+                let (_, _, yaw) = aircap_protocol::frames::frd_euler_from_enu(&s.attitude.to_rot().unwrap_or_default());
+                self.set_setpoint(Some(Setpoint {
+                    position_enu_m: s.position_enu_m,
+                    velocity_enu_mps: [0.0; 3],
+                    yaw_ned_rad: yaw,
+                }));
+            }
+            let t0 = Instant::now();
+            loop {
+                let since = *lock(&self.sh.streaming_since);
+                if since.is_some_and(|t| t.elapsed().as_secs_f64() >= PX4_PRESTREAM_S) {
+                    break;
+                }
+                if t0.elapsed() > Duration::from_secs(5) {
+                    return Err(CommandError::Link(
+                        "setpoints not streaming; cannot enter OFFBOARD".into(),
+                    ));
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        }
+        self.command(Command::SetMode(FlightMode::Guided)).await
+    }
+}

@@ -1,0 +1,255 @@
+//! Value checks with errors that name the offending field.
+
+use aircap_protocol::keys::FleetKeys;
+
+use super::schema::*;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("reading config {path}: {reason}")]
+    Read { path: String, reason: String },
+    #[error("config is not valid TOML for this schema: {0}")]
+    Parse(String),
+    #[error("config field `{field}` is invalid: {reason}")]
+    Invalid { field: String, reason: String },
+}
+
+fn bad(field: &str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        field: field.to_string(),
+        reason: reason.into(),
+    }
+}
+
+fn finite(field: &str, x: f64) -> Result<(), ConfigError> {
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(field, format!("{x} is not a finite number")))
+    }
+}
+
+fn positive(field: &str, x: f64) -> Result<(), ConfigError> {
+    finite(field, x)?;
+    if x > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, format!("{x} must be > 0")))
+    }
+}
+
+fn at_least(field: &str, x: f64, min: f64) -> Result<(), ConfigError> {
+    finite(field, x)?;
+    if x >= min {
+        Ok(())
+    } else {
+        Err(bad(field, format!("{x} must be ≥ {min}")))
+    }
+}
+
+impl CompanionConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        FleetKeys::new(&self.fleet).map_err(|e| bad("fleet", e.to_string()))?;
+        let o = &self.origin;
+        finite("origin.lat_deg", o.lat_deg)?;
+        if o.lat_deg.abs() > 90.0 {
+            return Err(bad("origin.lat_deg", format!("{} is outside −90..90", o.lat_deg)));
+        }
+        finite("origin.lon_deg", o.lon_deg)?;
+        if o.lon_deg.abs() > 180.0 {
+            return Err(bad("origin.lon_deg", format!("{} is outside −180..180", o.lon_deg)));
+        }
+        finite("origin.alt_m", o.alt_m)?;
+        self.validate_autopilot()?;
+        self.validate_camera()?;
+        self.zenoh.validate().map_err(|e| bad("zenoh", e.to_string()))?;
+        self.validate_limits()?;
+        self.validate_failsafe()?;
+        self.validate_mission()?;
+        let r = &self.recording;
+        if r.dir.as_os_str().is_empty() {
+            return Err(bad("recording.dir", "empty path"));
+        }
+        if r.chunk_size_bytes < 4096 {
+            return Err(bad("recording.chunk_size_bytes", "must be ≥ 4096"));
+        }
+        positive("recording.flush_interval_s", r.flush_interval_s)?;
+        if r.flush_interval_s > 1.0 {
+            return Err(bad("recording.flush_interval_s", "must be ≤ 1 s (crash-loss bound)"));
+        }
+        if !(1..=100).contains(&r.jpeg_quality) {
+            return Err(bad("recording.jpeg_quality", "must be 1..=100"));
+        }
+        if r.image_queue_len == 0 {
+            return Err(bad("recording.image_queue_len", "must be ≥ 1"));
+        }
+        if !(1..=8).contains(&r.encoder_threads) {
+            return Err(bad("recording.encoder_threads", "must be 1..=8"));
+        }
+        Ok(())
+    }
+
+    fn validate_autopilot(&self) -> Result<(), ConfigError> {
+        let a = &self.autopilot;
+        crate::autopilot::endpoint::parse_endpoint(&a.endpoint).map_err(|e| bad("autopilot.endpoint", e))?;
+        if a.system_id == 0 {
+            return Err(bad("autopilot.system_id", "0 is the broadcast id"));
+        }
+        if a.component_id == 0 {
+            return Err(bad("autopilot.component_id", "0 is the broadcast id"));
+        }
+        positive("autopilot.heartbeat_timeout_s", a.heartbeat_timeout_s)?;
+        positive("autopilot.command_timeout_s", a.command_timeout_s)?;
+        if a.command_attempts == 0 || a.command_attempts > 20 {
+            return Err(bad("autopilot.command_attempts", "must be 1..=20"));
+        }
+        positive("autopilot.arm_timeout_s", a.arm_timeout_s)?;
+        positive("autopilot.arm_retry_interval_s", a.arm_retry_interval_s)?;
+        at_least("autopilot.setpoint_rate_hz", a.setpoint_rate_hz, 10.0)?;
+        if a.setpoint_rate_hz > 100.0 {
+            return Err(bad("autopilot.setpoint_rate_hz", "must be ≤ 100"));
+        }
+        at_least("autopilot.position_rate_hz", a.position_rate_hz, 50.0)?;
+        if a.position_rate_hz > 400.0 {
+            return Err(bad("autopilot.position_rate_hz", "must be ≤ 400"));
+        }
+        positive("autopilot.status_rate_hz", a.status_rate_hz)?;
+        Ok(())
+    }
+
+    fn validate_camera(&self) -> Result<(), ConfigError> {
+        let c = &self.camera;
+        if c.name.is_empty()
+            || !c
+                .name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+        {
+            return Err(bad("camera.name", "use 1+ characters from a-z A-Z 0-9 - _"));
+        }
+        match &c.source {
+            CameraSourceConfig::ImageDir { path, fps, .. } => {
+                positive("camera.source.fps", *fps)?;
+                if path.as_os_str().is_empty() {
+                    return Err(bad("camera.source.path", "empty path"));
+                }
+            }
+            CameraSourceConfig::V4l2 { .. } => {
+                return Err(bad(
+                    "camera.source.kind",
+                    "v4l2 is not built into this binary (the `v4l` crate needs libclang/libv4l headers); use image_dir or hil",
+                ));
+            }
+            CameraSourceConfig::Hil | CameraSourceConfig::None => {}
+        }
+        let i = &c.intrinsics;
+        if i.width_px == 0 || i.height_px == 0 {
+            return Err(bad("camera.intrinsics.width_px/height_px", "must be > 0"));
+        }
+        positive("camera.intrinsics.fx_px", i.fx_px)?;
+        positive("camera.intrinsics.fy_px", i.fy_px)?;
+        finite("camera.intrinsics.cx_px", i.cx_px)?;
+        finite("camera.intrinsics.cy_px", i.cy_px)?;
+        for (k, d) in i.distortion.iter().enumerate() {
+            finite(&format!("camera.intrinsics.distortion[{k}]"), *d)?;
+        }
+        let m = &c.mount;
+        finite("camera.mount.pitch_down_deg", m.pitch_down_deg)?;
+        if !(-90.0..=90.0).contains(&m.pitch_down_deg) {
+            return Err(bad("camera.mount.pitch_down_deg", "must be within −90..90"));
+        }
+        finite("camera.mount.yaw_right_deg", m.yaw_right_deg)?;
+        for (k, t) in m.translation_frd_m.iter().enumerate() {
+            finite(&format!("camera.mount.translation_frd_m[{k}]"), *t)?;
+        }
+        Ok(())
+    }
+
+    fn validate_limits(&self) -> Result<(), ConfigError> {
+        let l = &self.limits;
+        match l.geofence {
+            GeofenceConfig::Box {
+                east_min_m,
+                east_max_m,
+                north_min_m,
+                north_max_m,
+            } => {
+                for (f, v) in [
+                    ("limits.geofence.east_min_m", east_min_m),
+                    ("limits.geofence.east_max_m", east_max_m),
+                    ("limits.geofence.north_min_m", north_min_m),
+                    ("limits.geofence.north_max_m", north_max_m),
+                ] {
+                    finite(f, v)?;
+                }
+                if east_min_m >= east_max_m {
+                    return Err(bad("limits.geofence.east_min_m", "must be < east_max_m"));
+                }
+                if north_min_m >= north_max_m {
+                    return Err(bad("limits.geofence.north_min_m", "must be < north_max_m"));
+                }
+            }
+            GeofenceConfig::Cylinder { radius_m } => positive("limits.geofence.radius_m", radius_m)?,
+        }
+        finite("limits.min_altitude_m", l.min_altitude_m)?;
+        finite("limits.max_altitude_m", l.max_altitude_m)?;
+        if l.min_altitude_m >= l.max_altitude_m {
+            return Err(bad("limits.min_altitude_m", "must be < max_altitude_m"));
+        }
+        positive("limits.max_horizontal_speed_mps", l.max_horizontal_speed_mps)?;
+        positive("limits.max_vertical_speed_mps", l.max_vertical_speed_mps)?;
+        positive("limits.max_acceleration_mps2", l.max_acceleration_mps2)?;
+        at_least("limits.min_separation_m", l.min_separation_m, 0.0)?;
+        positive("limits.teammate_stale_s", l.teammate_stale_s)?;
+        positive("limits.plan_stale_s", l.plan_stale_s)?;
+        Ok(())
+    }
+
+    fn validate_failsafe(&self) -> Result<(), ConfigError> {
+        let f = &self.failsafe;
+        positive("failsafe.autopilot_link_lost_s", f.autopilot_link_lost_s)?;
+        if let Some(t1) = f.network_hold_s {
+            positive("failsafe.network_hold_s", t1)?;
+        }
+        if let Some(t2) = f.network_land_s {
+            positive("failsafe.network_land_s", t2)?;
+            if let Some(t1) = f.network_hold_s
+                && t2 <= t1
+            {
+                return Err(bad("failsafe.network_land_s", "must be > network_hold_s"));
+            }
+        }
+        positive("failsafe.person_lost_s", f.person_lost_s)?;
+        finite("failsafe.battery_land_frac", f.battery_land_frac)?;
+        if !(0.0..1.0).contains(&f.battery_land_frac) {
+            return Err(bad("failsafe.battery_land_frac", "must be within 0..1"));
+        }
+        at_least("failsafe.battery_land_v", f.battery_land_v, 0.0)?;
+        positive("failsafe.search_yaw_rate_deg_s", f.search_yaw_rate_deg_s)?;
+        Ok(())
+    }
+
+    fn validate_mission(&self) -> Result<(), ConfigError> {
+        let m = &self.mission;
+        for (k, v) in m.viewpoint_enu_m.iter().enumerate() {
+            finite(&format!("mission.viewpoint_enu_m[{k}]"), *v)?;
+        }
+        for (k, v) in m.person_expected_enu_m.iter().enumerate() {
+            finite(&format!("mission.person_expected_enu_m[{k}]"), *v)?;
+        }
+        let fence = crate::safety::Limits::from_config(&self.limits);
+        if !fence.contains(&m.viewpoint_enu_m) {
+            return Err(bad(
+                "mission.viewpoint_enu_m",
+                "outside the geofence or altitude limits",
+            ));
+        }
+        finite("mission.takeoff_done_frac", m.takeoff_done_frac)?;
+        if !(0.5..=1.0).contains(&m.takeoff_done_frac) {
+            return Err(bad("mission.takeoff_done_frac", "must be within 0.5..=1"));
+        }
+        at_least("mission.control_rate_hz", m.control_rate_hz, 10.0)?;
+        positive("mission.goto_reached_m", m.goto_reached_m)?;
+        Ok(())
+    }
+}

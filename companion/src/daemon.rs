@@ -1,0 +1,526 @@
+//! The daemon: wires config, autopilot link, mission, safety, camera, recording and Zenoh.
+//!
+//! Everything decided here is decided by the pure cores ([`crate::mission`],
+//! [`crate::safety`]); this file moves data between them and the outside world.
+
+use std::collections::VecDeque;
+use std::sync::atomic::AtomicU64;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use aircap_protocol::frames::{CameraMount, frd_euler_from_enu};
+use aircap_protocol::geodesy::{FleetOrigin, Geodetic};
+use aircap_protocol::keys::{FleetKeys, Node, Topic};
+use aircap_protocol::{
+    AckResult, Alert, CameraCalibration, CommandAck, CommandKind, CommandTarget, Heartbeat, MavId, MissionState,
+    NodeRole, OperatorCommand, PersonEstimate, Severity, TrackStatus, VehicleState,
+};
+use aircap_transport::{TypedPublisher, TypedSubscriber, open_session};
+use anyhow::Context;
+use tokio::sync::mpsc;
+
+use crate::autopilot::command::CommandError;
+use crate::autopilot::link::{AutopilotLink, wall_now};
+use crate::camera::{CameraSource, CapturedFrame, hil::HilCamera, image_dir::ImageDirCamera};
+use crate::config::{CameraSourceConfig, CompanionConfig};
+use crate::mission::{
+    AutopilotRequest, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation, PersonSnapshot,
+    VehicleSnapshot,
+};
+use crate::recording::{Recorder, RecorderOptions, schemas, session_path, topics};
+use crate::safety::{Limits, SafetyFilter, SafetyInputs, Teammate};
+
+/// Alerts stay in heartbeats this long.
+const ALERT_KEEP_S: f64 = 10.0;
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+pub fn mount_of(cfg: &CompanionConfig) -> CameraMount {
+    let m = &cfg.camera.mount;
+    CameraMount::pitched(
+        m.pitch_down_deg.to_radians(),
+        m.yaw_right_deg.to_radians(),
+        m.translation_frd_m,
+    )
+}
+
+pub fn snapshot(s: &VehicleState) -> VehicleSnapshot {
+    let yaw = s.attitude.to_rot().map(|r| frd_euler_from_enu(&r).2).unwrap_or(0.0);
+    VehicleSnapshot {
+        position_enu_m: s.position_enu_m,
+        velocity_enu_mps: s.velocity_enu_mps,
+        yaw_ned_rad: yaw,
+        armed: s.autopilot.armed,
+        mode: s.autopilot.mode,
+        battery_frac: s.battery.remaining_frac,
+        battery_v: s.battery.voltage_v,
+    }
+}
+
+struct Alerts {
+    recent: VecDeque<(Instant, Alert)>,
+}
+
+impl Alerts {
+    fn push(&mut self, a: Alert) {
+        match a.severity {
+            Severity::Critical => tracing::error!(code = %a.code, "{}", a.text),
+            Severity::Warning => tracing::warn!(code = %a.code, "{}", a.text),
+            Severity::Info => tracing::info!(code = %a.code, "{}", a.text),
+        }
+        self.recent.push_back((Instant::now(), a));
+        while self
+            .recent
+            .front()
+            .is_some_and(|(t, _)| t.elapsed().as_secs_f64() > ALERT_KEEP_S)
+        {
+            self.recent.pop_front();
+        }
+    }
+    fn current(&mut self) -> Vec<Alert> {
+        while self
+            .recent
+            .front()
+            .is_some_and(|(t, _)| t.elapsed().as_secs_f64() > ALERT_KEEP_S)
+        {
+            self.recent.pop_front();
+        }
+        self.recent.iter().map(|(_, a)| a.clone()).collect()
+    }
+}
+
+type SharedRecorder = Arc<Mutex<Option<Recorder>>>;
+
+/// Run the daemon until SIGINT/SIGTERM.
+pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
+    let mav = MavId(cfg.mav_id);
+    let keys = FleetKeys::new(&cfg.fleet).context("fleet name")?;
+    let origin = FleetOrigin::new(Geodetic::new(cfg.origin.lat_deg, cfg.origin.lon_deg, cfg.origin.alt_m));
+    let session = open_session(&cfg.zenoh).await.context("opening the Zenoh session")?;
+    let (link, _link_tasks) = AutopilotLink::start(cfg.autopilot.clone(), mav, origin).map_err(anyhow::Error::msg)?;
+    let started = Instant::now();
+
+    let ack_pub = TypedPublisher::<CommandAck>::new(&session, keys.mav(mav, Topic::Ack)).await?;
+    let hb_pub = TypedPublisher::<Heartbeat>::new(&session, keys.mav(mav, Topic::Heartbeat)).await?;
+    let state_pub = TypedPublisher::<VehicleState>::new(&session, keys.mav(mav, Topic::State)).await?;
+    let calib_pub = TypedPublisher::<CameraCalibration>::new(&session, keys.mav(mav, Topic::Calibration)).await?;
+
+    // Inputs from the network, each through its own small task into channels.
+    let (cmd_tx, mut cmd_rx) = mpsc::channel::<OperatorCommand>(64);
+    let last_network: Arc<Mutex<Option<Instant>>> = Arc::new(Mutex::new(None));
+    let teammates: Arc<Mutex<Vec<(MavId, Teammate)>>> = Arc::new(Mutex::new(Vec::new()));
+    let person: Arc<Mutex<Option<PersonEstimate>>> = Arc::new(Mutex::new(None));
+    for key in [keys.mav(mav, Topic::Cmd), keys.key(Node::AllMavs, Topic::Cmd)] {
+        let mut sub = TypedSubscriber::<OperatorCommand>::new(&session, key).await?;
+        let tx = cmd_tx.clone();
+        let net = last_network.clone();
+        tokio::spawn(async move {
+            while let Some(r) = sub.recv().await {
+                *lock(&net) = Some(Instant::now());
+                if tx.send(r.msg).await.is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    {
+        let mut sub = TypedSubscriber::<VehicleState>::new(&session, keys.every_node(Topic::State)).await?;
+        let (net, mates, keys2) = (last_network.clone(), teammates.clone(), keys.clone());
+        tokio::spawn(async move {
+            while let Some(r) = sub.recv().await {
+                let Some((Node::Mav(id), _)) = keys2.parse(&r.key) else {
+                    continue;
+                };
+                if id == mav || r.msg.mav != id {
+                    continue;
+                }
+                *lock(&net) = Some(Instant::now());
+                let t = Teammate {
+                    position_enu_m: r.msg.position_enu_m,
+                    stamp: r.msg.stamp,
+                };
+                let mut g = lock(&mates);
+                match g.iter_mut().find(|(m, _)| *m == id) {
+                    Some(e) => e.1 = t,
+                    None => g.push((id, t)),
+                }
+            }
+        });
+    }
+    {
+        let mut sub = TypedSubscriber::<Heartbeat>::new(&session, keys.every_node(Topic::Heartbeat)).await?;
+        let (net, keys2) = (last_network.clone(), keys.clone());
+        tokio::spawn(async move {
+            while let Some(r) = sub.recv().await {
+                match keys2.parse(&r.key) {
+                    Some((Node::Mav(id), _)) if id == mav => {}
+                    Some(_) => *lock(&net) = Some(Instant::now()),
+                    None => {}
+                }
+            }
+        });
+    }
+    {
+        let mut sub = TypedSubscriber::<PersonEstimate>::new(&session, keys.mav(mav, Topic::Estimate)).await?;
+        let p = person.clone();
+        tokio::spawn(async move {
+            while let Some(r) = sub.recv().await {
+                *lock(&p) = Some(r.msg);
+            }
+        });
+    }
+
+    // Recording: vehicle states at the autopilot's rate.
+    let recorder: SharedRecorder = Arc::new(Mutex::new(None));
+    {
+        let mut states = link.states();
+        let rec = recorder.clone();
+        tokio::spawn(async move {
+            loop {
+                match states.recv().await {
+                    Ok(s) => {
+                        if let Some(r) = lock(&rec).as_ref() {
+                            r.record_vehicle_state(&s);
+                        }
+                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
+                        tracing::warn!(n, "recorder lagged on states")
+                    }
+                    Err(_) => break,
+                }
+            }
+        });
+    }
+
+    // Camera.
+    let calibration = CameraCalibration {
+        mav,
+        camera: cfg.camera.name.clone(),
+        intrinsics: cfg.camera.intrinsics,
+        mount: mount_of(&cfg),
+    };
+    let internal_error: Arc<Mutex<Option<String>>> = Arc::new(Mutex::new(None));
+    let camera_dropped = Arc::new(AtomicU64::new(0));
+    let source: Option<Box<dyn CameraSource>> = match &cfg.camera.source {
+        CameraSourceConfig::Hil => Some(Box::new(HilCamera {
+            session: session.clone(),
+            keys: keys.clone(),
+            mav,
+        })),
+        CameraSourceConfig::ImageDir { path, fps, looped } => Some(Box::new(ImageDirCamera {
+            dir: path.clone(),
+            fps: *fps,
+            looped: *looped,
+        })),
+        CameraSourceConfig::V4l2 { .. } | CameraSourceConfig::None => None,
+    };
+    if let Some(src) = source {
+        let (ftx, mut frx) = mpsc::channel::<CapturedFrame>(8);
+        let name = src.name();
+        let err = internal_error.clone();
+        let task = src.run(ftx, camera_dropped.clone());
+        tokio::spawn(async move {
+            if let Err(e) = task.await {
+                *lock(&err) = Some(format!("camera {name}: {e}"));
+            }
+        });
+        let rec = recorder.clone();
+        let frame_id = cfg.camera.name.clone();
+        tokio::spawn(async move {
+            while let Some(f) = frx.recv().await {
+                if let Some(r) = lock(&rec).as_ref() {
+                    r.record_image(&f, &frame_id);
+                }
+                // Perception (its own issue) takes frames from here.
+            }
+        });
+    }
+
+    // Autopilot requests run as tasks; their results come back here.
+    let (ap_tx, mut ap_rx) = mpsc::channel::<(AutopilotRequest, Result<(), String>)>(16);
+
+    let limits = Limits::from_config(&cfg.limits);
+    let settings = MissionSettings {
+        mission: cfg.mission,
+        failsafe: cfg.failsafe,
+        limits,
+    };
+    let mut mission = Mission::new(
+        settings,
+        Box::new(FixedViewpointPlanner {
+            viewpoint_enu_m: cfg.mission.viewpoint_enu_m,
+        }),
+    );
+    let mut safety = SafetyFilter::new(limits);
+    let mut alerts = Alerts {
+        recent: VecDeque::new(),
+    };
+    let mut seen_requests: VecDeque<u64> = VecDeque::new();
+    let state_rx = link.state();
+
+    let mut control = tokio::time::interval(Duration::from_secs_f64(1.0 / cfg.mission.control_rate_hz));
+    control.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut slow = tokio::time::interval(Duration::from_millis(500));
+    let mut slow_ticks: u64 = 0;
+    let mut state_share = tokio::time::interval(Duration::from_millis(100));
+    let mut shutdown = std::pin::pin!(shutdown_signal());
+    tracing::info!(%mav, fleet = %cfg.fleet, "companion running");
+
+    let observe = |link: &AutopilotLink| -> Observation {
+        let vehicle = state_rx.borrow().as_ref().map(snapshot);
+        let person = lock(&person)
+            .as_ref()
+            .filter(|p| p.status != TrackStatus::Searching)
+            .map(|p| PersonSnapshot {
+                position_enu_m: p.position_enu_m,
+                last_update: p.last_update,
+            });
+        Observation {
+            now: wall_now(),
+            vehicle,
+            autopilot_link_ok: link.is_up(),
+            network_silence_s: lock(&last_network).map(|t| t.elapsed().as_secs_f64()),
+            person,
+            internal_error: lock(&internal_error).clone(),
+        }
+    };
+
+    loop {
+        let mut outputs = Vec::new();
+        tokio::select! {
+            _ = &mut shutdown => break,
+            _ = control.tick() => {
+                let obs = observe(&link);
+                outputs.extend(mission.on_tick(&obs));
+                let desired = mission.desired_setpoint(&obs);
+                if mission.wants_setpoints() {
+                    let mates: Vec<Teammate> = lock(&teammates).iter().map(|(_, t)| *t).collect();
+                    let v = obs.vehicle;
+                    let out = safety.step(&SafetyInputs {
+                        now: obs.now,
+                        desired: desired.map(|d| (d, obs.now)),
+                        vehicle_position_enu_m: v.map(|v| v.position_enu_m).unwrap_or([f64::NAN; 3]),
+                        vehicle_velocity_enu_mps: v.map(|v| v.velocity_enu_mps).unwrap_or([0.0; 3]),
+                        vehicle_yaw_ned_rad: v.map(|v| v.yaw_ned_rad).unwrap_or(0.0),
+                        teammates: &mates,
+                    });
+                    link.set_setpoint(out.map(|o| o.setpoint));
+                } else {
+                    safety.reset();
+                    link.set_setpoint(None);
+                }
+            }
+            Some(cmd) = cmd_rx.recv() => {
+                let for_us = match cmd.target { CommandTarget::AllMavs => true, CommandTarget::Mav(m) => m == mav };
+                if for_us && !seen_requests.contains(&cmd.request_id) {
+                    seen_requests.push_back(cmd.request_id);
+                    if seen_requests.len() > 128 { seen_requests.pop_front(); }
+                    tracing::info!(request_id = cmd.request_id, kind = ?cmd.kind, "operator command");
+                    if let Some(r) = lock(&recorder).as_ref() {
+                        r.record_json(topics::COMMANDS, schemas::aircap("OperatorCommand"), wall_now(), &cmd);
+                    }
+                    match &cmd.kind {
+                        CommandKind::RecordStart { session } => {
+                            let result = start_recording(&recorder, &cfg, session, mav, &calibration);
+                            outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result });
+                        }
+                        CommandKind::RecordStop => {
+                            let result = stop_recording(&recorder).await;
+                            outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result });
+                        }
+                        CommandKind::SetFormation(_) => {
+                            // The formation planner (its own issue) consumes these.
+                            outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result: AckResult::Rejected { reason: "no formation planner in this build".into() } });
+                        }
+                        _ => outputs.extend(mission.on_command(&cmd, &observe(&link))),
+                    }
+                }
+            }
+            Some((req, result)) = ap_rx.recv() => {
+                outputs.extend(mission.on_autopilot_result(req, result, &observe(&link)));
+            }
+            _ = state_share.tick() => {
+                let s = state_rx.borrow().clone();
+                if let Some(s) = s && let Err(e) = state_pub.put(&s).await {
+                    tracing::debug!(%e, "state not published");
+                }
+            }
+            _ = slow.tick() => {
+                let rec_alert = lock(&recorder).as_ref().and_then(|r| r.take_alert());
+                if let Some(a) = rec_alert {
+                    alerts.push(a);
+                }
+                let recording = lock(&recorder).as_ref().is_some_and(|r| !r.is_failed());
+                let hb = Heartbeat {
+                    node: format!("{mav}"),
+                    role: NodeRole::Companion,
+                    mav: Some(mav),
+                    stamp: wall_now(),
+                    uptime_s: started.elapsed().as_secs_f64(),
+                    mission: Some(mission.state()),
+                    recording,
+                    alerts: alerts.current(),
+                };
+                if let Err(e) = hb_pub.put(&hb).await { tracing::debug!(%e, "heartbeat not published"); }
+                slow_ticks += 1;
+                if slow_ticks.is_multiple_of(10) && let Err(e) = calib_pub.put(&calibration).await {
+                    tracing::debug!(%e, "calibration not published");
+                }
+            }
+        }
+        for o in outputs {
+            handle_output(o, mav, &link, &ap_tx, &ack_pub, &recorder, &mut alerts, mission.state()).await;
+        }
+    }
+    tracing::info!("shutting down");
+    let _ = stop_recording(&recorder).await;
+    let stats = link.setpoint_stats();
+    tracing::info!(sent = stats.sent, "setpoints sent");
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn handle_output(
+    o: MissionOutput,
+    mav: MavId,
+    link: &AutopilotLink,
+    ap_tx: &mpsc::Sender<(AutopilotRequest, Result<(), String>)>,
+    ack_pub: &TypedPublisher<CommandAck>,
+    recorder: &SharedRecorder,
+    alerts: &mut Alerts,
+    state: MissionState,
+) {
+    let now = wall_now();
+    match o {
+        MissionOutput::Ack { request_id, result } => {
+            tracing::info!(request_id, ?result, "ack");
+            let ack = CommandAck {
+                request_id,
+                mav,
+                stamp: now,
+                result,
+            };
+            if let Some(r) = lock(recorder).as_ref() {
+                r.record_json(topics::ACKS, schemas::aircap("CommandAck"), now, &ack);
+            }
+            if let Err(e) = ack_pub.put(&ack).await {
+                tracing::warn!(%e, "ack not published");
+            }
+        }
+        MissionOutput::Autopilot(req) => {
+            let link = link.clone();
+            let tx = ap_tx.clone();
+            tokio::spawn(async move {
+                let r = execute(&link, req).await.map_err(|e| e.to_string());
+                if let Err(e) = &r {
+                    tracing::warn!(?req, %e, "autopilot request failed");
+                }
+                let _ = tx.send((req, r)).await;
+            });
+        }
+        MissionOutput::Alert(a) => {
+            if let Some(r) = lock(recorder).as_ref() {
+                r.record_json(
+                    topics::EVENTS,
+                    schemas::event_schema(),
+                    now,
+                    &serde_json::json!({"alert": a, "state": state}),
+                );
+            }
+            alerts.push(a);
+        }
+        MissionOutput::Transition { from, to, why } => {
+            if let Some(r) = lock(recorder).as_ref() {
+                r.record_json(
+                    topics::EVENTS,
+                    schemas::event_schema(),
+                    now,
+                    &serde_json::json!({"from": from, "to": to, "why": why}),
+                );
+            }
+        }
+    }
+}
+
+async fn execute(link: &AutopilotLink, req: AutopilotRequest) -> Result<(), CommandError> {
+    use crate::autopilot::command::Command;
+    match req {
+        AutopilotRequest::SetGuided => link.set_guided().await,
+        AutopilotRequest::Arm => link.arm().await,
+        AutopilotRequest::Disarm => link.command(Command::Disarm).await,
+        AutopilotRequest::Takeoff { altitude_m } => link.command(Command::Takeoff { altitude_m }).await,
+        AutopilotRequest::Land => link.command(Command::Land).await,
+        AutopilotRequest::ReturnToLaunch => link.command(Command::ReturnToLaunch).await,
+    }
+}
+
+fn start_recording(
+    rec: &SharedRecorder,
+    cfg: &CompanionConfig,
+    session: &str,
+    mav: MavId,
+    calib: &CameraCalibration,
+) -> AckResult {
+    let mut g = lock(rec);
+    if g.as_ref().is_some_and(|r| !r.is_failed()) {
+        return AckResult::Rejected {
+            reason: "already recording".into(),
+        };
+    }
+    // A failed recorder is replaced.
+    if let Some(old) = g.take() {
+        drop(old);
+    }
+    let path = session_path(&cfg.recording.dir, session, mav);
+    match Recorder::start(&path, &RecorderOptions::from_config(&cfg.recording), Some(calib)) {
+        Ok(r) => {
+            r.record_calibration(wall_now(), calib);
+            *g = Some(r);
+            AckResult::Completed
+        }
+        Err(e) => AckResult::Failed { reason: e.to_string() },
+    }
+}
+
+async fn stop_recording(rec: &SharedRecorder) -> AckResult {
+    let taken = lock(rec).take();
+    let Some(r) = taken else {
+        return AckResult::Rejected {
+            reason: "not recording".into(),
+        };
+    };
+    match tokio::task::spawn_blocking(move || r.stop()).await {
+        Ok(Ok(s)) => {
+            tracing::info!(path = %s.path.display(), messages = s.messages, images = s.images, dropped = s.images_dropped, "recording finished");
+            AckResult::Completed
+        }
+        Ok(Err(e)) => AckResult::Failed { reason: e.to_string() },
+        Err(e) => AckResult::Failed {
+            reason: format!("recorder thread: {e}"),
+        },
+    }
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(s) => s,
+            Err(_) => {
+                let _ = ctrl_c.await;
+                return;
+            }
+        };
+        tokio::select! {
+            _ = ctrl_c => {},
+            _ = term.recv() => {},
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = ctrl_c.await;
+    }
+}

@@ -1,0 +1,51 @@
+//! Where to fly while following. The formation planner (its own issue) plugs in through
+//! [`Planner`]; until then [`FixedViewpointPlanner`] holds a configured viewpoint and turns
+//! the camera toward the person.
+
+use aircap_protocol::frames::heading_ned_rad;
+use nalgebra::Vector3;
+
+use crate::safety::Setpoint;
+
+use super::machine::{PersonSnapshot, VehicleSnapshot};
+
+pub struct PlannerContext<'a> {
+    pub vehicle: &'a VehicleSnapshot,
+    /// The latest person estimate, when fresh.
+    pub person: Option<&'a PersonSnapshot>,
+    /// Where the person is expected when there is no estimate.
+    pub person_expected_enu_m: [f64; 3],
+}
+
+pub trait Planner: Send {
+    /// The desired setpoint; `None` holds.
+    fn desired(&mut self, ctx: &PlannerContext) -> Option<Setpoint>;
+}
+
+pub struct FixedViewpointPlanner {
+    pub viewpoint_enu_m: [f64; 3],
+}
+
+impl Planner for FixedViewpointPlanner {
+    fn desired(&mut self, ctx: &PlannerContext) -> Option<Setpoint> {
+        let look_at = ctx
+            .person
+            .map(|p| p.position_enu_m)
+            .unwrap_or(ctx.person_expected_enu_m);
+        Some(Setpoint {
+            position_enu_m: self.viewpoint_enu_m,
+            velocity_enu_mps: [0.0; 3],
+            yaw_ned_rad: yaw_toward(&ctx.vehicle.position_enu_m, &look_at).unwrap_or(ctx.vehicle.yaw_ned_rad),
+        })
+    }
+}
+
+/// NED heading from `from` toward `to`; `None` when they are (horizontally) the same point.
+pub fn yaw_toward(from_enu_m: &[f64; 3], to_enu_m: &[f64; 3]) -> Option<f64> {
+    let d = Vector3::new(to_enu_m[0] - from_enu_m[0], to_enu_m[1] - from_enu_m[1], 0.0);
+    if d.norm() < 0.05 {
+        None
+    } else {
+        Some(heading_ned_rad(&d))
+    }
+}

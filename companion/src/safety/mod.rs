@@ -1,0 +1,29 @@
+//! The safety layer every outgoing setpoint passes, whatever the planner says (pure core).
+//!
+//! [`Limits`] holds the geofence and the kinematic limits; [`SafetyFilter`] turns a desired
+//! setpoint into a safe one, step by step, and reports each intervention.
+
+mod filter;
+mod limits;
+
+pub use filter::{Intervention, SafeOutput, SafetyFilter, SafetyInputs, Teammate};
+pub use limits::{Fence, Limits};
+
+/// A position + velocity + yaw setpoint in the fleet frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setpoint {
+    pub position_enu_m: [f64; 3],
+    pub velocity_enu_mps: [f64; 3],
+    /// NED heading, radians (0 = north, +π/2 = east).
+    pub yaw_ned_rad: f64,
+}
+
+impl Setpoint {
+    pub fn is_finite(&self) -> bool {
+        self.position_enu_m
+            .iter()
+            .chain(&self.velocity_enu_mps)
+            .all(|x| x.is_finite())
+            && self.yaw_ned_rad.is_finite()
+    }
+}

@@ -1,0 +1,9 @@
+//! Sharing over Zenoh: [`TeamLink`] (async shell) publishes this MAV's detections, state,
+//! estimate, plan and calibration and yields teammates'; [`TeamTable`] (pure) tracks who is on
+//! the team, dropping a teammate after a silence and taking it back when it returns.
+
+pub mod team_link;
+pub mod team_table;
+
+pub use team_link::{LinkCounters, TeamLink, TeamLinkOptions, TeamMessage, TeamUpdate};
+pub use team_table::{TeamEvent, TeamTable, TeammateView};

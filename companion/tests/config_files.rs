@@ -1,0 +1,120 @@
+//! Example configs parse and validate; bad configs fail naming the field.
+
+use std::path::Path;
+
+use aircap_companion::config::{CompanionConfig, ConfigError};
+
+fn config_dir() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config"))
+}
+
+fn hil1() -> String {
+    std::fs::read_to_string(config_dir().join("hil-mav1.toml")).unwrap()
+}
+
+#[test]
+fn every_example_config_is_valid() {
+    let mut n = 0;
+    for e in std::fs::read_dir(config_dir()).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            CompanionConfig::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 4, "expected the three hil configs and a field config, found {n}");
+    let c = CompanionConfig::load(&config_dir().join("hil-mav2.toml")).unwrap();
+    assert_eq!(c.mav_id, 2);
+    assert_eq!(c.autopilot.endpoint, "udpout:127.0.0.1:14560");
+    assert!(!c.zenoh.multicast_scouting);
+}
+
+fn invalid_field(text: &str) -> String {
+    match CompanionConfig::from_toml_str(text) {
+        Err(ConfigError::Invalid { field, .. }) => field,
+        other => panic!("expected an Invalid error, got {other:?}"),
+    }
+}
+
+#[test]
+fn invalid_values_name_their_field() {
+    let base = hil1();
+    let cases = [
+        ("fleet = \"aircap\"", "fleet = \"a/b\"", "fleet"),
+        ("lat_deg = 47.397742", "lat_deg = 97.0", "origin.lat_deg"),
+        (
+            "endpoint = \"udpout:127.0.0.1:14550\"",
+            "endpoint = \"carrier-pigeon:1\"",
+            "autopilot.endpoint",
+        ),
+        (
+            "setpoint_rate_hz = 20.0",
+            "setpoint_rate_hz = 5.0",
+            "autopilot.setpoint_rate_hz",
+        ),
+        (
+            "position_rate_hz = 100.0",
+            "position_rate_hz = 10.0",
+            "autopilot.position_rate_hz",
+        ),
+        ("min_altitude_m = 2.0", "min_altitude_m = 25.0", "limits.min_altitude_m"),
+        ("radius_m = 40.0", "radius_m = -1.0", "limits.geofence.radius_m"),
+        (
+            "network_land_s = 20.0",
+            "network_land_s = 1.0",
+            "failsafe.network_land_s",
+        ),
+        (
+            "battery_land_frac = 0.2",
+            "battery_land_frac = 1.5",
+            "failsafe.battery_land_frac",
+        ),
+        (
+            "viewpoint_enu_m = [0.0, -8.0, 8.0]",
+            "viewpoint_enu_m = [100.0, 0.0, 8.0]",
+            "mission.viewpoint_enu_m",
+        ),
+        (
+            "flush_interval_s = 0.5",
+            "flush_interval_s = 3.0",
+            "recording.flush_interval_s",
+        ),
+        (
+            "pitch_down_deg = 45.0",
+            "pitch_down_deg = 120.0",
+            "camera.mount.pitch_down_deg",
+        ),
+        (
+            "source = { kind = \"hil\" }",
+            "source = { kind = \"v4l2\", device = \"/dev/video0\" }",
+            "camera.source.kind",
+        ),
+    ];
+    for (from, to, field) in cases {
+        assert!(base.contains(from), "fixture lacks {from:?}");
+        assert_eq!(invalid_field(&base.replacen(from, to, 1)), field, "{to}");
+    }
+}
+
+#[test]
+fn unknown_and_missing_fields_are_parse_errors_that_say_which() {
+    let base = hil1();
+    let unknown = base.replacen(
+        "heartbeat_timeout_s = 3.0",
+        "heartbeat_timeout_s = 3.0\nheartbeat_timout = 1",
+        1,
+    );
+    match CompanionConfig::from_toml_str(&unknown) {
+        Err(ConfigError::Parse(m)) => assert!(m.contains("heartbeat_timout"), "{m}"),
+        other => panic!("{other:?}"),
+    }
+    let missing = base.replacen("person_lost_s = 3.0\n", "", 1);
+    match CompanionConfig::from_toml_str(&missing) {
+        Err(ConfigError::Parse(m)) => assert!(m.contains("person_lost_s"), "{m}"),
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(
+        CompanionConfig::load(Path::new("/nonexistent/x.toml")),
+        Err(ConfigError::Read { .. })
+    ));
+}

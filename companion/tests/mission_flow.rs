@@ -1,0 +1,355 @@
+//! The mission state machine driven with data: commands, autopilot results, observations.
+
+use aircap_companion::config::{FailsafeConfig, MissionConfig, NetworkLostAction};
+use aircap_companion::mission::{
+    AutopilotRequest, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation, PersonSnapshot,
+    VehicleSnapshot,
+};
+use aircap_companion::safety::{Fence, Limits};
+use aircap_protocol::{AckResult, CommandKind, CommandTarget, FlightMode, MissionState, OperatorCommand, Timestamp};
+
+fn settings(action: NetworkLostAction) -> MissionSettings {
+    MissionSettings {
+        mission: MissionConfig {
+            viewpoint_enu_m: [0.0, -8.0, 8.0],
+            person_expected_enu_m: [0.0, 0.0, 0.0],
+            takeoff_done_frac: 0.95,
+            control_rate_hz: 20.0,
+            goto_reached_m: 1.0,
+        },
+        failsafe: FailsafeConfig {
+            autopilot_link_lost_s: 3.0,
+            network_hold_s: Some(5.0),
+            network_land_s: Some(20.0),
+            network_action: action,
+            person_lost_s: 3.0,
+            battery_land_frac: 0.2,
+            battery_land_v: 0.0,
+            search_yaw_rate_deg_s: 20.0,
+        },
+        limits: Limits {
+            fence: Fence::Cylinder { radius_m: 40.0 },
+            min_altitude_m: 2.0,
+            max_altitude_m: 20.0,
+            max_horizontal_speed_mps: 5.0,
+            max_vertical_speed_mps: 1.0,
+            max_acceleration_mps2: 3.0,
+            min_separation_m: 3.0,
+            teammate_stale_s: 2.0,
+            plan_stale_s: 1.0,
+        },
+    }
+}
+
+struct Sim {
+    m: Mission,
+    obs: Observation,
+    out: Vec<MissionOutput>,
+    next_id: u64,
+}
+
+fn vehicle(z: f64, armed: bool, mode: FlightMode) -> VehicleSnapshot {
+    VehicleSnapshot {
+        position_enu_m: [0.0, -8.0, z],
+        velocity_enu_mps: [0.0; 3],
+        yaw_ned_rad: 0.0,
+        armed,
+        mode,
+        battery_frac: Some(0.9),
+        battery_v: 16.0,
+    }
+}
+
+impl Sim {
+    fn new(action: NetworkLostAction) -> Self {
+        let s = settings(action);
+        let m = Mission::new(
+            s,
+            Box::new(FixedViewpointPlanner {
+                viewpoint_enu_m: s.mission.viewpoint_enu_m,
+            }),
+        );
+        let obs = Observation {
+            now: Timestamp::from_secs_f64(100.0),
+            vehicle: Some(vehicle(0.0, false, FlightMode::Loiter)),
+            autopilot_link_ok: true,
+            network_silence_s: Some(0.1),
+            person: None,
+            internal_error: None,
+        };
+        Sim {
+            m,
+            obs,
+            out: vec![],
+            next_id: 1,
+        }
+    }
+    fn cmd(&mut self, kind: CommandKind) -> u64 {
+        let id = self.next_id;
+        self.next_id += 1;
+        let c = OperatorCommand {
+            request_id: id,
+            target: CommandTarget::AllMavs,
+            issued: self.obs.now,
+            kind,
+        };
+        self.out = self.m.on_command(&c, &self.obs);
+        id
+    }
+    fn ap(&mut self, req: AutopilotRequest, r: Result<(), String>) {
+        self.out = self.m.on_autopilot_result(req, r, &self.obs);
+    }
+    fn tick(&mut self, dt_s: f64) {
+        self.obs.now = self.obs.now.plus_secs(dt_s);
+        self.out = self.m.on_tick(&self.obs);
+    }
+    fn acks(&self, id: u64) -> Vec<AckResult> {
+        self.out
+            .iter()
+            .filter_map(|o| match o {
+                MissionOutput::Ack { request_id, result } if *request_id == id => Some(result.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+    fn requests(&self) -> Vec<AutopilotRequest> {
+        self.out
+            .iter()
+            .filter_map(|o| {
+                if let MissionOutput::Autopilot(r) = o {
+                    Some(*r)
+                } else {
+                    None
+                }
+            })
+            .collect()
+    }
+    fn alert_codes(&self) -> Vec<String> {
+        self.out
+            .iter()
+            .filter_map(|o| {
+                if let MissionOutput::Alert(a) = o {
+                    Some(a.code.clone())
+                } else {
+                    None
+                }
+            })
+            .collect()
+    }
+
+    /// Take off to 8 m and end up Holding.
+    fn airborne(&mut self) {
+        let id = self.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+        assert_eq!(self.acks(id), vec![AckResult::Accepted]);
+        assert_eq!(self.requests(), vec![AutopilotRequest::SetGuided]);
+        self.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Guided));
+        self.ap(AutopilotRequest::SetGuided, Ok(()));
+        assert_eq!(self.requests(), vec![AutopilotRequest::Arm]);
+        self.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+        self.ap(AutopilotRequest::Arm, Ok(()));
+        assert_eq!(self.m.state(), MissionState::Armed);
+        assert_eq!(self.requests(), vec![AutopilotRequest::Takeoff { altitude_m: 8.0 }]);
+        self.ap(AutopilotRequest::Takeoff { altitude_m: 8.0 }, Ok(()));
+        assert_eq!(self.m.state(), MissionState::TakingOff);
+        assert!(!self.m.wants_setpoints(), "the autopilot climbs by itself");
+        // A stale "disarmed" right after takeoff (heartbeats are slow) is not a failure.
+        self.obs.vehicle = Some(vehicle(0.2, false, FlightMode::Guided));
+        self.tick(0.05);
+        assert_eq!(self.m.state(), MissionState::TakingOff);
+        self.obs.vehicle = Some(vehicle(5.0, true, FlightMode::Guided));
+        self.tick(3.0);
+        assert_eq!(self.m.state(), MissionState::TakingOff);
+        self.obs.vehicle = Some(vehicle(7.7, true, FlightMode::Guided));
+        self.tick(0.05);
+        assert_eq!(self.m.state(), MissionState::Holding);
+        assert_eq!(self.acks(id), vec![AckResult::Completed]);
+        assert!(self.m.wants_setpoints());
+    }
+}
+
+#[test]
+fn takeoff_follow_lose_person_land() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    let hold = s.m.desired_setpoint(&s.obs).unwrap();
+    assert_eq!(hold.position_enu_m, [0.0, -8.0, 7.7]);
+
+    // A second takeoff while flying is refused with a reason.
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    assert!(matches!(&s.acks(id)[..], [AckResult::Rejected { reason }] if reason.contains("Holding")));
+
+    let id = s.cmd(CommandKind::Follow);
+    assert_eq!(s.acks(id), vec![AckResult::Accepted, AckResult::Completed]);
+    assert_eq!(s.m.state(), MissionState::Searching);
+    let sp = s.m.desired_setpoint(&s.obs).unwrap();
+    assert_eq!(sp.position_enu_m, [0.0, -8.0, 8.0], "flies to the configured viewpoint");
+
+    // Person found east-north-east: following yaws toward it (NED heading from north).
+    s.obs.person = Some(PersonSnapshot {
+        position_enu_m: [8.0, 0.0, 0.0],
+        last_update: s.obs.now,
+    });
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Following);
+    let sp = s.m.desired_setpoint(&s.obs).unwrap();
+    let expected = (8.0f64).atan2(8.0); // ΔE = 8, ΔN = 8 → 45°
+    assert!((sp.yaw_ned_rad - expected).abs() < 1e-9, "{}", sp.yaw_ned_rad);
+
+    // No update for T3 = 3 s → hold here and turn to search.
+    s.tick(3.1);
+    assert_eq!(s.m.state(), MissionState::Searching);
+    assert!(s.alert_codes().contains(&"failsafe.person_lost".to_string()));
+    let a = s.m.desired_setpoint(&s.obs).unwrap();
+    s.obs.now = s.obs.now.plus_secs(1.0);
+    let b = s.m.desired_setpoint(&s.obs).unwrap();
+    assert_eq!(a.position_enu_m, [0.0, -8.0, 7.7], "holds where the person was lost");
+    assert!(
+        (b.yaw_ned_rad - a.yaw_ned_rad - 20f64.to_radians()).abs() < 1e-9,
+        "yaw sweeps at the search rate"
+    );
+
+    let id = s.cmd(CommandKind::Land);
+    assert_eq!(s.acks(id), vec![AckResult::Accepted]);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Land));
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landed);
+    assert_eq!(s.acks(id), vec![AckResult::Completed]);
+}
+
+#[test]
+fn network_loss_holds_then_lands_or_rtls() {
+    for (action, req, state) in [
+        (NetworkLostAction::Land, AutopilotRequest::Land, MissionState::Landing),
+        (
+            NetworkLostAction::Rtl,
+            AutopilotRequest::ReturnToLaunch,
+            MissionState::ReturningToLaunch,
+        ),
+    ] {
+        let mut s = Sim::new(action);
+        s.airborne();
+        s.cmd(CommandKind::Follow);
+        s.obs.network_silence_s = Some(5.5);
+        s.tick(0.05);
+        assert_eq!(s.m.state(), MissionState::Holding);
+        assert!(s.alert_codes().contains(&"failsafe.network_hold".to_string()));
+        s.obs.network_silence_s = Some(20.5);
+        s.tick(0.05);
+        assert_eq!(s.m.state(), state);
+        assert_eq!(s.requests(), vec![req]);
+        assert!(s.alert_codes().contains(&"failsafe.network_land".to_string()));
+    }
+}
+
+#[test]
+fn low_battery_lands_once() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    let mut v = s.obs.vehicle.unwrap();
+    v.battery_frac = Some(0.15);
+    s.obs.vehicle = Some(v);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    s.tick(0.05);
+    assert!(s.requests().is_empty(), "land is requested once");
+}
+
+#[test]
+fn autopilot_link_loss_enters_failsafe_and_holds_when_back() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.obs.autopilot_link_ok = false;
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+    assert!(!s.m.wants_setpoints(), "nothing to send to a lost link");
+    assert!(s.alert_codes().contains(&"failsafe.autopilot_link".to_string()));
+    s.obs.autopilot_link_ok = true;
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding);
+}
+
+#[test]
+fn internal_error_holds_and_reports() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Follow);
+    s.obs.internal_error = Some("perception thread died".into());
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+    assert!(s.alert_codes().contains(&"failsafe.internal_error".to_string()));
+    assert!(s.m.wants_setpoints(), "holds position under our control");
+    let sp = s.m.desired_setpoint(&s.obs).unwrap();
+    assert_eq!(sp.position_enu_m, [0.0, -8.0, 7.7]);
+}
+
+#[test]
+fn refused_arming_fails_the_takeoff_with_the_reason() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.ap(
+        AutopilotRequest::Arm,
+        Err("MAV_RESULT_FAILED after 60 s of retries".into()),
+    );
+    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { reason }] if reason.contains("MAV_RESULT_FAILED")));
+    assert_eq!(s.m.state(), MissionState::Idle);
+    // Out-of-range takeoff altitudes are rejected.
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 50.0 });
+    assert!(matches!(&s.acks(id)[..], [AckResult::Rejected { .. }]));
+}
+
+#[test]
+fn goto_flies_to_target_and_completes_there() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    let target = [10.0, 5.0, 8.0];
+    let id = s.cmd(CommandKind::GoTo {
+        position_enu_m: target,
+        yaw_deg: Some(90.0),
+    });
+    assert_eq!(s.acks(id), vec![AckResult::Accepted], "not there yet: no Completed");
+    assert_eq!(s.m.state(), MissionState::Holding);
+    let sp = s.m.desired_setpoint(&s.obs).unwrap();
+    assert_eq!(sp.position_enu_m, target);
+    assert!((sp.yaw_ned_rad - 90f64.to_radians()).abs() < 1e-12);
+    s.tick(0.05);
+    assert!(s.acks(id).is_empty());
+    let mut v = vehicle(8.0, true, FlightMode::Guided);
+    v.position_enu_m = [10.3, 5.2, 7.9];
+    s.obs.vehicle = Some(v);
+    s.tick(0.05);
+    assert_eq!(s.acks(id), vec![AckResult::Completed]);
+
+    // Outside the fence (radius 40 m) or above the ceiling: refused, target unchanged.
+    for bad in [[50.0, 0.0, 8.0], [0.0, 0.0, 25.0], [f64::NAN, 0.0, 8.0]] {
+        let id = s.cmd(CommandKind::GoTo {
+            position_enu_m: bad,
+            yaw_deg: None,
+        });
+        assert!(matches!(&s.acks(id)[..], [AckResult::Rejected { .. }]), "{bad:?}");
+    }
+    assert_eq!(s.m.desired_setpoint(&s.obs).unwrap().position_enu_m, target);
+
+    // A newer command supersedes an unfinished goto.
+    let id = s.cmd(CommandKind::GoTo {
+        position_enu_m: [-10.0, 0.0, 8.0],
+        yaw_deg: None,
+    });
+    assert_eq!(s.acks(id), vec![AckResult::Accepted]);
+    let follow = s.cmd(CommandKind::Follow);
+    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { reason }] if reason.contains("follow")));
+    assert_eq!(s.acks(follow), vec![AckResult::Accepted, AckResult::Completed]);
+}
+
+#[test]
+fn goto_refused_on_the_ground() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = s.cmd(CommandKind::GoTo {
+        position_enu_m: [0.0, 0.0, 8.0],
+        yaw_deg: None,
+    });
+    assert!(matches!(&s.acks(id)[..], [AckResult::Rejected { reason }] if reason.contains("Idle")));
+}

@@ -1,0 +1,94 @@
+//! Per-frame LM vs the paper's Adam schedule on the same synthetic inputs: frames per second on
+//! one core and the accuracy of each. `cargo bench -p aircap-groundstation --bench fit_speed`.
+
+use std::time::Instant;
+
+use aircap_body::BodyModel;
+use aircap_groundstation::fit::adam::AdamSchedule;
+use aircap_groundstation::fit::eval::{frame_errors, summarize};
+use aircap_groundstation::fit::prior::GaussianPosePrior;
+use aircap_groundstation::fit::sequence::{SequenceConfig, fit_sequence};
+use aircap_groundstation::fit::synthetic::{SyntheticConfig, generate};
+use aircap_groundstation::fit::{FitConfig, FrameFit, FrameFitter, Solver};
+
+fn main() {
+    let frames: usize = std::env::var("FIT_BENCH_FRAMES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60);
+    let model = BodyModel::embedded_default();
+    let prior = GaussianPosePrior::default_procedural();
+    let seq = generate(
+        &model,
+        &SyntheticConfig {
+            num_frames: frames,
+            seed: 21,
+            view_drop_probability: 0.05,
+            ..Default::default()
+        },
+    );
+    println!(
+        "synthetic: {frames} frames, 3 cameras, Halpe-26 + BODY_25, 4 px noise, 3 % outliers, 0.5 m / 2° camera error"
+    );
+    println!(
+        "{:<22} {:>10} {:>12} {:>12} {:>9} {:>9} {:>9}",
+        "method", "first s", "later s/fr", "later fr/s", "MPJPE m", "PA m", "root m"
+    );
+    let run = |name: &str, f: &dyn Fn() -> Vec<FrameFit>| {
+        let t0 = Instant::now();
+        let fits = f();
+        let total = t0.elapsed().as_secs_f64();
+        let errs: Vec<_> = fits
+            .iter()
+            .zip(&seq.truth)
+            .map(|(fi, t)| frame_errors(&model, &fi.state, &t.pose, &seq.shape, fi.keypoints, fi.low_confidence))
+            .collect();
+        let s = summarize(&errs);
+        println!(
+            "{name:<22} {:>10} {:>12.4} {:>12.1} {:>9.3} {:>9.3} {:>9.3}",
+            "-",
+            total / frames as f64,
+            frames as f64 / total,
+            s.mpjpe_mean_m,
+            s.pa_mpjpe_mean_m,
+            s.root_error_mean_m
+        );
+    };
+    let fitter = |solver| FrameFitter::new(&model, &prior, FitConfig::default(), 3, solver);
+    // First frame (cold start) timed on its own, then the whole sequence.
+    for (name, solver) in [
+        ("LM (ours)", Solver::LevenbergMarquardt),
+        ("Adam literal", Solver::Adam(AdamSchedule::default())),
+        ("Adam scaled", Solver::Adam(AdamSchedule::scaled())),
+    ] {
+        let f = fitter(solver);
+        let t0 = Instant::now();
+        let first = f.fit(&seq.frames[0], None, Vec::new());
+        let first_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let mut fits = vec![first];
+        for obs in &seq.frames[1..] {
+            let prev = fits.iter().rev().find(|x| x.cost.is_finite()).map(|x| x.state.clone());
+            fits.push(f.fit(obs, prev.as_ref(), Vec::new()));
+        }
+        let later_s = t1.elapsed().as_secs_f64() / (frames - 1).max(1) as f64;
+        let errs: Vec<_> = fits
+            .iter()
+            .zip(&seq.truth)
+            .map(|(fi, t)| frame_errors(&model, &fi.state, &t.pose, &seq.shape, fi.keypoints, fi.low_confidence))
+            .collect();
+        let s = summarize(&errs);
+        println!(
+            "{name:<22} {first_s:>10.4} {later_s:>12.5} {:>12.1} {:>9.3} {:>9.3} {:>9.3}",
+            1.0 / later_s,
+            s.mpjpe_mean_m,
+            s.pa_mpjpe_mean_m,
+            s.root_error_mean_m
+        );
+    }
+    let lm = fitter(Solver::LevenbergMarquardt);
+    run("LM sequence (3 sweeps)", &|| {
+        fit_sequence(&lm, &seq.frames, &SequenceConfig::default())
+    });
+    println!("reference PyTorch Adam baseline (aircap.md): 1.39 s/frame later frames, 15.7 s first frame, 1 thread");
+}

@@ -1,0 +1,175 @@
+//! `aircap-gcs`: a small operator CLI.
+//!
+//! `aircap-gcs --fleet F --connect tcp/127.0.0.1:P cmd takeoff 8 [--mav N]` sends an
+//! OperatorCommand and prints each targeted MAV's acknowledgement; `status` prints the
+//! companions' heartbeats and states. Exit code 0 when every targeted MAV acknowledged
+//! positively, 1 otherwise.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use aircap_groundstation::operator::acks::WaitFor;
+use aircap_groundstation::operator::client::Operator;
+use aircap_protocol::keys::FleetKeys;
+use aircap_protocol::{CommandKind, MavId};
+use aircap_transport::{SessionMode, ZenohEndpoints, open_session};
+use clap::{Parser, Subcommand, ValueEnum};
+
+#[derive(Parser)]
+#[command(name = "aircap-gcs", about = "AirCap operator CLI")]
+struct Args {
+    #[arg(long)]
+    fleet: String,
+    /// Zenoh endpoints to connect to (e.g. tcp/127.0.0.1:7447); repeatable.
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Zenoh endpoints to listen on; repeatable.
+    #[arg(long)]
+    listen: Vec<String>,
+    #[command(subcommand)]
+    what: What,
+}
+
+#[derive(Subcommand)]
+enum What {
+    /// Send a command and wait for the acknowledgements.
+    Cmd {
+        #[command(subcommand)]
+        kind: Kind,
+        /// Target MAV(s); all companions heard when omitted.
+        #[arg(long, global = true)]
+        mav: Vec<u16>,
+        #[arg(long, global = true, default_value_t = 10.0)]
+        timeout_s: f64,
+        #[arg(long, global = true, value_enum, default_value_t = Wait::Accepted)]
+        wait: Wait,
+    },
+    /// Print companions' heartbeats and states.
+    Status {
+        #[arg(long, default_value_t = 2.0)]
+        duration_s: f64,
+    },
+}
+
+#[derive(Subcommand, Clone)]
+enum Kind {
+    Takeoff { altitude_m: f64 },
+    Follow,
+    Hold,
+    Land,
+    Rtl,
+    Abort,
+    RecordStart { session: String },
+    RecordStop,
+    /// Fly to a fleet-frame position (east, north, up in metres about the fleet origin) and hold.
+    Goto {
+        #[arg(allow_negative_numbers = true)]
+        east_m: f64,
+        #[arg(allow_negative_numbers = true)]
+        north_m: f64,
+        #[arg(allow_negative_numbers = true)]
+        up_m: f64,
+        /// Heading to face there (degrees from north, clockwise); the current one when omitted.
+        #[arg(long, allow_negative_numbers = true)]
+        yaw_deg: Option<f64>,
+    },
+}
+
+#[derive(ValueEnum, Clone, Copy)]
+enum Wait {
+    Accepted,
+    Completed,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("starting the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match rt.block_on(run(args)) {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("aircap-gcs: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+async fn run(args: Args) -> anyhow::Result<bool> {
+    let keys = FleetKeys::new(&args.fleet)?;
+    // A client attached to one router (the hil hub or any companion): routers relay to the
+    // whole fleet, peers would not.
+    let endpoints = ZenohEndpoints {
+        mode: SessionMode::Client,
+        listen: args.listen,
+        connect: args.connect,
+        multicast_scouting: false,
+        gossip: false,
+    };
+    let session = open_session(&endpoints).await?;
+    // Give the connection a moment to establish routes before the first put.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let op = Operator::new(session, keys).await?;
+    match args.what {
+        What::Status { duration_s } => {
+            for l in op.status(Duration::from_secs_f64(duration_s.max(0.1))).await? {
+                println!("{l}");
+            }
+            Ok(true)
+        }
+        What::Cmd {
+            kind,
+            mav,
+            timeout_s,
+            wait,
+        } => {
+            let kind = match kind {
+                Kind::Takeoff { altitude_m } => CommandKind::Takeoff { altitude_m },
+                Kind::Follow => CommandKind::Follow,
+                Kind::Hold => CommandKind::Hold,
+                Kind::Land => CommandKind::Land,
+                Kind::Rtl => CommandKind::ReturnToLaunch,
+                Kind::Abort => CommandKind::Abort,
+                Kind::RecordStart { session } => CommandKind::RecordStart { session },
+                Kind::RecordStop => CommandKind::RecordStop,
+                Kind::Goto {
+                    east_m,
+                    north_m,
+                    up_m,
+                    yaw_deg,
+                } => CommandKind::GoTo {
+                    position_enu_m: [east_m, north_m, up_m],
+                    yaw_deg,
+                },
+            };
+            let wait = match wait {
+                Wait::Accepted => WaitFor::Accepted,
+                Wait::Completed => WaitFor::Completed,
+            };
+            let targets: Vec<MavId> = mav.into_iter().map(MavId).collect();
+            let c = op
+                .command(kind, &targets, wait, Duration::from_secs_f64(timeout_s.max(0.1)))
+                .await?;
+            for l in c.report() {
+                println!("{l}");
+            }
+            Ok(c.all_succeeded())
+        }
+    }
+}

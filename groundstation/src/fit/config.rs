@@ -1,0 +1,69 @@
+//! Weights and scales of the objective (defaults follow the original code where it has them).
+
+/// Parameters of the per-frame objective and the solvers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitConfig {
+    /// Geman–McClure scale of the reprojection term, pixels (paper σ₁ = 40 px).
+    pub sigma_2d_px: f64,
+    /// Weight of the reprojection term (code: 10).
+    pub weight_2d: f64,
+    /// Keypoints below this confidence are ignored.
+    pub min_confidence: f64,
+    /// Camera-extrinsic prior: weights and Geman–McClure scales on the norm of the rotation
+    /// (rad) and translation (m) corrections (code: weights 10, σ₂ = 1).
+    pub weight_camera_rotation: f64,
+    pub sigma_camera_rotation_rad: f64,
+    pub weight_camera_translation: f64,
+    pub sigma_camera_translation_m: f64,
+    /// Whether camera extrinsics are refined at all (false: logged poses are trusted).
+    pub refine_cameras: bool,
+    /// Pose prior weight (multiplies the prior's own normalised residuals).
+    pub weight_pose: f64,
+    /// Joint-limit hinge weight.
+    pub weight_joint_limits: f64,
+    /// Shape prior weight on ‖β‖² (code: 0.1).
+    pub weight_shape: f64,
+    /// Whether β is estimated (false: held at the state's value).
+    pub estimate_shape: bool,
+    /// A view needs this many usable keypoints to count as informative.
+    pub min_keypoints_per_view: usize,
+    /// Levenberg–Marquardt iterations per frame (first frame / later frames).
+    pub lm_iterations_first: usize,
+    pub lm_iterations: usize,
+    /// Temporal weights used when a frame is stabilised by its neighbours (sequence mode, or a
+    /// weak view count in per-frame mode): per radian of joint rotation, per metre of root, per
+    /// unit of camera correction, per frame.
+    pub weight_temporal_pose: f64,
+    pub weight_temporal_root: f64,
+    pub weight_temporal_camera: f64,
+    /// Per-frame mode: multiplier of `weight_temporal_camera` pulling each frame's camera
+    /// corrections toward the previous frame's (GPS error is a slowly varying bias; without it the
+    /// weakly observed common shift of cameras and body wanders from frame to frame).
+    pub camera_continuity: f64,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        FitConfig {
+            sigma_2d_px: 40.0,
+            weight_2d: 10.0,
+            min_confidence: 0.05,
+            weight_camera_rotation: 10.0,
+            sigma_camera_rotation_rad: 0.1,
+            weight_camera_translation: 10.0,
+            sigma_camera_translation_m: 1.0,
+            refine_cameras: true,
+            weight_pose: 0.2,
+            weight_joint_limits: 100.0,
+            weight_shape: 0.1,
+            estimate_shape: true,
+            min_keypoints_per_view: 6,
+            lm_iterations_first: 60,
+            lm_iterations: 15,
+            weight_temporal_pose: 20.0,
+            weight_temporal_root: 200.0,
+            weight_temporal_camera: 200.0,
+            camera_continuity: 0.1,
+        }
+    }
+}

@@ -1,0 +1,86 @@
+//! Levenberg–Marquardt on the IRLS-reweighted objective, dense normal equations.
+
+use nalgebra::DVector;
+
+use super::objective::Objective;
+
+/// Outcome of a solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveReport {
+    pub x: DVector<f64>,
+    pub cost: f64,
+    pub iterations: usize,
+    pub evaluations: usize,
+}
+
+/// Applies the fixed-variable mask: the step of a fixed unknown is zero.
+pub(crate) fn mask(h: &mut nalgebra::DMatrix<f64>, g: &mut DVector<f64>, fixed: &[bool]) {
+    for (i, &f) in fixed.iter().enumerate() {
+        if f {
+            g[i] = 0.0;
+            h.row_mut(i).fill(0.0);
+            h.column_mut(i).fill(0.0);
+            h[(i, i)] = 1.0;
+        }
+    }
+}
+
+pub fn levenberg_marquardt(problem: &impl Objective, x0: &DVector<f64>, max_iterations: usize) -> SolveReport {
+    let mut x = x0.clone();
+    let mut lambda = 1e-3;
+    let mut evaluations = 0;
+    let mut ne = problem.evaluate(&x, true);
+    evaluations += 1;
+    let mut cost = ne.cost;
+    let mut iterations = 0;
+    while iterations < max_iterations {
+        iterations += 1;
+        let mut h = ne.h.clone();
+        let mut g = ne.g.clone();
+        mask(&mut h, &mut g, problem.fixed());
+        let mut accepted = false;
+        for _ in 0..8 {
+            let mut a = h.clone();
+            for i in 0..a.nrows() {
+                a[(i, i)] += lambda * h[(i, i)].max(1e-6);
+            }
+            let Some(chol) = a.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let step = chol.solve(&(-&g));
+            let candidate = &x + &step;
+            let c = problem.cost(&candidate);
+            evaluations += 1;
+            if c.is_finite() && c < cost {
+                let improvement = (cost - c) / cost.max(1e-12);
+                x = candidate;
+                cost = c;
+                lambda = (lambda / 3.0).max(1e-9);
+                accepted = true;
+                if improvement < 1e-7 || step.amax() < 1e-9 {
+                    return SolveReport {
+                        x,
+                        cost,
+                        iterations,
+                        evaluations,
+                    };
+                }
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !accepted {
+            break;
+        }
+        ne = problem.evaluate(&x, true);
+        evaluations += 1;
+        cost = ne.cost;
+    }
+    SolveReport {
+        x,
+        cost,
+        iterations,
+        evaluations,
+    }
+}

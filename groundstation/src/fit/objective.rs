@@ -1,0 +1,326 @@
+//! The per-frame objective (paper eq. 2–7, with the camera rotation actually optimised):
+//!
+//! `E = λ₂ Σ_{views, detectors, keypoints, x/y} c·ρ(e; σ₁)`
+//!   `+ Σ_cams [λ_R ρ(‖δθ‖; σ_R) + λ_t ρ(‖δc‖; σ_t)]`
+//!   `+ λ_θ Σ ((θ−μ)/s)² + λ_lim Σ hinge² + λ_β ‖β‖² + temporal anchors`.
+//!
+//! ρ is Geman–McClure, applied per pixel coordinate as in the original code.
+
+use aircap_body::BodyModel;
+use aircap_body::rotation::so3_left_jacobian;
+use nalgebra::{DVector, Matrix2x3, Vector3};
+
+use super::config::FitConfig;
+use super::kinematics::Kinematics;
+use super::normal_equations::NormalEquations;
+use super::observation::FrameObservation;
+use super::params::{FrameState, Layout};
+use super::prior::GaussianPosePrior;
+use super::robust::{geman_mcclure, geman_mcclure_weight};
+
+/// The two rows (u, v) of one keypoint's sparse Jacobian.
+#[derive(Default)]
+struct RowPair {
+    cols: Vec<usize>,
+    jx: Vec<f64>,
+    jy: Vec<f64>,
+}
+
+impl RowPair {
+    fn push(&mut self, col: usize, dx: f64, dy: f64) {
+        self.cols.push(col);
+        self.jx.push(dx);
+        self.jy.push(dy);
+    }
+
+    fn push3(&mut self, c0: usize, m: &Matrix2x3<f64>) {
+        for k in 0..3 {
+            self.push(c0 + k, m[(0, k)], m[(1, k)]);
+        }
+    }
+}
+
+/// A state the frame is pulled toward (a neighbour in time), with its weight scale.
+#[derive(Debug, Clone)]
+pub struct TemporalAnchor {
+    pub state: FrameState,
+    /// Multipliers of the config's temporal weights for the pose, root and camera parts.
+    pub pose: f64,
+    pub root: f64,
+    pub camera: f64,
+}
+
+impl TemporalAnchor {
+    /// Pulls every part with the same multiplier.
+    pub fn uniform(state: FrameState, weight: f64) -> Self {
+        TemporalAnchor {
+            state,
+            pose: weight,
+            root: weight,
+            camera: weight,
+        }
+    }
+}
+
+/// What the solvers minimise: the cost, and the gradient half / Gauss–Newton matrix
+/// ([`NormalEquations`] convention) of the unknowns, some of which are held fixed.
+pub trait Objective {
+    fn evaluate(&self, x: &DVector<f64>, with_hessian: bool) -> NormalEquations;
+    fn cost(&self, x: &DVector<f64>) -> f64 {
+        self.evaluate(x, false).cost
+    }
+    fn fixed(&self) -> &[bool];
+}
+
+impl Objective for FrameProblem<'_> {
+    fn evaluate(&self, x: &DVector<f64>, with_hessian: bool) -> NormalEquations {
+        FrameProblem::evaluate(self, x, with_hessian)
+    }
+    fn cost(&self, x: &DVector<f64>) -> f64 {
+        FrameProblem::cost(self, x)
+    }
+    fn fixed(&self) -> &[bool] {
+        &self.fixed
+    }
+}
+
+/// One frame's problem: the data, the prior and which unknowns are free.
+pub struct FrameProblem<'a> {
+    pub model: &'a BodyModel,
+    pub obs: &'a FrameObservation,
+    pub config: &'a FitConfig,
+    pub prior: &'a GaussianPosePrior,
+    pub layout: Layout,
+    pub anchors: Vec<TemporalAnchor>,
+    /// Unknowns held fixed (true = fixed).
+    pub fixed: Vec<bool>,
+    /// Joints whose Gaussian prior and limits are skipped (VPoser's latent prior covers them).
+    pub skip_pose_prior_joints: std::ops::Range<usize>,
+}
+
+impl<'a> FrameProblem<'a> {
+    pub fn new(
+        model: &'a BodyModel,
+        obs: &'a FrameObservation,
+        config: &'a FitConfig,
+        prior: &'a GaussianPosePrior,
+        layout: Layout,
+    ) -> Self {
+        let mut fixed = vec![false; layout.len()];
+        if !config.estimate_shape {
+            for k in 0..layout.num_shape {
+                fixed[layout.shape() + k] = true;
+            }
+        }
+        // Cameras not seen in this frame, or all of them when refinement is off, stay put.
+        for c in 0..layout.num_cameras {
+            let seen = obs.views.iter().any(|v| v.camera == c);
+            if !config.refine_cameras || !seen {
+                for i in 0..6 {
+                    fixed[layout.camera(c) + i] = true;
+                }
+            }
+        }
+        FrameProblem {
+            model,
+            obs,
+            config,
+            prior,
+            layout,
+            anchors: Vec::new(),
+            fixed,
+            skip_pose_prior_joints: 0..0,
+        }
+    }
+
+    /// Joints 1…21 come from the VPoser decoder: their own prior terms are dropped.
+    pub fn use_latent_pose(&mut self) {
+        self.skip_pose_prior_joints = 1..1 + super::prior::vposer::NUM_BODY_JOINTS;
+    }
+
+    pub fn fix_cameras(&mut self) {
+        for c in 0..self.layout.num_cameras {
+            for i in 0..6 {
+                self.fixed[self.layout.camera(c) + i] = true;
+            }
+        }
+    }
+
+    /// Cost only (no derivatives).
+    pub fn cost(&self, x: &DVector<f64>) -> f64 {
+        self.evaluate(x, false).cost
+    }
+
+    /// Cost, gradient half `g` and, when asked, the Gauss–Newton matrix `H` at `x`.
+    pub fn evaluate(&self, x: &DVector<f64>, with_hessian: bool) -> NormalEquations {
+        let l = &self.layout;
+        let s = l.unpack(x);
+        let mut ne = NormalEquations::new(l.len(), with_hessian);
+        self.add_reprojection(&s, &mut ne);
+        self.add_camera_prior(&s, &mut ne);
+        self.add_pose_prior(&s, &mut ne);
+        self.add_shape_prior(&s, &mut ne);
+        self.add_anchors(&s, &mut ne);
+        ne
+    }
+
+    fn add_reprojection(&self, s: &FrameState, ne: &mut NormalEquations) {
+        let cfg = self.config;
+        let l = &self.layout;
+        let kin = Kinematics::new(self.model, &s.pose, &s.shape);
+        let ns = l.num_shape;
+        for view in &self.obs.views {
+            let corr = s.cameras.get(view.camera).copied().unwrap_or_default();
+            let pose = corr.apply(&view.logged_pose);
+            let jl_cam = so3_left_jacobian(&corr.rotation_rad);
+            for det in &view.detections {
+                let sources = det.layout.sources();
+                for (kp, src) in det.keypoints.iter().zip(&sources) {
+                    let Some(kp) = kp else { continue };
+                    if kp.confidence.is_nan()
+                        || kp.confidence <= cfg.min_confidence
+                        || !kp.pixel_px.iter().all(|v| v.is_finite())
+                    {
+                        continue;
+                    }
+                    let pj = kin.point_jacobian(src);
+                    let Some((px, j_point, j_pose)) =
+                        view.intrinsics.project_world_with_jacobians(&pose, &pj.position_enu_m)
+                    else {
+                        continue;
+                    };
+                    let e = px - kp.pixel_px;
+                    let mut row = RowPair::default();
+                    row.push3(Layout::ROOT, &(j_point * pj.d_root));
+                    for (j, d) in &pj.d_pose {
+                        row.push3(l.pose(*j), &(j_point * d));
+                    }
+                    let dshape = j_point * &pj.d_shape;
+                    for k in 0..ns {
+                        row.push(l.shape() + k, dshape[(0, k)], dshape[(1, k)]);
+                    }
+                    if view.camera < l.num_cameras {
+                        let jr: Matrix2x3<f64> = j_pose.fixed_view::<2, 3>(0, 0) * jl_cam;
+                        let jt: Matrix2x3<f64> = j_pose.fixed_view::<2, 3>(0, 3).into_owned();
+                        row.push3(l.camera(view.camera), &jr);
+                        row.push3(l.camera(view.camera) + 3, &jt);
+                    }
+                    let lam = cfg.weight_2d * kp.confidence.min(1.0);
+                    for (r, jrow) in [(e.x, &row.jx), (e.y, &row.jy)] {
+                        let e2 = r * r;
+                        ne.cost += lam * geman_mcclure(e2, cfg.sigma_2d_px);
+                        ne.add_row(&row.cols, jrow, r, lam * geman_mcclure_weight(e2, cfg.sigma_2d_px));
+                    }
+                }
+            }
+        }
+    }
+
+    fn add_camera_prior(&self, s: &FrameState, ne: &mut NormalEquations) {
+        let cfg = self.config;
+        let l = &self.layout;
+        for (c, corr) in s.cameras.iter().enumerate().take(l.num_cameras) {
+            if self.fixed[l.camera(c)] {
+                continue;
+            }
+            for (offset, v, lam, sigma) in [
+                (
+                    0,
+                    corr.rotation_rad,
+                    cfg.weight_camera_rotation,
+                    cfg.sigma_camera_rotation_rad,
+                ),
+                (
+                    3,
+                    corr.translation_m,
+                    cfg.weight_camera_translation,
+                    cfg.sigma_camera_translation_m,
+                ),
+            ] {
+                // ρ on the norm: ρ(‖v‖²) with IRLS weight on each component.
+                let n2 = v.norm_squared();
+                ne.cost += lam * geman_mcclure(n2, sigma);
+                let w = lam * geman_mcclure_weight(n2, sigma);
+                for k in 0..3 {
+                    ne.add_row(&[l.camera(c) + offset + k], &[1.0], v[k], w);
+                }
+            }
+        }
+    }
+
+    fn add_pose_prior(&self, s: &FrameState, ne: &mut NormalEquations) {
+        let cfg = self.config;
+        let l = &self.layout;
+        let p = self.prior;
+        for j in 1..l.num_joints {
+            if self.skip_pose_prior_joints.contains(&j) {
+                continue;
+            }
+            let w = s.pose.joint_axis_angle[j];
+            for a in 0..3 {
+                let i = 3 * j + a;
+                let (Some(m), Some(sd)) = (p.mean.get(i), p.std.get(i)) else {
+                    continue;
+                };
+                ne.add_quadratic(&[l.pose(j) + a], &[1.0 / sd], (w[a] - m) / sd, cfg.weight_pose);
+            }
+        }
+        for lim in &p.limits {
+            if lim.joint >= l.num_joints || self.skip_pose_prior_joints.contains(&lim.joint) {
+                continue;
+            }
+            let v = s.pose.joint_axis_angle[lim.joint][lim.axis];
+            let col = l.pose(lim.joint) + lim.axis;
+            if v > lim.max_rad {
+                ne.add_quadratic(&[col], &[1.0], v - lim.max_rad, cfg.weight_joint_limits);
+            } else if v < lim.min_rad {
+                ne.add_quadratic(&[col], &[1.0], v - lim.min_rad, cfg.weight_joint_limits);
+            }
+        }
+    }
+
+    fn add_shape_prior(&self, s: &FrameState, ne: &mut NormalEquations) {
+        let l = &self.layout;
+        for k in 0..l.num_shape {
+            let b = s.shape.0.get(k).copied().unwrap_or(0.0);
+            ne.add_quadratic(&[l.shape() + k], &[1.0], b, self.config.weight_shape);
+        }
+    }
+
+    fn add_anchors(&self, s: &FrameState, ne: &mut NormalEquations) {
+        let cfg = self.config;
+        let l = &self.layout;
+        for anchor in &self.anchors {
+            let t = &anchor.state;
+            let diff3 = |ne: &mut NormalEquations, col: usize, a: Vector3<f64>, b: Vector3<f64>, w: f64| {
+                for k in 0..3 {
+                    ne.add_quadratic(&[col + k], &[1.0], a[k] - b[k], w);
+                }
+            };
+            diff3(
+                ne,
+                Layout::ROOT,
+                s.pose.root_translation_m,
+                t.pose.root_translation_m,
+                anchor.root * cfg.weight_temporal_root,
+            );
+            for j in 0..l.num_joints {
+                let a = s.pose.joint_axis_angle[j];
+                let b = t.pose.joint_axis_angle.get(j).copied().unwrap_or_default();
+                diff3(ne, l.pose(j), a, b, anchor.pose * cfg.weight_temporal_pose);
+            }
+            for c in 0..l.num_cameras {
+                if self.fixed[l.camera(c)] {
+                    continue;
+                }
+                let (a, b) = (s.cameras[c], t.cameras.get(c).copied().unwrap_or_default());
+                let w = anchor.camera * cfg.weight_temporal_camera;
+                if w == 0.0 {
+                    continue;
+                }
+                diff3(ne, l.camera(c), a.rotation_rad, b.rotation_rad, w);
+                diff3(ne, l.camera(c) + 3, a.translation_m, b.translation_m, w);
+            }
+        }
+    }
+}

@@ -1,0 +1,203 @@
+//! Seeded synthetic multi-view data with ground truth, for tests and benchmarks: a person walking
+//! (procedural clip) watched by cameras at 8 m altitude / 8 m horizontal distance, with pixel
+//! noise, outlier keypoints, dropped views, unsynchronised shutters and GPS-drift-sized errors in
+//! the logged camera poses.
+
+use aircap_body::frames::enu_from_body_model;
+use aircap_body::keypoints::KeypointLayout;
+use aircap_body::{BodyModel, BodyPose, MotionClip, Playback, Shape};
+use aircap_protocol::Timestamp;
+use aircap_protocol::camera::Intrinsics;
+use aircap_protocol::frames::{CameraPose, Rot};
+use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use super::observation::{Detection, FrameObservation, Keypoint2d, View};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SyntheticConfig {
+    pub seed: u64,
+    pub num_frames: usize,
+    pub fps: f64,
+    pub num_cameras: usize,
+    pub altitude_m: f64,
+    pub distance_m: f64,
+    pub pixel_noise_px: f64,
+    pub outlier_fraction: f64,
+    /// Per-camera logged-pose error magnitudes (GPS drift): typical norm of translation / rotation.
+    pub camera_translation_error_m: f64,
+    pub camera_rotation_error_rad: f64,
+    /// Probability that a camera's detections are missing in a frame.
+    pub view_drop_probability: f64,
+    /// Frames `[a, b)` in which only camera 0 sees the person.
+    pub single_view_frames: Option<(usize, usize)>,
+    /// Camera c's shutter lags camera 0's by `c · shutter_offset_s`.
+    pub shutter_offset_s: f64,
+    pub walk_speed_mps: f64,
+    pub detectors: Vec<KeypointLayout>,
+    /// Standard deviation of the true shape coefficients.
+    pub shape_std: f64,
+}
+
+impl Default for SyntheticConfig {
+    fn default() -> Self {
+        SyntheticConfig {
+            seed: 7,
+            num_frames: 30,
+            fps: 30.0,
+            num_cameras: 3,
+            altitude_m: 8.0,
+            distance_m: 8.0,
+            pixel_noise_px: 4.0,
+            outlier_fraction: 0.03,
+            camera_translation_error_m: 0.5,
+            camera_rotation_error_rad: 2f64.to_radians(),
+            view_drop_probability: 0.05,
+            single_view_frames: None,
+            shutter_offset_s: 0.011,
+            walk_speed_mps: 1.2,
+            detectors: vec![KeypointLayout::Halpe26, KeypointLayout::Body25],
+            shape_std: 0.7,
+        }
+    }
+}
+
+/// Ground truth of one frame (at the frame's own time = camera 0's shutter).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameTruth {
+    /// The pose in the body-model frame (root = pelvis position in that frame).
+    pub pose: BodyPose,
+    pub joints_enu_m: Vec<Vector3<f64>>,
+    /// True camera poses at each view's timestamp, by camera index.
+    pub camera_poses: Vec<CameraPose>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SyntheticSequence {
+    pub frames: Vec<FrameObservation>,
+    pub truth: Vec<FrameTruth>,
+    pub shape: Shape,
+}
+
+fn look_at(eye: &Vector3<f64>, target: &Vector3<f64>) -> Rot {
+    // Optical z toward the target, optical x horizontal (right), y completing a right-handed frame.
+    let z = (target - eye).normalize();
+    let x = z.cross(&Vector3::z()).normalize();
+    let y = z.cross(&x);
+    Rot::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z])))
+}
+
+/// Generates a sequence; deterministic for a given config.
+pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let gauss = Normal::new(0.0, 1.0).unwrap_or_else(|_| unreachable!());
+    let n = |rng: &mut ChaCha8Rng| gauss.sample(rng);
+    let shape = Shape((0..model.num_shape()).map(|_| cfg.shape_std * n(&mut rng)).collect());
+    let clip = MotionClip::procedural_walk(cfg.walk_speed_mps);
+    let intr = Intrinsics::from_hfov(1920, 1080, 70f64.to_radians());
+    let e = enu_from_body_model();
+    // Per camera: bearing around the person and a constant + slowly drifting logged-pose error.
+    let errs: Vec<(Vector3<f64>, Vector3<f64>, f64)> = (0..cfg.num_cameras)
+        .map(|_| {
+            let t =
+                Vector3::new(n(&mut rng), n(&mut rng), n(&mut rng)) * (cfg.camera_translation_error_m / 3f64.sqrt());
+            let r = Vector3::new(n(&mut rng), n(&mut rng), n(&mut rng)) * (cfg.camera_rotation_error_rad / 3f64.sqrt());
+            (t, r, rng.random_range(0.0..std::f64::consts::TAU))
+        })
+        .collect();
+    let heading = rng.random_range(0.0..std::f64::consts::TAU);
+    let world_from_body = Rot::from_axis_angle(&Vector3::z_axis(), heading) * e;
+    let origin = Vector3::new(3.0, -2.0, 0.0);
+    let body_at = |t_s: f64| -> BodyPose { clip.sample(t_s, Playback::LoopAdvancing) };
+    let to_world = |p_body: &Vector3<f64>| origin + world_from_body * p_body;
+    let mut frames = Vec::with_capacity(cfg.num_frames);
+    let mut truth = Vec::with_capacity(cfg.num_frames);
+    for f in 0..cfg.num_frames {
+        let t0 = f as f64 / cfg.fps;
+        let mut views = Vec::new();
+        let mut true_poses = Vec::new();
+        for (c, &(et, er, phase)) in errs.iter().enumerate() {
+            let tc = t0 + c as f64 * cfg.shutter_offset_s;
+            let pose_c = body_at(tc);
+            let pelvis = to_world(&pose_c.root_translation_m);
+            let bearing = std::f64::consts::TAU * c as f64 / cfg.num_cameras as f64 + 0.3;
+            let eye = Vector3::new(
+                pelvis.x + cfg.distance_m * bearing.cos(),
+                pelvis.y + cfg.distance_m * bearing.sin(),
+                cfg.altitude_m,
+            );
+            let true_pose = CameraPose {
+                position_enu_m: eye,
+                enu_from_optical: look_at(&eye, &pelvis),
+            };
+            true_poses.push(true_pose);
+            // GPS drift: mostly a bias, plus a slow 10 % wander.
+            let wander = 1.0 + 0.1 * (0.5 * tc + phase).sin();
+            let logged = CameraPose {
+                position_enu_m: eye + et * wander,
+                enu_from_optical: Rot::from_scaled_axis(er * wander) * true_pose.enu_from_optical,
+            };
+            let only_cam0 = cfg.single_view_frames.is_some_and(|(a, b)| f >= a && f < b);
+            let dropped = (only_cam0 && c != 0) || rng.random_bool(cfg.view_drop_probability.clamp(0.0, 1.0));
+            let mut detections = Vec::new();
+            if !dropped {
+                let sk = model.skeleton(&pose_c, &shape);
+                for layout in &cfg.detectors {
+                    let keypoints = layout
+                        .sources()
+                        .iter()
+                        .map(|src| {
+                            let x = to_world(&src.position(&sk));
+                            let px = intr.project_world(&true_pose, &x)?;
+                            if rng.random_bool(cfg.outlier_fraction.clamp(0.0, 1.0)) {
+                                let jump =
+                                    Vector2::new(rng.random_range(-150.0..150.0), rng.random_range(-150.0..150.0));
+                                return Some(Keypoint2d {
+                                    pixel_px: px + jump,
+                                    confidence: rng.random_range(0.3..0.9),
+                                });
+                            }
+                            let noise = Vector2::new(n(&mut rng), n(&mut rng)) * cfg.pixel_noise_px;
+                            Some(Keypoint2d {
+                                pixel_px: px + noise,
+                                confidence: rng.random_range(0.6..1.0),
+                            })
+                        })
+                        .collect();
+                    detections.push(Detection {
+                        layout: *layout,
+                        keypoints,
+                    });
+                }
+            }
+            views.push(View {
+                camera: c,
+                timestamp: Timestamp::from_secs_f64(100.0 + tc),
+                intrinsics: intr,
+                logged_pose: logged,
+                detections,
+            });
+        }
+        let pose0 = body_at(t0);
+        let joints_enu_m = model.joints(&pose0, &shape).iter().map(to_world).collect();
+        // Express the truth pose in the fit's body-model frame (world = E · body): fold the
+        // heading and origin into the root.
+        let mut pose_fit = pose0.clone();
+        let heading_rot = e.inverse() * Rot::from_axis_angle(&Vector3::z_axis(), heading) * e;
+        let g0 = heading_rot * Rot::from_scaled_axis(pose0.joint_axis_angle[0]);
+        pose_fit.joint_axis_angle[0] = g0.scaled_axis();
+        pose_fit.root_translation_m = e.inverse() * to_world(&pose0.root_translation_m);
+        frames.push(FrameObservation {
+            timestamp: Timestamp::from_secs_f64(100.0 + t0),
+            views,
+        });
+        truth.push(FrameTruth {
+            pose: pose_fit,
+            joints_enu_m,
+            camera_poses: true_poses,
+        });
+    }
+    SyntheticSequence { frames, truth, shape }
+}

@@ -1,0 +1,124 @@
+//! Analytic derivatives of the fitting core against finite differences.
+
+use aircap_body::keypoints::KeypointLayout;
+use aircap_body::{BodyModel, BodyPose, Shape};
+use aircap_groundstation::fit::kinematics::Kinematics;
+use aircap_groundstation::fit::objective::FrameProblem;
+use aircap_groundstation::fit::prior::GaussianPosePrior;
+use aircap_groundstation::fit::synthetic::{SyntheticConfig, generate};
+use aircap_groundstation::fit::{FitConfig, FrameFitter, Layout, Solver};
+use nalgebra::Vector3;
+
+fn test_pose() -> (BodyPose, Shape) {
+    let mut pose = BodyPose::rest(24);
+    pose.root_translation_m = Vector3::new(0.3, 0.9, -1.0);
+    for j in 0..24 {
+        let f = j as f64;
+        pose.joint_axis_angle[j] = Vector3::new(0.3 * (f * 0.7).sin(), 0.2 * (f * 1.3).cos(), -0.25 * (f * 0.4).sin());
+    }
+    (pose, Shape((0..10).map(|k| 0.3 * (k as f64 - 4.0)).collect()))
+}
+
+#[test]
+fn keypoint_jacobians_match_finite_differences() {
+    let m = BodyModel::embedded_default();
+    let (pose, shape) = test_pose();
+    let kin = Kinematics::new(&m, &pose, &shape);
+    let h = 1e-6;
+    for layout in KeypointLayout::ALL {
+        for src in layout.sources() {
+            let pj = kin.point_jacobian(&src);
+            assert!((pj.position_enu_m - kin.position(&src)).norm() < 1e-12);
+            for j in 0..24 {
+                for a in 0..3 {
+                    let mut pp = pose.clone();
+                    let mut pm = pose.clone();
+                    pp.joint_axis_angle[j][a] += h;
+                    pm.joint_axis_angle[j][a] -= h;
+                    let num = (Kinematics::new(&m, &pp, &shape).position(&src)
+                        - Kinematics::new(&m, &pm, &shape).position(&src))
+                        / (2.0 * h);
+                    let ana = pj
+                        .d_pose
+                        .iter()
+                        .find(|(jj, _)| *jj == j)
+                        .map(|(_, d)| d.column(a).into_owned())
+                        .unwrap_or_else(Vector3::zeros);
+                    assert!(
+                        (num - ana).norm() < 1e-6,
+                        "{layout:?} {src:?} joint {j} axis {a}: {num:?} vs {ana:?}"
+                    );
+                }
+            }
+            for k in 0..10 {
+                let mut sp = shape.clone();
+                let mut sm = shape.clone();
+                sp.0[k] += h;
+                sm.0[k] -= h;
+                let num = (Kinematics::new(&m, &pose, &sp).position(&src)
+                    - Kinematics::new(&m, &pose, &sm).position(&src))
+                    / (2.0 * h);
+                assert!((num - pj.d_shape.column(k)).norm() < 1e-6, "shape {k}");
+            }
+            for a in 0..3 {
+                let mut pp = pose.clone();
+                pp.root_translation_m[a] += h;
+                let num = (Kinematics::new(&m, &pp, &shape).position(&src) - pj.position_enu_m) / h;
+                assert!((num - pj.d_root.column(a)).norm() < 1e-6);
+            }
+        }
+    }
+}
+
+#[test]
+fn objective_gradient_matches_finite_differences() {
+    let m = BodyModel::embedded_default();
+    let prior = GaussianPosePrior::default_procedural();
+    let seq = generate(
+        &m,
+        &SyntheticConfig {
+            num_frames: 1,
+            ..Default::default()
+        },
+    );
+    let cfg = FitConfig::default();
+    let fitter = FrameFitter::new(&m, &prior, cfg.clone(), 3, Solver::LevenbergMarquardt);
+    let layout: Layout = fitter.layout;
+    let mut state = fitter.cold_start(&seq.frames[0]).expect("triangulable");
+    // Off the optimum, with camera corrections and shape non-zero, limits active.
+    state.shape = Shape((0..10).map(|k| 0.1 * k as f64).collect());
+    state.cameras[1].rotation_rad = Vector3::new(0.01, -0.02, 0.015);
+    state.cameras[2].translation_m = Vector3::new(0.2, -0.1, 0.3);
+    state.pose.joint_axis_angle[4].x = -0.3;
+    let mut problem = FrameProblem::new(&m, &seq.frames[0], &cfg, &prior, layout);
+    problem
+        .anchors
+        .push(aircap_groundstation::fit::objective::TemporalAnchor::uniform(
+            state.clone(),
+            0.5,
+        ));
+    problem.anchors[0].state.pose.root_translation_m.x += 0.1;
+    let x = layout.pack(&state);
+    let ne = problem.evaluate(&x, true);
+    let grad = ne.gradient();
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for i in 0..layout.len() {
+        let mut xp = x.clone();
+        let mut xm = x.clone();
+        xp[i] += h;
+        xm[i] -= h;
+        let num = (problem.cost(&xp) - problem.cost(&xm)) / (2.0 * h);
+        let tol = 1e-4 * (1.0 + num.abs());
+        worst = worst.max((num - grad[i]).abs() / (1.0 + num.abs()));
+        assert!(
+            (num - grad[i]).abs() < tol,
+            "param {i}: numeric {num} vs analytic {}",
+            grad[i]
+        );
+    }
+    assert!(worst < 1e-4);
+    // H is symmetric positive semi-definite (Gauss–Newton).
+    assert!((&ne.h - ne.h.transpose()).amax() < 1e-9);
+    assert!(ne.h.clone().symmetric_eigenvalues().min() > -1e-8);
+}

@@ -1,0 +1,73 @@
+//! MAVLink UDP links, one per MAV, with the `mavlink` crate's async connection: a receive task
+//! forwards decoded messages to the simulation loop, a send task writes what the loop produces.
+
+use std::sync::Arc;
+
+use ::mavlink::dialects::ardupilotmega::MavMessage;
+use ::mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
+use aircap_hil::mavlink::AUTOPILOT_COMPONENT;
+use anyhow::Context;
+use tokio::sync::mpsc;
+
+/// A message received on link `index`.
+pub struct Inbound {
+    pub index: usize,
+    pub msg: MavMessage,
+}
+
+pub struct LinkHandle {
+    pub endpoint: String,
+    pub tx: mpsc::Sender<MavMessage>,
+}
+
+/// Opens `endpoint` and spawns its receive and send tasks.
+pub async fn open_link(
+    index: usize,
+    system_id: u8,
+    endpoint: &str,
+    inbound: mpsc::Sender<Inbound>,
+) -> anyhow::Result<LinkHandle> {
+    let mut conn = ::mavlink::connect_async::<MavMessage>(endpoint)
+        .await
+        .with_context(|| format!("opening MAVLink endpoint {endpoint}"))?;
+    conn.set_protocol_version(MavlinkVersion::V2);
+    // Accept MAVLink 1 from old clients too, like ArduPilot.
+    conn.set_allow_recv_any_version(true);
+    let conn = Arc::new(conn);
+    let rx_conn = conn.clone();
+    let ep = endpoint.to_string();
+    tokio::spawn(async move {
+        loop {
+            match rx_conn.recv().await {
+                Ok((_hdr, msg)) => {
+                    if inbound.send(Inbound { index, msg }).await.is_err() {
+                        break;
+                    }
+                }
+                Err(e) => {
+                    tracing::debug!("MAVLink receive on {ep}: {e}");
+                    tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+                }
+            }
+        }
+    });
+    let (tx, mut rx) = mpsc::channel::<MavMessage>(4096);
+    let ep = endpoint.to_string();
+    tokio::spawn(async move {
+        let header = MavHeader {
+            system_id: system_id as _,
+            component_id: AUTOPILOT_COMPONENT,
+            sequence: 0,
+        };
+        while let Some(msg) = rx.recv().await {
+            // Before anyone has talked to a udpin endpoint there is nobody to send to: skipped.
+            if let Err(e) = conn.send(&header, &msg).await {
+                tracing::debug!("MAVLink send on {ep}: {e}");
+            }
+        }
+    });
+    Ok(LinkHandle {
+        endpoint: endpoint.to_string(),
+        tx,
+    })
+}
