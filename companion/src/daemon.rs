@@ -104,6 +104,9 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
 
     let ack_pub = TypedPublisher::<CommandAck>::new(&session, keys.mav(mav, Topic::Ack)).await?;
     let hb_pub = TypedPublisher::<Heartbeat>::new(&session, keys.mav(mav, Topic::Heartbeat)).await?;
+    // THE single publisher of this MAV's VehicleState (mav<N>/state, 10 Hz, `state_share`
+    // below). When the sharing module's TeamLink is wired in, build it with
+    // `TeamLinkOptions { publish_state: false, .. }` (or move this publisher there), never both.
     let state_pub = TypedPublisher::<VehicleState>::new(&session, keys.mav(mav, Topic::State)).await?;
     let calib_pub = TypedPublisher::<CameraCalibration>::new(&session, keys.mav(mav, Topic::Calibration)).await?;
 

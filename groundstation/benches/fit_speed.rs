@@ -6,10 +6,33 @@ use std::time::Instant;
 use aircap_body::BodyModel;
 use aircap_groundstation::fit::adam::AdamSchedule;
 use aircap_groundstation::fit::eval::{frame_errors, summarize};
+use aircap_groundstation::fit::latent::LatentPose;
 use aircap_groundstation::fit::prior::GaussianPosePrior;
+use aircap_groundstation::fit::prior::vposer::VPoserDecoder;
 use aircap_groundstation::fit::sequence::{SequenceConfig, fit_sequence};
 use aircap_groundstation::fit::synthetic::{SyntheticConfig, generate};
 use aircap_groundstation::fit::{FitConfig, FrameFit, FrameFitter, Solver};
+use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+fn random_vposer() -> VPoserDecoder {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let n = Normal::new(0.0, 1.0).unwrap_or_else(|_| unreachable!());
+    let mut layer = |o: usize, i: usize, gain: f64| {
+        let scale = gain / (i as f64).sqrt();
+        let w = DMatrix::from_fn(o, i, |_, _| n.sample(&mut rng) * scale);
+        let b = if o == 126 {
+            DVector::from_fn(o, |r, _| [1.0, 0.0, 0.0, 1.0, 0.0, 0.0][r % 6])
+        } else {
+            DVector::from_fn(o, |_, _| n.sample(&mut rng) * 0.1)
+        };
+        (w, b)
+    };
+    let layers = [layer(512, 32, 1.0), layer(512, 512, 1.0), layer(126, 512, 0.35)];
+    VPoserDecoder::from_layers(layers, 0.01).unwrap_or_else(|| unreachable!("shapes are right"))
+}
 
 fn main() {
     let frames: usize = std::env::var("FIT_BENCH_FRAMES")
@@ -17,7 +40,9 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(60);
     let model = BodyModel::embedded_default();
-    let prior = GaussianPosePrior::default_procedural();
+    let cache = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/cache");
+    let (prior, _) = GaussianPosePrior::default_for_model(&model, &cache);
+    println!("pose prior: {}", prior.source);
     let seq = generate(
         &model,
         &SyntheticConfig {
@@ -56,12 +81,23 @@ fn main() {
     };
     let fitter = |solver| FrameFitter::new(&model, &prior, FitConfig::default(), 3, solver);
     // First frame (cold start) timed on its own, then the whole sequence.
-    for (name, solver) in [
-        ("LM (ours)", Solver::LevenbergMarquardt),
-        ("Adam literal", Solver::Adam(AdamSchedule::default())),
-        ("Adam scaled", Solver::Adam(AdamSchedule::scaled())),
+    // VPoser rows: speed only. No real weights ship, so the decoder is random (identity output
+    // bias) and cannot represent the walk: its accuracy here means nothing and is not printed.
+    let decoder = random_vposer();
+    for (name, solver, vposer) in [
+        ("LM (ours)", Solver::LevenbergMarquardt, false),
+        ("Adam literal", Solver::Adam(AdamSchedule::default()), false),
+        ("Adam scaled", Solver::Adam(AdamSchedule::scaled()), false),
+        ("LM + VPoser latent", Solver::LevenbergMarquardt, true),
+        ("Adam scaled + VPoser", Solver::Adam(AdamSchedule::scaled()), true),
     ] {
-        let f = fitter(solver);
+        let mut f = fitter(solver);
+        if vposer {
+            f = f.with_vposer(LatentPose {
+                decoder: &decoder,
+                weight_latent: 0.05,
+            });
+        }
         let t0 = Instant::now();
         let first = f.fit(&seq.frames[0], None, Vec::new());
         let first_s = t0.elapsed().as_secs_f64();
@@ -78,6 +114,13 @@ fn main() {
             .map(|(fi, t)| frame_errors(&model, &fi.state, &t.pose, &seq.shape, fi.keypoints, fi.low_confidence))
             .collect();
         let s = summarize(&errs);
+        if vposer {
+            println!(
+                "{name:<22} {first_s:>10.4} {later_s:>12.5} {:>12.1}       n/a       n/a       n/a",
+                1.0 / later_s
+            );
+            continue;
+        }
         println!(
             "{name:<22} {first_s:>10.4} {later_s:>12.5} {:>12.1} {:>9.3} {:>9.3} {:>9.3}",
             1.0 / later_s,

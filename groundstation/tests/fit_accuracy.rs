@@ -5,10 +5,24 @@ use aircap_body::BodyModel;
 use aircap_body::frames::enu_from_body_model;
 use aircap_groundstation::fit::adam::AdamSchedule;
 use aircap_groundstation::fit::eval::{FrameErrors, SequenceSummary, frame_errors, summarize};
-use aircap_groundstation::fit::prior::GaussianPosePrior;
+use aircap_groundstation::fit::prior::{GaussianPosePrior, PriorTraining};
 use aircap_groundstation::fit::sequence::{SequenceConfig, fit_sequence};
 use aircap_groundstation::fit::synthetic::{SyntheticConfig, SyntheticSequence, generate};
 use aircap_groundstation::fit::{FitConfig, FrameFit, FrameFitter, Solver};
+
+/// The default prior, fitted on the prepared DeepMimic clips when present: the synthetic motion
+/// (the procedural walk) is then not the prior's training data.
+fn held_out_prior(m: &BodyModel) -> GaussianPosePrior {
+    let cache = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/cache");
+    let (prior, training) = GaussianPosePrior::default_for_model(m, &cache);
+    match training {
+        PriorTraining::DeepMimic { frames, .. } => assert!(frames > 100, "{}", prior.source),
+        PriorTraining::Procedural { reason } => {
+            eprintln!("WARNING: models/cache missing ({reason}); the prior is fitted on the test motion")
+        }
+    }
+    prior
+}
 
 fn errors(m: &BodyModel, seq: &SyntheticSequence, fits: &[FrameFit]) -> Vec<FrameErrors> {
     fits.iter()
@@ -32,7 +46,7 @@ fn per_frame(
 #[test]
 fn per_frame_lm_meets_joint_error_bounds() {
     let m = BodyModel::embedded_default();
-    let prior = GaussianPosePrior::default_procedural();
+    let prior = held_out_prior(&m);
     let seq = generate(
         &m,
         &SyntheticConfig {
@@ -54,7 +68,7 @@ fn per_frame_lm_meets_joint_error_bounds() {
 #[test]
 fn camera_refinement_reduces_root_error_against_logged_poses() {
     let m = BodyModel::embedded_default();
-    let prior = GaussianPosePrior::default_procedural();
+    let prior = held_out_prior(&m);
     let (mut refined, mut logged, mut mpjpe_refined, mut mpjpe_logged) = (0.0, 0.0, 0.0, 0.0);
     for seed in 1..=4 {
         let seq = generate(
@@ -95,7 +109,7 @@ fn camera_refinement_reduces_root_error_against_logged_poses() {
 #[test]
 fn sequence_mode_beats_per_frame_and_shares_one_shape() {
     let m = BodyModel::embedded_default();
-    let prior = GaussianPosePrior::default_procedural();
+    let prior = held_out_prior(&m);
     let seq = generate(
         &m,
         &SyntheticConfig {
@@ -131,7 +145,7 @@ fn sequence_mode_beats_per_frame_and_shares_one_shape() {
 #[test]
 fn frames_with_one_or_no_view_do_not_jump() {
     let m = BodyModel::embedded_default();
-    let prior = GaussianPosePrior::default_procedural();
+    let prior = held_out_prior(&m);
     let mut seq = generate(
         &m,
         &SyntheticConfig {
@@ -179,7 +193,7 @@ fn frames_with_one_or_no_view_do_not_jump() {
 #[test]
 fn adam_schedule_runs_on_the_same_objective() {
     let m = BodyModel::embedded_default();
-    let prior = GaussianPosePrior::default_procedural();
+    let prior = held_out_prior(&m);
     let seq = generate(
         &m,
         &SyntheticConfig {

@@ -1,6 +1,7 @@
 //! Benchmarks (a plain bench binary, `harness = false`):
 //! - simulated seconds per wall second for the default 3-MAV scenario, 60 s, flying, no rendering;
-//! - rendering frames per second at 640×480 and 1920×1080 (1 thread and all cores).
+//! - rendering frames per second at 320×240, 640×480 and 1920×1080 (1 thread and all cores),
+//!   the median of several timed batches (the machine is shared; the median resists bursts).
 //!
 //! `cargo bench -p aircap-hil --bench sim_speed`
 
@@ -51,20 +52,44 @@ fn main() {
         t0.elapsed().as_secs_f64() * 1e3
     );
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    for (wpx, hpx) in [(640, 480), (1920, 1080)] {
+    for (wpx, hpx) in [(320, 240), (640, 480), (1920, 1080)] {
         let k = Intrinsics::from_hfov(wpx, hpx, 70f64.to_radians());
         for th in [1, threads] {
-            let n = if wpx > 1000 { 5 } else { 20 };
-            let t0 = Instant::now();
-            for _ in 0..n {
-                std::hint::black_box(render(&Scene::new(w.terrain(), &posed), &k, &c.camera_pose, th));
-            }
-            let dt = t0.elapsed().as_secs_f64() / n as f64;
+            let n = match wpx {
+                ..400 => 40,
+                400..1000 => 10,
+                _ => 2,
+            };
+            let mut batches: Vec<(f64, Option<f64>)> = (0..5)
+                .map(|_| {
+                    let (t0, cpu0) = (Instant::now(), thread_cpu_s());
+                    for _ in 0..n {
+                        std::hint::black_box(render(&Scene::new(w.terrain(), &posed), &k, &c.camera_pose, th));
+                    }
+                    let cpu = cpu0.zip(thread_cpu_s()).map(|(a, b)| (b - a) / n as f64);
+                    (t0.elapsed().as_secs_f64() / n as f64, cpu)
+                })
+                .collect();
+            batches.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let (dt, cpu) = batches[batches.len() / 2];
+            // With one thread the frame renders on this thread, so its CPU time is the frame's
+            // cost without the time other processes held the core.
+            let cpu = match (th, cpu) {
+                (1, Some(c)) => format!(", {:.1} ms CPU → {:.1} FPS per core", c * 1e3, 1.0 / c),
+                _ => String::new(),
+            };
             println!(
-                "render {wpx}×{hpx}, {th} thread(s): {:.1} ms/frame → {:.1} FPS",
+                "render {wpx}×{hpx}, {th} thread(s): {:.1} ms/frame wall → {:.1} FPS{cpu} (median of 5 batches of {n})",
                 dt * 1e3,
                 1.0 / dt
             );
         }
     }
+}
+
+/// CPU time of the calling thread (Linux `/proc/thread-self/schedstat`, ns on CPU), if readable.
+fn thread_cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns as f64 * 1e-9)
 }

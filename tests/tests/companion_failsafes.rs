@@ -147,8 +147,7 @@ fn low_battery_lands() {
         assert!(frac <= 0.5 && frac > 0.3, "landing started at {frac:.2} of the pack");
     }
     rig.wait_until("landed and disarmed", 40.0, Rig::landed_and_disarmed);
-    // And it stays down: a new takeoff is not refused by the mission for the battery, but
-    // the operator sees the alert; here just check it did not climb again.
+    // It stays down (the failsafe does not re-arm or climb by itself).
     std::thread::sleep(Duration::from_secs(1));
     assert!(rig.position().is_some_and(|p| p[2] < 1.5), "{:?}", rig.position());
 }

@@ -99,7 +99,9 @@ fn takeoff_follow_record_land_against_hil() {
     )
     .unwrap();
     std::thread::sleep(Duration::from_secs(3));
-    let z = [z_comp, z_hil];
+    // The CLI attaches to the hil's hub only: a client of one router reaches the companion
+    // (a router connected to the hub) through it.
+    let z = [z_hil];
 
     // An independent count of the frames the hil camera publishes for MAV 1.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));

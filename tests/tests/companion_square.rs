@@ -26,7 +26,12 @@ fn takeoff_fly_a_square_land_against_hil() {
         ([-6.0, -2.0, 8.0], 180.0),
     ];
     for (c, yaw_deg) in corners {
-        let (e, n, u, y) = (c[0].to_string(), c[1].to_string(), c[2].to_string(), yaw_deg.to_string());
+        let (e, n, u, y) = (
+            c[0].to_string(),
+            c[1].to_string(),
+            c[2].to_string(),
+            yaw_deg.to_string(),
+        );
         rig.command_ok(&[
             "goto",
             &e,
@@ -45,10 +50,18 @@ fn takeoff_fly_a_square_land_against_hil() {
         let v = s.state.as_ref().expect("vehicle state");
         let d = distance_m(&v.position_enu_m, &c);
         eprintln!("corner {c:?}: reported {:?}, {d:.2} m off", v.position_enu_m);
-        assert!(d <= CORNER_TOLERANCE_M, "corner {c:?}: reported {:?} ({d:.2} m off)", v.position_enu_m);
+        assert!(
+            d <= CORNER_TOLERANCE_M,
+            "corner {c:?}: reported {:?} ({d:.2} m off)",
+            v.position_enu_m
+        );
         let yaw = yaw_ned_rad(v).expect("finite attitude");
         let dy = angle_diff_rad(yaw, yaw_deg.to_radians()).abs().to_degrees();
-        assert!(dy < 10.0, "corner {c:?}: heading {:.1}°, wanted {yaw_deg}°", yaw.to_degrees());
+        assert!(
+            dy < 10.0,
+            "corner {c:?}: heading {:.1}°, wanted {yaw_deg}°",
+            yaw.to_degrees()
+        );
         assert_eq!(s.mission_now(), Some(MissionState::Holding));
     }
 
@@ -59,5 +72,8 @@ fn takeoff_fly_a_square_land_against_hil() {
 
     rig.command_ok(&["land", "--wait", "completed", "--timeout-s", "60"]);
     rig.wait_until("landed and disarmed", 15.0, Rig::landed_and_disarmed);
-    assert!(rig.seen.lock().unwrap().max_up_m < 9.5, "no overshoot above the commanded 8 m");
+    assert!(
+        rig.seen.lock().unwrap().max_up_m < 9.5,
+        "no overshoot above the commanded 8 m"
+    );
 }

@@ -1,5 +1,6 @@
-//! Prepared motion clips: `.npz` with `fps` (scalar or (1,)), `root_translation_m` (T,3),
-//! `pose_axis_angle` (T,J,3), optional `joint_names` (J,) — body-model frame (SMPL, y up).
+//! Prepared motion clips: `.npz` with `fps` (scalar or (1,)), `pelvis_position_m` (T,3) or
+//! else `root_translation_m` (T,3), `pose_axis_angle` (T,J,3), optional `joint_names` (J,) —
+//! body-model frame (SMPL, y up).
 
 use std::path::Path;
 
@@ -21,9 +22,17 @@ impl MotionClip {
         if fps.is_nan() || fps <= 0.0 {
             return Err(npz.bad_value("fps", format!("{fps} is not a positive frame rate")));
         }
-        let root = npz.floats("root_translation_m")?;
+        // `BodyPose::root_translation_m` is where the pelvis ends up. Prepared clips carry it as
+        // `pelvis_position_m`; `root_translation_m` there is SMPL's `transl` (an offset added
+        // after skinning, ≈ one pelvis height lower), used only when the pelvis key is absent.
+        let root_key = if npz.has("pelvis_position_m") {
+            "pelvis_position_m"
+        } else {
+            "root_translation_m"
+        };
+        let root = npz.floats(root_key)?;
         if root.ndim() != 2 || root.shape()[1] != 3 {
-            return Err(npz.bad_shape("root_translation_m", root.shape(), "(T, 3)"));
+            return Err(npz.bad_shape(root_key, root.shape(), "(T, 3)"));
         }
         let t = root.shape()[0];
         let pose = npz.floats("pose_axis_angle")?;

@@ -90,11 +90,15 @@ struct Pending {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum PendingKind {
-    Takeoff { altitude_m: f64 },
+    Takeoff {
+        altitude_m: f64,
+    },
     Land,
     Rtl,
     /// Completes when the vehicle is within `goto_reached_m` of the target.
-    GoTo { target_enu_m: [f64; 3] },
+    GoTo {
+        target_enu_m: [f64; 3],
+    },
 }
 
 /// Which stage of the takeoff sequence awaits an autopilot result.
@@ -283,7 +287,13 @@ impl Mission {
                         request_id: id,
                         result: AckResult::Accepted,
                     });
-                    if matches!(self.pending, Some(Pending { kind: PendingKind::GoTo { .. }, .. })) {
+                    if matches!(
+                        self.pending,
+                        Some(Pending {
+                            kind: PendingKind::GoTo { .. },
+                            ..
+                        })
+                    ) {
                         self.supersede("follow", &mut out);
                     }
                     self.internal_failsafe = false;
@@ -393,7 +403,10 @@ impl Mission {
                     out.push(reject(&format!("not flying (state {s:?})")));
                 }
             }
-            CommandKind::GoTo { position_enu_m, yaw_deg } => {
+            CommandKind::GoTo {
+                position_enu_m,
+                yaw_deg,
+            } => {
                 let steering = matches!(
                     s,
                     MissionState::Holding | MissionState::Searching | MissionState::Following

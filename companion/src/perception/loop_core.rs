@@ -18,8 +18,8 @@ use super::projection::{PersonModel, PoseUncertainty, box_to_point, point_to_roi
 use super::roi::RoiFeedback;
 use super::task_config::PerceptionConfig;
 use super::worker::DetectionJob;
-use crate::camera::pose_history::{PoseHistory, PoseLookupError, PoseSample};
 use crate::camera::CapturedFrame;
+use crate::camera::pose_history::{PoseHistory, PoseLookupError, PoseSample};
 use crate::cdt::{CdtFilter, InvalidCdtParams, MeasurementOutcome, Observer, PersonMeasurement};
 
 /// Counters for health reporting.
@@ -60,7 +60,11 @@ fn finite_cov(c: &[[f64; 3]; 3]) -> Option<Matrix3<f64>> {
 
 /// Pose uncertainty of a camera whose antenna covariance is `antenna_cov_m2` (typical GNSS
 /// figures when unknown); the lever arm follows from the camera pose and the mount.
-pub fn pose_uncertainty(pose: &CameraPose, mount: &CameraMount, antenna_cov_m2: Option<Matrix3<f64>>) -> PoseUncertainty {
+pub fn pose_uncertainty(
+    pose: &CameraPose,
+    mount: &CameraMount,
+    antenna_cov_m2: Option<Matrix3<f64>>,
+) -> PoseUncertainty {
     let mut u = PoseUncertainty::typical();
     if let Some(c) = antenna_cov_m2 {
         u.antenna_position_cov_m2 = c;

@@ -67,8 +67,9 @@ impl RoiPolicy {
             h *= s;
         }
         // Slide inside the image (continuous extent −½ .. size − ½).
-        let x0 = (cx - 0.5 * w).clamp(-0.5, iw - 0.5 - w);
-        let y0 = (cy - 0.5 * h).clamp(-0.5, ih - 0.5 - h);
+        // (`max`: after the scaling above, w may exceed iw by a rounding error.)
+        let x0 = (cx - 0.5 * w).clamp(-0.5, (iw - 0.5 - w).max(-0.5));
+        let y0 = (cy - 0.5 * h).clamp(-0.5, (ih - 0.5 - h).max(-0.5));
         let px0 = (x0 + 0.5).round().max(0.0) as u32;
         let py0 = (y0 + 0.5).round().max(0.0) as u32;
         CropRect {
@@ -147,5 +148,23 @@ mod tests {
             Some(&fb(0.0, -500.0, -500.0, 2000.0, 2000.0)),
         );
         assert_eq!(c, CropRect::full(640, 480));
+    }
+
+    #[test]
+    fn roi_larger_than_the_image_never_panics_on_rounding() {
+        // Found by the hil test: scaling a too-large 4:3 ROI down to 320×240 left w a few ulps
+        // above the image width, and the slide's clamp bounds crossed.
+        let p = RoiPolicy::default();
+        for k in 0..2000 {
+            let x1 = 320.0 + k as f64 * 0.37;
+            let y1 = 240.0 + k as f64 * 0.29;
+            let c = p.crop(
+                320,
+                240,
+                Timestamp::ZERO,
+                Some(&fb(0.0, -3.1 * k as f64 / 7.0, -1.0, x1, y1)),
+            );
+            assert!(c.x0_px + c.width_px <= 320 && c.y0_px + c.height_px <= 240, "{c:?}");
+        }
     }
 }

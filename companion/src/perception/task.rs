@@ -94,7 +94,8 @@ fn record<T: serde::Serialize>(
     }
 }
 
-/// Runs until the camera, the state stream or the Zenoh session ends (then `Ok`).
+/// Runs until the own state stream or the Zenoh session ends (then `Ok`); a closed camera
+/// channel only stops own detections.
 pub async fn run_perception(inputs: PerceptionInputs) -> Result<(), PerceptionError> {
     let PerceptionInputs {
         session,
@@ -116,10 +117,15 @@ pub async fn run_perception(inputs: PerceptionInputs) -> Result<(), PerceptionEr
     };
     let mut link = TeamLink::open_with(&session, keys, mav, config.team_silence_timeout_s, options).await?;
     link.publish_calibration(&calibration).await?;
+    let mut frames_open = true;
     loop {
         tokio::select! {
-            f = frames.recv() => {
-                let Some(f) = f else { break };
+            f = frames.recv(), if frames_open => {
+                // Without a camera we still fuse teammates' detections and publish.
+                let Some(f) = f else {
+                    frames_open = false;
+                    continue;
+                };
                 match core.job_for(f) {
                     Ok(job) => worker.submit(job),
                     Err(e) => tracing::debug!(error = %e, "frame without a pose, skipped"),

@@ -49,14 +49,12 @@ impl PreparedPerson {
         Ok(PreparedPerson { model, shape, mesh })
     }
 
-    /// The clip's pose at `t_s`, in place (no horizontal travel). The prepared clips store SMPL's
-    /// `transl` (pelvis = J_pelvis(rest) + transl, docs/models.md) while `BodyPose` wants the
-    /// pelvis position, so the rest pelvis is added here.
+    /// The clip's pose at `t_s`, in place (no horizontal travel): the loaded clip's root is the
+    /// pelvis position (`MotionClip::load_npz` reads `pelvis_position_m`); only its height is kept.
     pub fn clip_pose(&self, clip: &MotionClip, t_s: f64) -> BodyPose {
         let mut pose = clip.sample(t_s, Playback::Loop);
         let pelvis_rest = self.model.rest_joints(&self.shape)[0];
         pose.root_translation_m.x = pelvis_rest.x;
-        pose.root_translation_m.y += pelvis_rest.y;
         pose.root_translation_m.z = pelvis_rest.z;
         pose
     }

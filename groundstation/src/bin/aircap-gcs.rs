@@ -2,8 +2,10 @@
 //!
 //! `aircap-gcs --fleet F --connect tcp/127.0.0.1:P cmd takeoff 8 [--mav N]` sends an
 //! OperatorCommand and prints each targeted MAV's acknowledgement; `status` prints the
-//! companions' heartbeats and states. Exit code 0 when every targeted MAV acknowledged
-//! positively, 1 otherwise.
+//! companions' heartbeats and states; `cmd goto E N U [--yaw-deg Y]` flies to a fleet-frame
+//! position and holds there. The CLI is a Zenoh client: connect it to any one router (the hil
+//! hub, a base station or any companion) and it reaches the whole fleet. Exit code 0 when
+//! every targeted MAV acknowledged positively, 1 otherwise.
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -53,13 +55,17 @@ enum What {
 
 #[derive(Subcommand, Clone)]
 enum Kind {
-    Takeoff { altitude_m: f64 },
+    Takeoff {
+        altitude_m: f64,
+    },
     Follow,
     Hold,
     Land,
     Rtl,
     Abort,
-    RecordStart { session: String },
+    RecordStart {
+        session: String,
+    },
     RecordStop,
     /// Fly to a fleet-frame position (east, north, up in metres about the fleet origin) and hold.
     Goto {

@@ -39,6 +39,8 @@ pub struct SyntheticConfig {
     pub detectors: Vec<KeypointLayout>,
     /// Standard deviation of the true shape coefficients.
     pub shape_std: f64,
+    /// The motion to film; `None`: the procedural walk at `walk_speed_mps`.
+    pub motion: Option<MotionClip>,
 }
 
 impl Default for SyntheticConfig {
@@ -60,6 +62,7 @@ impl Default for SyntheticConfig {
             walk_speed_mps: 1.2,
             detectors: vec![KeypointLayout::Halpe26, KeypointLayout::Body25],
             shape_std: 0.7,
+            motion: None,
         }
     }
 }
@@ -95,7 +98,10 @@ pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
     let gauss = Normal::new(0.0, 1.0).unwrap_or_else(|_| unreachable!());
     let n = |rng: &mut ChaCha8Rng| gauss.sample(rng);
     let shape = Shape((0..model.num_shape()).map(|_| cfg.shape_std * n(&mut rng)).collect());
-    let clip = MotionClip::procedural_walk(cfg.walk_speed_mps);
+    let clip = cfg
+        .motion
+        .clone()
+        .unwrap_or_else(|| MotionClip::procedural_walk(cfg.walk_speed_mps));
     let intr = Intrinsics::from_hfov(1920, 1080, 70f64.to_radians());
     let e = enu_from_body_model();
     // Per camera: bearing around the person and a constant + slowly drifting logged-pose error.

@@ -162,14 +162,35 @@ mod tests {
         let data = vec![0u8; 100 * 80 * 3];
         let img = RgbImage::new(100, 80, &data).unwrap();
         // A 10×20 box centred at (50, 40), doubled: a 40 px square.
-        let b = PixelRect { x_min_px: 45.0, y_min_px: 30.0, x_max_px: 55.0, y_max_px: 50.0 };
+        let b = PixelRect {
+            x_min_px: 45.0,
+            y_min_px: 30.0,
+            x_max_px: 55.0,
+            y_max_px: 50.0,
+        };
         let c = BlazePose::search_crop(&img, &b, 2.0).unwrap();
-        assert_eq!(c, CropRect { x0_px: 30, y0_px: 20, width_px: 41, height_px: 41 });
+        assert_eq!(
+            c,
+            CropRect {
+                x0_px: 30,
+                y0_px: 20,
+                width_px: 41,
+                height_px: 41
+            }
+        );
         // At the corner the square is cut by the image.
-        let corner = PixelRect { x_min_px: 90.0, y_min_px: 70.0, x_max_px: 99.0, y_max_px: 79.0 };
+        let corner = PixelRect {
+            x_min_px: 90.0,
+            y_min_px: 70.0,
+            x_max_px: 99.0,
+            y_max_px: 79.0,
+        };
         let c = BlazePose::search_crop(&img, &corner, 2.0).unwrap();
         assert_eq!((c.x0_px + c.width_px, c.y0_px + c.height_px), (100, 80));
-        let nan = PixelRect { x_min_px: f64::NAN, ..b };
+        let nan = PixelRect {
+            x_min_px: f64::NAN,
+            ..b
+        };
         assert!(BlazePose::search_crop(&img, &nan, 2.0).is_none());
     }
 }

@@ -18,7 +18,9 @@ use aircap_protocol::{
     GpsFix, Heartbeat, MavId, MissionState, NodeRole, PersonEstimate, Timestamp, TrackStatus, VehicleState,
 };
 use aircap_tests::{ChildGuard, bin_path, workspace_root};
-use aircap_transport::{SessionMode, TypedPublisher, TypedSubscriber, ZenohEndpoints, free_loopback_port, open_session};
+use aircap_transport::{
+    SessionMode, TypedPublisher, TypedSubscriber, ZenohEndpoints, free_loopback_port, open_session,
+};
 
 /// A base port with base, base+10 and base+20 free on loopback UDP (the hil's 3 MAVs).
 pub fn free_mavlink_base() -> u16 {
@@ -169,7 +171,10 @@ impl Rig {
             hil,
         };
         rig.wait_until("the companion's heartbeat through the hub", 30.0, |s| {
-            s.mission_now().is_some() && s.state.as_ref().is_some_and(|v| !matches!(v.gps.fix, GpsFix::NoGps | GpsFix::NoFix | GpsFix::Fix2d))
+            s.mission_now().is_some()
+                && s.state
+                    .as_ref()
+                    .is_some_and(|v| !matches!(v.gps.fix, GpsFix::NoGps | GpsFix::NoFix | GpsFix::Fix2d))
         });
         rig
     }
@@ -197,7 +202,12 @@ impl Rig {
     /// Run `aircap-gcs` as a client of the hub only.
     pub fn gcs(&self, args: &[&str]) -> Output {
         let out = Command::new(bin_path("aircap-gcs").unwrap())
-            .args(["--fleet", "aircap", "--connect", &format!("tcp/127.0.0.1:{}", self.hub_port)])
+            .args([
+                "--fleet",
+                "aircap",
+                "--connect",
+                &format!("tcp/127.0.0.1:{}", self.hub_port),
+            ])
             .args(args)
             .stderr(Stdio::inherit())
             .output()

@@ -44,24 +44,31 @@ pub fn plot_error_over_time(path: &Path, methods: &[(&str, &[FrameErrors])]) -> 
         .map(|m| m.1.iter().map(|e| e.keypoints).max().unwrap_or(1))
         .unwrap_or(1)
         .max(1) as f64;
+    let caption = format!("MPJPE per frame (grey bars: usable keypoints, full height = {max_kp})");
     let mut chart = ChartBuilder::on(&root)
-        .caption("MPJPE per frame (grey: usable keypoints)", ("sans-serif", 22))
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(55)
+        .caption(caption, ("sans-serif", 24))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(75)
         .build_cartesian_2d(0f64..n as f64, 0f64..max_err)
         .map_err(|e| err(path, e))?;
     chart
         .configure_mesh()
         .x_desc("frame")
         .y_desc("MPJPE [m]")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.3}"))
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.12))
         .draw()
         .map_err(|e| err(path, e))?;
     if let Some((_, first)) = methods.first() {
         chart
             .draw_series(first.iter().enumerate().map(|(i, e)| {
                 let h = e.keypoints as f64 / max_kp * max_err * 0.9;
-                Rectangle::new([(i as f64, 0.0), (i as f64 + 0.9, h)], RGBColor(220, 220, 220).filled())
+                Rectangle::new([(i as f64, 0.0), (i as f64 + 0.9, h)], RGBColor(228, 228, 228).filled())
             }))
             .map_err(|e| err(path, e))?;
     }
@@ -78,7 +85,9 @@ pub fn plot_error_over_time(path: &Path, methods: &[(&str, &[FrameErrors])]) -> 
     }
     chart
         .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(("sans-serif", 16))
+        .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
         .draw()
         .map_err(|e| err(path, e))?;
@@ -87,7 +96,7 @@ pub fn plot_error_over_time(path: &Path, methods: &[(&str, &[FrameErrors])]) -> 
 
 /// Box plots of the root-position error per method.
 pub fn plot_root_boxplots(path: &Path, methods: &[(&str, &[FrameErrors])]) -> Result<(), PlotError> {
-    let root = BitMapBackend::new(path, (800, 500)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1000, 550)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let names: Vec<String> = methods.iter().map(|m| m.0.to_string()).collect();
     let max = methods
@@ -96,15 +105,27 @@ pub fn plot_root_boxplots(path: &Path, methods: &[(&str, &[FrameErrors])]) -> Re
         .fold(0.1, f64::max)
         * 1.1;
     let mut chart = ChartBuilder::on(&root)
-        .caption("Root position error", ("sans-serif", 22))
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(55)
+        .caption(
+            "Root position error per frame (box: quartiles, whiskers: 1.5 IQR)",
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(75)
         .build_cartesian_2d(names.into_segmented(), 0f32..max as f32)
         .map_err(|e| err(path, e))?;
     chart
         .configure_mesh()
-        .y_desc("error [m]")
+        .y_desc("root position error [m]")
+        .x_label_formatter(&|v| match v {
+            SegmentValue::CenterOf(s) | SegmentValue::Exact(s) => s.to_string(),
+            SegmentValue::Last => String::new(),
+        })
+        .y_label_formatter(&|v| format!("{v:.2}"))
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.12))
         .draw()
         .map_err(|e| err(path, e))?;
     for (k, (name, errs)) in methods.iter().enumerate() {
@@ -113,7 +134,10 @@ pub fn plot_root_boxplots(path: &Path, methods: &[(&str, &[FrameErrors])]) -> Re
         let c = COLOURS[k % COLOURS.len()];
         chart
             .draw_series(std::iter::once(
-                Boxplot::new_vertical(SegmentValue::CenterOf(&names[k]), &q).style(c),
+                Boxplot::new_vertical(SegmentValue::CenterOf(&names[k]), &q)
+                    .width(60)
+                    .whisker_width(0.6)
+                    .style(c.stroke_width(3)),
             ))
             .map_err(|e| err(path, e))?;
         let _ = name;

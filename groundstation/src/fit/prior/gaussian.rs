@@ -185,7 +185,11 @@ fn load_deepmimic(model: &BodyModel, models_cache: &Path) -> Result<Vec<MotionCl
         .iter()
         .map(|p| {
             let clip = MotionClip::load_npz(p).map_err(|e| e.to_string())?;
-            if clip.frames.iter().any(|f| f.joint_axis_angle.len() != model.num_joints()) {
+            if clip
+                .frames
+                .iter()
+                .any(|f| f.joint_axis_angle.len() != model.num_joints())
+            {
                 return Err(format!("{}: joint count differs from the model's", p.display()));
             }
             let mut out = clip.retargeted(model.parents(), &from, &to);

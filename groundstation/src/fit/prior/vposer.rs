@@ -180,7 +180,9 @@ impl VPoserDecoder {
             let (r, d_r) = matrix_from_6d_with_derivatives(va, vb);
             let theta = axis_angle_from_matrix(&r);
             // dR·Rᵀ = [δφ]× (a world-side increment); dθ = J_l(θ)⁻¹ δφ.
-            let jl_inv = so3_left_jacobian(&theta).try_inverse().unwrap_or_else(Matrix3::identity);
+            let jl_inv = so3_left_jacobian(&theta)
+                .try_inverse()
+                .unwrap_or_else(Matrix3::identity);
             let mut d_theta_d_out = Matrix3x6::zeros();
             for (k, dr) in d_r.iter().enumerate() {
                 let s = dr * r.transpose();
