@@ -143,7 +143,7 @@ async fn main() {
             tick.tick().await;
             let now = wall();
             let _ = state_tx.send(state(now, mav_p, q));
-            if k % 3 == 0 {
+            if k.is_multiple_of(3) {
                 let f = CapturedFrame {
                     stamp: now,
                     seq: k,

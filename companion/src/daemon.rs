@@ -206,6 +206,38 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     };
     let internal_error: Arc<Mutex<Option<String>>> = Arc::new(Mutex::new(None));
     let camera_dropped = Arc::new(AtomicU64::new(0));
+    // Perception: detector, CDT and team sharing run in their own task, fed with camera frames
+    // and own states; it publishes detections and the person estimate (never VehicleState).
+    let (perception_tx, perception_rx) = mpsc::channel::<CapturedFrame>(2);
+    if let Some(pcfg) = cfg.perception.clone() {
+        let rec = recorder.clone();
+        let sink: crate::perception::task::RecordSink = Box::new(move |it| {
+            if let Some(r) = lock(&rec).as_ref() {
+                r.record_json(
+                    it.topic,
+                    crate::recording::schemas::aircap(it.type_name),
+                    it.stamp,
+                    &it.value,
+                );
+            }
+        });
+        let inputs = crate::perception::PerceptionInputs {
+            session: session.clone(),
+            keys: keys.clone(),
+            mav,
+            calibration: calibration.clone(),
+            config: pcfg,
+            frames: perception_rx,
+            states: link.states(),
+            record: Some(sink),
+        };
+        let err = internal_error.clone();
+        tokio::spawn(async move {
+            if let Err(e) = crate::perception::run_perception(inputs).await {
+                *lock(&err) = Some(format!("perception: {e}"));
+            }
+        });
+    }
     let source: Option<Box<dyn CameraSource>> = match &cfg.camera.source {
         CameraSourceConfig::Hil => Some(Box::new(HilCamera {
             session: session.clone(),
@@ -236,7 +268,8 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 if let Some(r) = lock(&rec).as_ref() {
                     r.record_image(&f, &frame_id);
                 }
-                // Perception (its own issue) takes frames from here.
+                // Full: the detector is behind; it keeps only the newest frame anyway.
+                let _ = perception_tx.try_send(f.clone());
             }
         });
     }

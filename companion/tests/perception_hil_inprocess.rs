@@ -316,7 +316,7 @@ fn three_mavs_track_the_walking_person_with_the_sim_detector() {
         .collect();
     let r = run(detectors);
     eprintln!("sim detector: {r:?}");
-    assert_tracks(&r, 1.0, 2.5);
+    assert_tracks(&r, 1.0, 2.0);
 }
 
 #[test]
@@ -338,7 +338,7 @@ fn three_mavs_track_the_walking_person_with_the_real_detector() {
         "too few scored frames: {}",
         r.frames_with_person
     );
-    assert!(recall > 0.7, "recall {recall:.3}");
-    assert!(precision > 0.8, "precision {precision:.3}");
-    assert_tracks(&r, 1.0, 2.5);
+    assert!(recall > 0.9, "recall {recall:.3}");
+    assert!(precision > 0.9, "precision {precision:.3}");
+    assert_tracks(&r, 1.0, 2.0);
 }

@@ -4,6 +4,6 @@
 //! [`operator`] sends operator commands and follows their acknowledgements.
 
 pub mod fit;
+pub mod keypoints2d;
 pub mod operator;
 pub mod tracking_eval;
-pub mod keypoints2d;

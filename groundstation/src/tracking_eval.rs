@@ -35,7 +35,10 @@ pub struct TrackingEvaluator {
 
 impl TrackingEvaluator {
     pub fn new(ignore_before: Option<Timestamp>) -> Self {
-        TrackingEvaluator { ignore_before, ..Default::default() }
+        TrackingEvaluator {
+            ignore_before,
+            ..Default::default()
+        }
     }
 
     pub fn add_truth(&mut self, t: &PersonTruth) {
@@ -46,7 +49,10 @@ impl TrackingEvaluator {
         if self.ignore_before.is_some_and(|t| e.stamp < t) || e.status == TrackStatus::Searching {
             return;
         }
-        self.estimates.entry(e.producer).or_default().push((e.stamp, e.position_enu_m, e.status));
+        self.estimates
+            .entry(e.producer)
+            .or_default()
+            .push((e.stamp, e.position_enu_m, e.status));
     }
 
     /// True pelvis position at `t`, linearly interpolated between neighbouring samples.

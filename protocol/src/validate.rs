@@ -227,7 +227,10 @@ impl Validate for OperatorCommand {
             }
             CommandKind::Takeoff { altitude_m } => positive("altitude_m", *altitude_m),
             CommandKind::SetFormation(f) => f.validate(),
-            CommandKind::GoTo { position_enu_m, yaw_deg } => {
+            CommandKind::GoTo {
+                position_enu_m,
+                yaw_deg,
+            } => {
                 finite_all("position_enu_m", position_enu_m)?;
                 yaw_deg.map_or(Ok(()), |y| finite("yaw_deg", y))
             }

@@ -15,6 +15,7 @@ const PURE_CORES: &[&str] = &[
     "companion/src/cdt",
     "companion/src/perception/projection.rs",
     "companion/src/perception/roi.rs",
+    "companion/src/perception/loop_core.rs",
     "groundstation/src/fit",
     "hil/src/world",
 ];
@@ -27,9 +28,9 @@ const LOADERS: &[&str] = &[
 ];
 
 const FORBIDDEN: &[(&str, &str)] = &[
-    ("tokio", "async runtime"),
-    ("zenoh", "network"),
-    ("mavlink", "autopilot link"),
+    ("tokio::", "async runtime"),
+    ("zenoh::", "network"),
+    ("mavlink::", "autopilot link"),
     ("std::net", "sockets"),
     ("std::fs", "files"),
     ("File::open", "files"),

@@ -23,6 +23,9 @@ pub struct CompanionConfig {
     pub failsafe: FailsafeConfig,
     pub mission: MissionConfig,
     pub recording: RecordingConfig,
+    /// Person detection and tracking; absent = no perception (e.g. a pure flight test).
+    #[serde(default)]
+    pub perception: Option<crate::perception::PerceptionConfig>,
 }
 
 /// Geodetic origin of the fleet ENU frame. `alt_m` must be in the same vertical datum the

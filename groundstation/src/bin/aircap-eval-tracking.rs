@@ -31,12 +31,18 @@ struct Args {
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::from_default_env()).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .init();
     let args = Args::parse();
     let keys = FleetKeys::new(&args.fleet)?;
-    let endpoints = ZenohEndpoints { connect: args.connect.clone(), ..ZenohEndpoints::loopback(0, &[]) };
+    let endpoints = ZenohEndpoints {
+        connect: args.connect.clone(),
+        ..ZenohEndpoints::loopback(0, &[])
+    };
     let session = open_session(&endpoints).await.context("opening the Zenoh session")?;
-    let mut truth = TypedSubscriber::<PersonTruth>::new(&session, keys.key(Node::Simulator, Topic::PersonTruth)).await?;
+    let mut truth =
+        TypedSubscriber::<PersonTruth>::new(&session, keys.key(Node::Simulator, Topic::PersonTruth)).await?;
     let mut estimates = TypedSubscriber::<PersonEstimate>::new(&session, keys.every_node(Topic::Estimate)).await?;
 
     let mut eval: Option<TrackingEvaluator> = None;
@@ -69,7 +75,11 @@ async fn main() -> anyhow::Result<()> {
     if let Some(limit) = args.max_median_error_m
         && let Some(bad) = stats.iter().find(|s| s.horizontal_median_m > limit)
     {
-        anyhow::bail!("{} median horizontal error {:.2} m exceeds {limit} m", bad.mav, bad.horizontal_median_m);
+        anyhow::bail!(
+            "{} median horizontal error {:.2} m exceeds {limit} m",
+            bad.mav,
+            bad.horizontal_median_m
+        );
     }
     Ok(())
 }
