@@ -25,6 +25,9 @@ const LOADERS: &[&str] = &[
     "body/src/npz_read.rs",
     "body/src/npz_model.rs",
     "body/src/motion/npz.rs",
+    "groundstation/src/fit/prior/vposer.rs",
+    "groundstation/src/fit/prior/gaussian.rs",
+    "hil/src/world/person/motion.rs",
 ];
 
 const FORBIDDEN: &[(&str, &str)] = &[

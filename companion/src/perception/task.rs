@@ -68,8 +68,16 @@ pub fn build_detector(cfg: &PerceptionConfig) -> Result<Box<dyn PersonDetector>,
                 intra_threads: (*threads).max(1),
                 ..DetectorConfig::default()
             };
-            let lib = ort_library_path(&default_models_dir());
-            Box::new(OnnxDetector::load(model, &lib, config)?)
+            let models_dir = default_models_dir();
+            let lib = ort_library_path(&models_dir);
+            // A relative model path names a file in the models directory, so a config works
+            // whatever directory the daemon is started from.
+            let model = if model.is_relative() {
+                models_dir.join(model)
+            } else {
+                model.clone()
+            };
+            Box::new(OnnxDetector::load(&model, &lib, config)?)
         }
         DetectorChoice::Sim { seed, noise } => Box::new(SimDetector::new(*noise, *seed)),
     })

@@ -17,7 +17,9 @@ pub const DEFAULT_MODEL_DESCRIPTION: &str = "detectors/ssd_mobilenetv2_oidv4.tom
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum DetectorChoice {
-    /// The SSD/YOLO detector in ONNX Runtime; `model` is the description TOML.
+    /// The SSD/YOLO detector in ONNX Runtime; `model` is the description TOML, relative paths
+    /// are relative to the models directory (`AIRCAP_MODELS_DIR`, default `models/cache` of the
+    /// workspace the binary was built in).
     Onnx {
         model: PathBuf,
         #[serde(default = "default_threads")]

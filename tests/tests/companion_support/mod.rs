@@ -109,7 +109,10 @@ impl Rig {
         let base = free_mavlink_base();
         let (hub_port, comp_port) = (free_loopback_port(), free_loopback_port());
 
-        let mut text = std::fs::read_to_string(workspace_root().join("companion/config/hil-mav1.toml")).unwrap();
+        let text = std::fs::read_to_string(workspace_root().join("companion/config/hil-mav1.toml")).unwrap();
+        // These tests drive the flight logic with a scripted person estimate: the companion's
+        // own perception (which would publish its own estimates) stays off.
+        let mut text = without_perception(&text);
         let rec_dir = format!("dir = {:?}", dir.path().join("rec").display().to_string());
         let mut replace: Vec<(String, String)> = vec![
             ("udpout:127.0.0.1:14550".into(), format!("udpout:127.0.0.1:{base}")),
@@ -396,4 +399,15 @@ pub fn angle_diff_rad(a: f64, b: f64) -> f64 {
 
 pub fn distance_m(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// The config text without its `[perception]` table (the last table of the example configs).
+pub fn without_perception(config: &str) -> String {
+    let (head, tail) = match config.find("\n[perception]") {
+        Some(i) => config.split_at(i + 1),
+        None => return config.to_string(),
+    };
+    // Keep any table after [perception].
+    let rest = tail[1..].find("\n[").map(|j| &tail[j + 2..]).unwrap_or("");
+    format!("{head}{rest}")
 }
