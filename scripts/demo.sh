@@ -38,7 +38,7 @@ trap cleanup EXIT
 
 ZENOH_HUB=7447
 body=()
-[[ -f models/cache/body/anny_smpl_layout_lowres.npz ]] && body=(--body-model models/cache/body/anny_smpl_layout_lowres.npz)
+[[ -n "${AIRCAP_DEMO_BODY:-}" ]] && body=(--body-model "$AIRCAP_DEMO_BODY")
 echo "== world simulator (logs in $logs)"
 "$BIN/aircap-hil" --scenario hil/scenarios/default.toml --zenoh-listen $ZENOH_HUB "${body[@]}" >"$logs/hil.log" 2>&1 &
 pids+=($!)
