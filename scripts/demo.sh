@@ -64,7 +64,7 @@ echo "== record $session, follow"
 "${gcs[@]}" cmd follow
 echo "== capturing for $capture_s s"
 "$BIN/aircap-eval-tracking" --fleet aircap --connect "tcp/127.0.0.1:$ZENOH_HUB" \
-  --duration-s "$capture_s" --warmup-s 8 | tee "$logs/tracking-error.txt"
+  --duration-s "$capture_s" --warmup-s 8 --csv "$logs/tracking.csv" | tee "$logs/tracking-error.txt"
 echo "== stop recording, land"
 "${gcs[@]}" cmd record-stop
 "${gcs[@]}" cmd land --timeout-s 60 --wait completed || true

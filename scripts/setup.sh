@@ -6,7 +6,9 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-apt_pkgs=(fonts-dejavu-core)
+# Camera sources: GStreamer build headers + the base/good plugins the tests run (videotestsrc,
+# appsink, decodebin, jpegenc/avimux), pkg-config for gstreamer-sys, the V4L2 header the ABI test compiles against.
+apt_pkgs=(fonts-dejavu-core pkg-config libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev gstreamer1.0-plugins-base gstreamer1.0-plugins-good linux-libc-dev)
 missing=()
 for p in "${apt_pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if ((${#missing[@]})); then

@@ -18,11 +18,7 @@ use aircap_hil::render::{Scene, render};
 use aircap_hil::scenario::Scenario;
 use aircap_hil::world::World;
 use aircap_protocol::frames::{CameraMount, Quat, enu_from_frd_euler};
-use aircap_protocol::geodesy::Geodetic;
 use aircap_protocol::keys::{FleetKeys, Topic};
-use aircap_protocol::messages::{
-    AutopilotFamily, AutopilotStatus, BatteryStatus, FlightMode, GpsFix, GpsStatus, LinkHealth,
-};
 use aircap_protocol::{CameraCalibration, ImageEncoding, MavId, PersonEstimate, Timestamp, VehicleState};
 use aircap_transport::{TypedSubscriber, ZenohEndpoints, free_loopback_port, open_session};
 use nalgebra::Vector3;
@@ -38,37 +34,7 @@ fn wall() -> Timestamp {
 }
 
 fn state(t: Timestamp, p: [f64; 3], q: Quat) -> VehicleState {
-    VehicleState {
-        mav: MavId(1),
-        stamp: t,
-        position_enu_m: p,
-        geodetic: Geodetic::new(47.0, 8.0, 500.0),
-        velocity_enu_mps: [0.0; 3],
-        attitude: q,
-        position_cov_m2: [[0.25, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 1.0]],
-        velocity_cov_m2ps2: [[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]],
-        autopilot: AutopilotStatus {
-            family: AutopilotFamily::ArduPilot,
-            mode: FlightMode::Guided,
-            custom_mode: 4,
-            armed: true,
-        },
-        battery: BatteryStatus {
-            voltage_v: 16.0,
-            remaining_frac: Some(0.8),
-        },
-        gps: GpsStatus {
-            fix: GpsFix::Fix3d,
-            satellites: 12,
-            h_acc_m: Some(0.5),
-            v_acc_m: Some(1.0),
-        },
-        link: LinkHealth {
-            autopilot_link_ok: true,
-            autopilot_silence_s: 0.0,
-            mavlink_errors: 0,
-        },
-    }
+    aircap_protocol::fixtures::vehicle_state(MavId(1), t, p, q)
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {

@@ -11,7 +11,6 @@ use aircap_companion::camera::CapturedFrame;
 use aircap_companion::recording::{Recorder, RecorderOptions};
 use aircap_protocol::camera::Intrinsics;
 use aircap_protocol::frames::{CameraMount, Quat};
-use aircap_protocol::geodesy::Geodetic;
 use aircap_protocol::*;
 
 /// (user, sys) CPU seconds of this process, from /proc/self/stat (Linux).
@@ -40,37 +39,7 @@ fn clock_ticks_per_s() -> f64 {
 }
 
 fn state(t: Timestamp) -> VehicleState {
-    VehicleState {
-        mav: MavId(1),
-        stamp: t,
-        position_enu_m: [1.0, 2.0, 8.0],
-        geodetic: Geodetic::new(47.0, 8.0, 500.0),
-        velocity_enu_mps: [0.0; 3],
-        attitude: Quat::IDENTITY,
-        position_cov_m2: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-        velocity_cov_m2ps2: [[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]],
-        autopilot: AutopilotStatus {
-            family: AutopilotFamily::ArduPilot,
-            mode: FlightMode::Guided,
-            custom_mode: 4,
-            armed: true,
-        },
-        battery: BatteryStatus {
-            voltage_v: 16.0,
-            remaining_frac: Some(0.8),
-        },
-        gps: GpsStatus {
-            fix: GpsFix::Fix3d,
-            satellites: 12,
-            h_acc_m: Some(1.0),
-            v_acc_m: Some(2.0),
-        },
-        link: LinkHealth {
-            autopilot_link_ok: true,
-            autopilot_silence_s: 0.0,
-            mavlink_errors: 0,
-        },
-    }
+    aircap_protocol::fixtures::vehicle_state(MavId(1), t, [1.0, 2.0, 8.0], Quat::IDENTITY)
 }
 
 /// A textured 640×480 frame (gradients plus pseudo-random grain, like grass under a sky),

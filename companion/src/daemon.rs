@@ -21,11 +21,11 @@ use tokio::sync::mpsc;
 
 use crate::autopilot::command::CommandError;
 use crate::autopilot::link::{AutopilotLink, wall_now};
-use crate::camera::{CameraSource, CapturedFrame, hil::HilCamera, image_dir::ImageDirCamera};
-use crate::config::{CameraSourceConfig, CompanionConfig};
+use crate::camera::CapturedFrame;
+use crate::config::{CompanionConfig, FollowMode};
 use crate::mission::{
-    AutopilotRequest, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation, PersonSnapshot,
-    VehicleSnapshot,
+    AutopilotRequest, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation, OffsetFollowPlanner,
+    PersonSnapshot, Planner, VehicleSnapshot,
 };
 use crate::recording::{Recorder, RecorderOptions, schemas, session_path, topics};
 use crate::safety::{Limits, SafetyFilter, SafetyInputs, Teammate};
@@ -238,19 +238,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             }
         });
     }
-    let source: Option<Box<dyn CameraSource>> = match &cfg.camera.source {
-        CameraSourceConfig::Hil => Some(Box::new(HilCamera {
-            session: session.clone(),
-            keys: keys.clone(),
-            mav,
-        })),
-        CameraSourceConfig::ImageDir { path, fps, looped } => Some(Box::new(ImageDirCamera {
-            dir: path.clone(),
-            fps: *fps,
-            looped: *looped,
-        })),
-        CameraSourceConfig::V4l2 { .. } | CameraSourceConfig::None => None,
-    };
+    let source = crate::camera::source_from_config(&cfg.camera, &session, &keys, mav).context("camera source")?;
     if let Some(src) = source {
         let (ftx, mut frx) = mpsc::channel::<CapturedFrame>(8);
         let name = src.name();
@@ -283,12 +271,16 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         failsafe: cfg.failsafe,
         limits,
     };
-    let mut mission = Mission::new(
-        settings,
-        Box::new(FixedViewpointPlanner {
+    let planner: Box<dyn Planner> = match cfg.mission.follow {
+        FollowMode::FixedViewpoint => Box::new(FixedViewpointPlanner {
             viewpoint_enu_m: cfg.mission.viewpoint_enu_m,
         }),
-    );
+        FollowMode::Offset => Box::new(OffsetFollowPlanner {
+            viewpoint_enu_m: cfg.mission.viewpoint_enu_m,
+            person_expected_enu_m: cfg.mission.person_expected_enu_m,
+        }),
+    };
+    let mut mission = Mission::new(settings, planner);
     let mut safety = SafetyFilter::new(limits);
     let mut alerts = Alerts {
         recent: VecDeque::new(),
@@ -311,6 +303,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             .filter(|p| p.status != TrackStatus::Searching)
             .map(|p| PersonSnapshot {
                 position_enu_m: p.position_enu_m,
+                velocity_enu_mps: p.velocity_enu_mps,
                 last_update: p.last_update,
             });
         Observation {

@@ -284,3 +284,54 @@ fn bad_input_is_refused_not_fatal() {
             .contains("gate_sigma")
     );
 }
+
+#[test]
+fn a_steady_flow_of_late_measurements_is_tracking_not_coasting() {
+    // Every measurement arrives 1.2 s after its image was taken (render, network, detector
+    // under load): the status follows the flow of arrivals, the data age stays visible.
+    let mut f = filter(0);
+    let mut statuses = Vec::new();
+    for k in 0..100 {
+        let arrival_s = 1.2 + k as f64 * 0.2;
+        let image_s = arrival_s - 1.2;
+        f.predict_to(t(arrival_s));
+        let outcome = f.add_teammate(PersonMeasurement {
+            stamp: t(image_s),
+            position_enu_m: person_at(image_s),
+            cov_m2: Matrix3::identity() * 0.05,
+        });
+        assert!(
+            matches!(outcome, MeasurementOutcome::Accepted { .. }),
+            "{k}: {outcome:?}"
+        );
+        f.predict_to(t(arrival_s + 0.1));
+        let e = f.estimate();
+        assert!((f.now().seconds_since(e.last_update) - 1.3).abs() < 1e-6);
+        statuses.push(e.status);
+    }
+    assert!(statuses.iter().all(|s| *s == TrackStatus::Tracking), "{statuses:?}");
+    // The flow stops: coasting once nothing has arrived for longer than coasting_after_s.
+    f.predict_to(t(1.2 + 99.0 * 0.2 + 1.5));
+    assert_eq!(f.estimate().status, TrackStatus::Coasting);
+}
+
+#[test]
+fn state_at_a_past_image_time_uses_the_cached_history() {
+    let mut f = filter(0);
+    let data = shots(10.0, 3);
+    for s in &data {
+        feed(&mut f, 0, s);
+    }
+    f.predict_to(t(10.0));
+    // The track at a past image time is much closer to where the person was then than the
+    // current estimate is (the person walks 1 m/s).
+    let past_s = 8.5;
+    let then = f.state_at(t(past_s)).expect("inside the cache");
+    let err_then = (then.position() - person_at(past_s)).norm();
+    let err_now = (f.state().unwrap().position() - person_at(past_s)).norm();
+    assert!(err_then < 0.8, "state_at error {err_then}");
+    assert!(err_now > err_then + 0.5, "now {err_now} vs then {err_then}");
+    assert_eq!(then.t, t(past_s));
+    // Older than the cache: unknown rather than wrong.
+    assert!(f.state_at(t(0.1)).is_none());
+}

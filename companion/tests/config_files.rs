@@ -86,8 +86,8 @@ fn invalid_values_name_their_field() {
         ),
         (
             "source = { kind = \"hil\" }",
-            "source = { kind = \"v4l2\", device = \"/dev/video0\" }",
-            "camera.source.kind",
+            "source = { kind = \"v4l2\", device = \"/dev/video0\", width_px = 1280, height_px = 480, fps = 30.0 }",
+            "camera.source.width_px",
         ),
     ];
     for (from, to, field) in cases {

@@ -12,6 +12,7 @@ fn settings(action: NetworkLostAction) -> MissionSettings {
     MissionSettings {
         mission: MissionConfig {
             viewpoint_enu_m: [0.0, -8.0, 8.0],
+            follow: aircap_companion::config::FollowMode::FixedViewpoint,
             person_expected_enu_m: [0.0, 0.0, 0.0],
             takeoff_done_frac: 0.95,
             control_rate_hz: 20.0,
@@ -187,6 +188,7 @@ fn takeoff_follow_lose_person_land() {
     // Person found east-north-east: following yaws toward it (NED heading from north).
     s.obs.person = Some(PersonSnapshot {
         position_enu_m: [8.0, 0.0, 0.0],
+        velocity_enu_mps: [0.0; 3],
         last_update: s.obs.now,
     });
     s.tick(0.05);
@@ -352,4 +354,32 @@ fn goto_refused_on_the_ground() {
         yaw_deg: None,
     });
     assert!(matches!(&s.acks(id)[..], [AckResult::Rejected { reason }] if reason.contains("Idle")));
+}
+
+#[test]
+fn offset_follow_keeps_the_viewpoint_offset_from_the_moving_person() {
+    use aircap_companion::mission::{OffsetFollowPlanner, Planner, PlannerContext};
+    let mut p = OffsetFollowPlanner {
+        viewpoint_enu_m: [0.0, -8.0, 8.0],
+        person_expected_enu_m: [0.0, 0.0, 0.0],
+    };
+    let v = vehicle(8.0, true, FlightMode::Guided);
+    let person = PersonSnapshot {
+        position_enu_m: [3.0, 20.0, 0.9],
+        velocity_enu_mps: [0.2, 1.1, 0.05],
+        last_update: Timestamp::from_secs_f64(100.0),
+    };
+    let ctx = PlannerContext {
+        vehicle: &v,
+        person: Some(&person),
+        person_expected_enu_m: [0.0, 0.0, 0.0],
+    };
+    let sp = p.desired(&ctx).unwrap();
+    assert_eq!(sp.position_enu_m, [3.0, 12.0, 8.0], "8 m south of the person, at 8 m");
+    assert_eq!(sp.velocity_enu_mps, [0.2, 1.1, 0.0], "horizontal feed-forward only");
+    let toward = aircap_companion::mission::planner::yaw_toward(&v.position_enu_m, &person.position_enu_m).unwrap();
+    assert!((sp.yaw_ned_rad - toward).abs() < 1e-12);
+    // No estimate: hold the configured viewpoint.
+    let none = PlannerContext { person: None, ..ctx };
+    assert_eq!(p.desired(&none).unwrap().position_enu_m, [0.0, -8.0, 8.0]);
 }

@@ -14,7 +14,7 @@ use aircap_companion::camera::CapturedFrame;
 use aircap_companion::perception::runtime::{default_models_dir, ort_library_path, require_prepared};
 use aircap_companion::perception::task::{DEFAULT_MODEL_DESCRIPTION, DetectorChoice, PerceptionConfig, PerceptionCore};
 use aircap_companion::perception::{
-    DetectorConfig, OnnxDetector, PersonDetector, RoiFeedback, RoiPolicy, SimDetector, SimDetectorParams,
+    CropRect, DetectorConfig, OnnxDetector, PersonDetector, RoiPolicy, SimDetector, SimDetectorParams,
 };
 use aircap_hil::render::{Scene, render};
 use aircap_hil::scenario::Scenario;
@@ -22,9 +22,6 @@ use aircap_hil::world::vehicle::autopilot::{Command, CommandResult, YawTarget};
 use aircap_hil::world::vehicle::modes::CopterMode;
 use aircap_hil::world::{SetpointPosition, SetpointRequest, VectorFrame, World};
 use aircap_protocol::frames::{Quat, enu_from_frd_euler, enu_to_ned};
-use aircap_protocol::messages::{
-    AutopilotFamily, AutopilotStatus, BatteryStatus, FlightMode, GpsFix, GpsStatus, LinkHealth,
-};
 use aircap_protocol::{ImageEncoding, PersonDetections, PixelRect, TrackStatus, VehicleState};
 use nalgebra::{Vector2, Vector3};
 
@@ -60,37 +57,16 @@ fn iou(a: &PixelRect, b: &PixelRect) -> f64 {
 fn vehicle_state(world: &World, i: usize) -> VehicleState {
     let r = world.report(i);
     let e = r.estimate;
-    VehicleState {
-        mav: world.mav_id(i),
-        stamp: world.now(),
-        position_enu_m: e.position_enu_m.into(),
-        geodetic: world.geodetic_of(&e.position_enu_m),
-        velocity_enu_mps: e.velocity_enu_mps.into(),
-        attitude: Quat::from_rot(&enu_from_frd_euler(e.roll_rad, e.pitch_rad, e.yaw_rad)),
-        position_cov_m2: [[0.25, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 1.0]],
-        velocity_cov_m2ps2: [[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]],
-        autopilot: AutopilotStatus {
-            family: AutopilotFamily::ArduPilot,
-            mode: FlightMode::Guided,
-            custom_mode: 4,
-            armed: r.armed,
-        },
-        battery: BatteryStatus {
-            voltage_v: r.battery_voltage_v,
-            remaining_frac: Some(r.battery_remaining_frac),
-        },
-        gps: GpsStatus {
-            fix: GpsFix::Fix3d,
-            satellites: 14,
-            h_acc_m: Some(0.5),
-            v_acc_m: Some(1.0),
-        },
-        link: LinkHealth {
-            autopilot_link_ok: true,
-            autopilot_silence_s: 0.0,
-            mavlink_errors: 0,
-        },
-    }
+    let attitude = Quat::from_rot(&enu_from_frd_euler(e.roll_rad, e.pitch_rad, e.yaw_rad));
+    let mut s =
+        aircap_protocol::fixtures::vehicle_state(world.mav_id(i), world.now(), e.position_enu_m.into(), attitude);
+    s.geodetic = world.geodetic_of(&e.position_enu_m);
+    s.velocity_enu_mps = e.velocity_enu_mps.into();
+    s.autopilot.armed = r.armed;
+    s.battery.voltage_v = r.battery_voltage_v;
+    s.battery.remaining_frac = Some(r.battery_remaining_frac);
+    s.gps.satellites = 14;
+    s
 }
 
 /// Holds each MAV at its starting bearing from the person, 8 m out and 8 m up, facing it
@@ -115,7 +91,8 @@ fn fly_formation(world: &mut World, bearings: &[Vector2<f64>]) {
 
 struct Mav {
     core: PerceptionCore,
-    roi: Option<RoiFeedback>,
+    /// ROI crops in a row without a detection (the worker's rule).
+    roi_misses: u32,
     next_detect_s: f64,
     next_state_s: f64,
     err2_sum: f64,
@@ -148,7 +125,7 @@ fn run(mut detectors: Vec<Box<dyn PersonDetector>>) -> Report {
             }
             Mav {
                 core,
-                roi: None,
+                roi_misses: 0,
                 next_detect_s: 0.0,
                 next_state_s: 0.0,
                 err2_sum: 0.0,
@@ -213,7 +190,6 @@ fn run(mut detectors: Vec<Box<dyn PersonDetector>>) -> Report {
             let Some(out) = m.core.on_state(&vehicle_state(&world, i)) else {
                 continue;
             };
-            m.roi = out.roi;
             if now_s >= SCORE_FROM_S {
                 m.scored += 1;
                 if out.estimate.status == TrackStatus::Tracking {
@@ -250,11 +226,18 @@ fn run(mut detectors: Vec<Box<dyn PersonDetector>>) -> Report {
                 job.frame.width_px,
                 job.frame.height_px,
                 job.frame.stamp,
-                mavs[i].roi.as_ref(),
+                job.roi.as_ref(),
+                mavs[i].roi_misses,
             );
             let n_detectors = detectors.len();
             let detector = &mut detectors[i % n_detectors];
             let boxes = detector.detect(&job.frame, crop).expect("detector runs");
+            let full = crop == CropRect::full(job.frame.width_px, job.frame.height_px);
+            mavs[i].roi_misses = if boxes.is_empty() && !full {
+                mavs[i].roi_misses + 1
+            } else {
+                0
+            };
             if now_s >= SCORE_FROM_S {
                 // Scored only where the person is reasonably large in the image.
                 if let Some(tb) = r.truth.person_box.filter(|b| b.height_px() >= 16.0) {

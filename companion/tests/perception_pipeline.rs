@@ -81,7 +81,7 @@ fn run_scenario(params: CdtParams) -> Vec<(f64, f64)> {
             }
             let pose = camera(i);
             let truth = true_box(&k, &pose, &feet_at(now));
-            let crop = policy.crop(k.width_px, k.height_px, t(now), feedback[i].as_ref());
+            let crop = policy.crop(k.width_px, k.height_px, t(now), feedback[i].as_ref(), 0);
             if crop != CropRect::full(k.width_px, k.height_px) {
                 cropped += 1;
             }
@@ -209,6 +209,7 @@ fn worker_drops_stale_frames_and_reports_detections() {
         worker.submit(DetectionJob {
             frame: frame(seq),
             camera_pose: camera(0),
+            roi: None,
         });
     }
     let mut got = Vec::new();
@@ -240,11 +241,13 @@ fn worker_drops_stale_frames_and_reports_detections() {
     worker.submit(DetectionJob {
         frame: no_truth,
         camera_pose: camera(0),
+        roi: None,
     });
     std::thread::sleep(Duration::from_millis(50));
     worker.submit(DetectionJob {
         frame: frame(10),
         camera_pose: camera(0),
+        roi: None,
     });
     let next = rx.blocking_recv().expect("worker still runs");
     assert_eq!(next.image_seq, 10);

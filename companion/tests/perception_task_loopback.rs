@@ -15,11 +15,7 @@ use aircap_companion::perception::task::{
 use aircap_companion::recording::topics;
 use aircap_protocol::camera::Intrinsics;
 use aircap_protocol::frames::{CameraMount, Quat, enu_from_frd_euler};
-use aircap_protocol::geodesy::Geodetic;
 use aircap_protocol::keys::{FleetKeys, Topic};
-use aircap_protocol::messages::{
-    AutopilotFamily, AutopilotStatus, BatteryStatus, FlightMode, GpsFix, GpsStatus, LinkHealth,
-};
 use aircap_protocol::{
     CameraCalibration, FrameTruth, ImageEncoding, MavId, PersonDetections, PersonEstimate, PixelRect, Timestamp,
     TrackStatus, VehicleState,
@@ -47,42 +43,11 @@ fn attitude() -> Quat {
 }
 
 fn state(t: Timestamp) -> VehicleState {
-    VehicleState {
-        mav: MavId(1),
-        stamp: t,
-        position_enu_m: MAV_ENU_M,
-        geodetic: Geodetic::new(47.0, 8.0, 500.0),
-        velocity_enu_mps: [0.0; 3],
-        attitude: attitude(),
-        position_cov_m2: [[0.25, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 1.0]],
-        velocity_cov_m2ps2: [[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]],
-        autopilot: AutopilotStatus {
-            family: AutopilotFamily::ArduPilot,
-            mode: FlightMode::Guided,
-            custom_mode: 4,
-            armed: true,
-        },
-        battery: BatteryStatus {
-            voltage_v: 16.0,
-            remaining_frac: Some(0.8),
-        },
-        gps: GpsStatus {
-            fix: GpsFix::Fix3d,
-            satellites: 12,
-            h_acc_m: Some(0.5),
-            v_acc_m: Some(1.0),
-        },
-        link: LinkHealth {
-            autopilot_link_ok: true,
-            autopilot_silence_s: 0.0,
-            mavlink_errors: 0,
-        },
-    }
+    aircap_protocol::fixtures::vehicle_state(MavId(1), t, MAV_ENU_M, attitude())
 }
 
-/// The true box of a flat 1.7 m × 0.5 m person standing at the origin, facing the camera
-/// (the projection's vertical-segment model: a deep body seen from above biases the range,
-/// which the hil test measures).
+/// The true box of a 1.7 m tall, 0.5 m wide, 0.3 m deep block person standing at the origin,
+/// facing the camera (8 m south, 8 m up): the box spans its far top and near bottom edges.
 fn truth_box() -> PixelRect {
     let c = calibration();
     let pose = c
@@ -95,7 +60,7 @@ fn truth_box() -> PixelRect {
         y_max_px: f64::NEG_INFINITY,
     };
     for dz in [0.0, 1.7] {
-        for (dx, dy) in [(-0.25, 0.0), (0.25, 0.0)] {
+        for (dx, dy) in [(-0.25, -0.15), (0.25, -0.15), (-0.25, 0.15), (0.25, 0.15)] {
             let px = c.intrinsics.project_world(&pose, &Vector3::new(dx, dy, dz)).unwrap();
             r.x_min_px = r.x_min_px.min(px.x);
             r.y_min_px = r.y_min_px.min(px.y);

@@ -21,6 +21,28 @@ pub struct TrackingStats {
     pub error_3d_median_m: f64,
     /// Fraction of estimates that were `Tracking` (not coasting or searching).
     pub tracking_fraction: f64,
+    /// Median age of the newest data in the estimate (stamp − last update): the pipeline's
+    /// latency as the filter sees it.
+    pub data_age_median_s: f64,
+}
+
+/// One estimate next to the truth at its time (for a CSV of the run).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackingRow {
+    pub mav: MavId,
+    pub stamp: Timestamp,
+    pub status: TrackStatus,
+    pub estimate_enu_m: [f64; 3],
+    pub truth_enu_m: [f64; 3],
+    pub data_age_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sample {
+    stamp: Timestamp,
+    position_enu_m: [f64; 3],
+    status: TrackStatus,
+    last_update: Timestamp,
 }
 
 #[derive(Debug, Default)]
@@ -28,7 +50,7 @@ pub struct TrackingEvaluator {
     /// Pelvis position by stamp (ns).
     truth: BTreeMap<i64, [f64; 3]>,
     /// (stamp, estimate) per MAV, kept until truth covers them.
-    estimates: BTreeMap<MavId, Vec<(Timestamp, [f64; 3], TrackStatus)>>,
+    estimates: BTreeMap<MavId, Vec<Sample>>,
     /// Estimates before this time are ignored (filter convergence).
     ignore_before: Option<Timestamp>,
 }
@@ -49,10 +71,12 @@ impl TrackingEvaluator {
         if self.ignore_before.is_some_and(|t| e.stamp < t) || e.status == TrackStatus::Searching {
             return;
         }
-        self.estimates
-            .entry(e.producer)
-            .or_default()
-            .push((e.stamp, e.position_enu_m, e.status));
+        self.estimates.entry(e.producer).or_default().push(Sample {
+            stamp: e.stamp,
+            position_enu_m: e.position_enu_m,
+            status: e.status,
+            last_update: e.last_update,
+        });
     }
 
     /// True pelvis position at `t`, linearly interpolated between neighbouring samples.
@@ -75,22 +99,45 @@ impl TrackingEvaluator {
         }
     }
 
-    /// Statistics per MAV, over the estimates that truth covers.
-    pub fn stats(&self) -> Vec<TrackingStats> {
+    /// Every estimate that truth covers, with the truth at its time, in MAV then time order.
+    pub fn rows(&self) -> Vec<TrackingRow> {
         let mut out = vec![];
         for (&mav, list) in &self.estimates {
+            for e in list {
+                let Some(truth) = self.truth_at(e.stamp) else { continue };
+                out.push(TrackingRow {
+                    mav,
+                    stamp: e.stamp,
+                    status: e.status,
+                    estimate_enu_m: e.position_enu_m,
+                    truth_enu_m: truth,
+                    data_age_s: e.stamp.seconds_since(e.last_update),
+                });
+            }
+        }
+        out
+    }
+
+    /// Statistics per MAV, over the estimates that truth covers.
+    pub fn stats(&self) -> Vec<TrackingStats> {
+        let rows = self.rows();
+        let mut out = vec![];
+        for &mav in self.estimates.keys() {
+            let mine: Vec<&TrackingRow> = rows.iter().filter(|r| r.mav == mav).collect();
+            if mine.is_empty() {
+                continue;
+            }
             let mut h = vec![];
             let mut d3 = vec![];
+            let mut age = vec![];
             let mut tracking = 0usize;
-            for (t, p, status) in list {
-                let Some(truth) = self.truth_at(*t) else { continue };
+            for r in &mine {
+                let (p, truth) = (r.estimate_enu_m, r.truth_enu_m);
                 let (dx, dy, dz) = (p[0] - truth[0], p[1] - truth[1], p[2] - truth[2]);
                 h.push((dx * dx + dy * dy).sqrt());
                 d3.push((dx * dx + dy * dy + dz * dz).sqrt());
-                tracking += usize::from(*status == TrackStatus::Tracking);
-            }
-            if h.is_empty() {
-                continue;
+                age.push(r.data_age_s);
+                tracking += usize::from(r.status == TrackStatus::Tracking);
             }
             let n = h.len();
             out.push(TrackingStats {
@@ -101,10 +148,33 @@ impl TrackingEvaluator {
                 horizontal_max_m: quantile(&mut h, 1.0),
                 error_3d_median_m: quantile(&mut d3, 0.5),
                 tracking_fraction: tracking as f64 / n as f64,
+                data_age_median_s: quantile(&mut age, 0.5),
             });
         }
         out
     }
+}
+
+/// The rows as CSV: `mav,t_s,status,est_e_m,est_n_m,est_u_m,truth_e_m,truth_n_m,truth_u_m,data_age_s`.
+pub fn format_csv(rows: &[TrackingRow]) -> String {
+    let mut s = String::from("mav,t_s,status,est_e_m,est_n_m,est_u_m,truth_e_m,truth_n_m,truth_u_m,data_age_s\n");
+    for r in rows {
+        let (e, t) = (r.estimate_enu_m, r.truth_enu_m);
+        s += &format!(
+            "{},{:.3},{:?},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}\n",
+            r.mav.0,
+            r.stamp.as_nanos() as f64 * 1e-9,
+            r.status,
+            e[0],
+            e[1],
+            e[2],
+            t[0],
+            t[1],
+            t[2],
+            r.data_age_s
+        );
+    }
+    s
 }
 
 /// Nearest-rank quantile (sorts in place).
@@ -116,17 +186,18 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 
 /// A plain-text table of the statistics.
 pub fn format_table(stats: &[TrackingStats]) -> String {
-    let mut s = String::from("MAV    samples  tracking  horiz median  horiz p95  horiz max  3D median\n");
+    let mut s = String::from("MAV    samples  tracking  horiz median  horiz p95  horiz max  3D median  data age\n");
     for t in stats {
         s += &format!(
-            "{:<6} {:>7}  {:>7.0}%  {:>10.2} m  {:>7.2} m  {:>7.2} m  {:>7.2} m\n",
+            "{:<6} {:>7}  {:>7.0}%  {:>10.2} m  {:>7.2} m  {:>7.2} m  {:>7.2} m  {:>6.2} s\n",
             t.mav.to_string(),
             t.samples,
             100.0 * t.tracking_fraction,
             t.horizontal_median_m,
             t.horizontal_p95_m,
             t.horizontal_max_m,
-            t.error_3d_median_m
+            t.error_3d_median_m,
+            t.data_age_median_s
         );
     }
     s
@@ -185,6 +256,16 @@ mod tests {
         // Estimates before 1 s are ignored.
         assert_eq!(s[0].samples, 45);
         assert!(format_table(&s).contains("mav2"));
+        assert!(s[0].data_age_median_s.abs() < 1e-9);
+        let rows = ev.rows();
+        assert_eq!(rows.len(), 90);
+        let csv = format_csv(&rows);
+        assert_eq!(csv.lines().count(), 91);
+        assert!(
+            csv.lines()
+                .nth(1)
+                .is_some_and(|l| l.starts_with("1,") && l.contains(",Tracking,"))
+        );
     }
 
     #[test]

@@ -5,6 +5,7 @@
 
 pub mod camera;
 pub mod codec;
+pub mod fixtures;
 pub mod frames;
 pub mod geodesy;
 pub mod keys;

@@ -16,7 +16,12 @@ const PURE_CORES: &[&str] = &[
     "companion/src/perception/projection.rs",
     "companion/src/perception/roi.rs",
     "companion/src/perception/loop_core.rs",
+    "companion/src/camera/clock.rs",
+    "companion/src/camera/yuyv.rs",
+    "companion/src/camera/packing.rs",
+    "companion/src/camera/v4l2/negotiate.rs",
     "groundstation/src/fit",
+    "groundstation/src/tracking_eval.rs",
     "hil/src/world",
 ];
 

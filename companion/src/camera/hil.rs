@@ -34,6 +34,11 @@ impl CameraSource for HilCamera {
                 if f.mav != self.mav {
                     continue;
                 }
+                tracing::trace!(
+                    seq = f.seq,
+                    age_s = crate::autopilot::link::wall_now().seconds_since(f.stamp),
+                    "hil frame"
+                );
                 let frame = CapturedFrame {
                     stamp: f.stamp,
                     seq: f.seq,

@@ -2,20 +2,32 @@
 //!
 //! A [`CameraSource`] runs as its own task and pushes [`CapturedFrame`]s into a bounded
 //! channel (a slow consumer drops frames at the source, counted, rather than lagging).
-//! Sources: [`hil::HilCamera`] (frames from `aircap-hil` over Zenoh) and
-//! [`image_dir::ImageDirCamera`] (a directory of JPEG/PNG files). V4L2 is not built in: the
-//! `v4l` crate needs libclang and the V4L headers at build time, which this image lacks;
-//! a field build adds it behind the same trait.
+//! Sources: [`hil::HilCamera`] (frames from `aircap-hil` over Zenoh),
+//! [`image_dir::ImageDirCamera`] (a directory of JPEG/PNG files), [`v4l2::V4l2Camera`]
+//! (USB/CSI cameras through hand-written V4L2 ioctls) and, with the default `gstreamer`
+//! feature, `gst::GstCamera` (any GStreamer pipeline, video files). [`factory`] builds the
+//! configured one. Frames carry the capture time in UNIX time; [`clock`] maps the
+//! drivers' monotonic stamps to it. See docs/cameras.md.
 
+pub mod clock;
+mod clock_read;
+pub mod factory;
+#[cfg(feature = "gstreamer")]
+pub mod gst;
 pub mod hil;
 pub mod image_dir;
+pub mod packing;
 pub mod pose_history;
+mod thread;
+pub mod v4l2;
+pub mod yuyv;
 
 use std::future::Future;
 use std::pin::Pin;
 
 use aircap_protocol::{ImageEncoding, Timestamp};
 
+pub use factory::source_from_config;
 pub use pose_history::{PoseHistory, PoseSample};
 
 /// One image as captured.

@@ -57,6 +57,9 @@ pub struct CdtFilter {
     /// Time of the oldest step ever dropped from the cache; nothing older can be inserted.
     horizon: Option<Timestamp>,
     now: Timestamp,
+    /// Output time (`now`) when a measurement was last accepted: the track is Tracking while
+    /// accepted measurements keep *arriving*, whatever the pipeline latency makes their stamps.
+    last_accepted_at: Option<Timestamp>,
     counters: CdtCounters,
 }
 
@@ -70,6 +73,7 @@ impl CdtFilter {
             base: None,
             horizon: None,
             now: Timestamp::ZERO,
+            last_accepted_at: None,
             counters: CdtCounters::default(),
         })
     }
@@ -99,6 +103,7 @@ impl CdtFilter {
         match outcome {
             MeasurementOutcome::Accepted { reordered } => {
                 self.counters.accepted += 1;
+                self.last_accepted_at = Some(self.now.max(self.latest().map_or(self.now, |s| s.last_update)));
                 if reordered {
                     self.counters.reordered += 1;
                 }
@@ -189,6 +194,7 @@ impl CdtFilter {
         {
             self.steps.clear();
             self.base = None;
+            self.last_accepted_at = None;
             self.horizon = Some(self.now.plus_secs(-self.params.reset_after_s));
             self.counters.resets += 1;
         }
@@ -204,6 +210,22 @@ impl CdtFilter {
         let s = self.latest()?;
         let t = self.now.max(s.t);
         Some(s.predicted(&self.params, t))
+    }
+
+    /// The track state at `t`, which may lie in the cached past: the posterior of the latest
+    /// step not after `t`, predicted to `t` (for the ROI of an image taken at `t`). `None`
+    /// while searching or when `t` is older than the cache.
+    pub fn state_at(&self, t: Timestamp) -> Option<KfState> {
+        let index = self.steps.partition_point(|s| s.stamp <= t);
+        let before = if index == 0 {
+            if self.horizon.is_some_and(|h| t < h) {
+                return None;
+            }
+            self.base
+        } else {
+            self.steps[index - 1].posterior
+        };
+        before.map(|s| s.predicted(&self.params, t))
     }
 
     /// This MAV's estimated self-localisation error (believed − true position), world ENU;
@@ -248,7 +270,8 @@ impl CdtFilter {
                 *v = s.p[(r, c)];
             }
         }
-        let status = if s.t.seconds_since(s.last_update) > self.params.coasting_after_s {
+        let arrived = self.last_accepted_at.unwrap_or(s.last_update);
+        let status = if s.t.seconds_since(arrived) > self.params.coasting_after_s {
             TrackStatus::Coasting
         } else {
             TrackStatus::Tracking

@@ -29,7 +29,8 @@ pub struct CdtParams {
     pub gate_teammates: bool,
     /// The track is dropped after this long without an accepted measurement.
     pub reset_after_s: f64,
-    /// A track without an accepted measurement for this long is reported as coasting.
+    /// A track to which no accepted measurement has *arrived* for this long (output time) is
+    /// reported as coasting; the age of the newest data is `PersonEstimate::last_update`.
     pub coasting_after_s: f64,
     /// How many accepted measurement steps are kept for out-of-order replay.
     pub history_len: usize,

@@ -127,10 +127,39 @@ pub enum CameraSourceConfig {
         #[serde(default)]
         looped: bool,
     },
-    /// A V4L2 device (not built into this binary yet: rejected by validation with a reason).
-    V4l2 { device: PathBuf },
+    /// A V4L2 capture device (USB UVC, CSI through a V4L2 driver). The size must be the
+    /// calibrated one (`camera.intrinsics`).
+    V4l2 {
+        device: PathBuf,
+        width_px: u32,
+        height_px: u32,
+        fps: f64,
+        /// `mjpeg` (passed through to the recorder), `yuyv` (converted to RGB) or `auto`.
+        #[serde(default)]
+        format: crate::camera::v4l2::FormatPreference,
+        /// mmap buffers shared with the driver.
+        #[serde(default = "default_v4l2_buffers")]
+        buffers: u32,
+    },
+    /// A GStreamer launch description ending in `appsink name=aircap` (RTSP, Jetson CSI,
+    /// `v4l2src`, …); needs the `gstreamer` feature.
+    Gstreamer { pipeline: String },
+    /// A video file decoded by GStreamer; `realtime` plays at the file's rate, otherwise as
+    /// fast as the consumer takes frames. Needs the `gstreamer` feature.
+    VideoFile {
+        path: PathBuf,
+        #[serde(default = "default_realtime")]
+        realtime: bool,
+    },
     /// No camera (flight-only tests).
     None,
+}
+
+fn default_v4l2_buffers() -> u32 {
+    4
+}
+fn default_realtime() -> bool {
+    true
 }
 
 /// The camera's fixed mount on the body.
@@ -216,8 +245,13 @@ pub struct FailsafeConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MissionConfig {
-    /// The fixed viewpoint "Following" holds until the formation planner exists (fleet ENU).
+    /// The viewpoint (fleet ENU) "Following" flies to: held fixed, or kept at its offset from
+    /// the person (`follow`), until the formation planner exists.
     pub viewpoint_enu_m: [f64; 3],
+    /// `fixed_viewpoint` (default) or `offset` (keep the viewpoint's horizontal offset from
+    /// the person estimate, at the viewpoint's altitude).
+    #[serde(default)]
+    pub follow: FollowMode,
     /// Where the person is expected (fleet ENU); the camera faces it while searching starts.
     pub person_expected_enu_m: [f64; 3],
     /// Takeoff counts as done at this fraction of the commanded altitude.
@@ -229,6 +263,15 @@ pub struct MissionConfig {
     /// A GoTo command completes once the vehicle is this close to its target.
     #[serde(default = "default_goto_reached_m")]
     pub goto_reached_m: f64,
+}
+
+/// How "Following" picks this MAV's position.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FollowMode {
+    #[default]
+    FixedViewpoint,
+    Offset,
 }
 
 fn default_goto_reached_m() -> f64 {

@@ -47,6 +47,18 @@ fn at_least(field: &str, x: f64, min: f64) -> Result<(), ConfigError> {
     }
 }
 
+/// GStreamer sources exist only in builds with the `gstreamer` feature.
+fn gstreamer_built_in() -> Result<(), ConfigError> {
+    if cfg!(feature = "gstreamer") {
+        Ok(())
+    } else {
+        Err(bad(
+            "camera.source.kind",
+            "gstreamer/video_file sources are not built into this binary (built without the `gstreamer` feature)",
+        ))
+    }
+}
+
 impl CompanionConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         FleetKeys::new(&self.fleet).map_err(|e| bad("fleet", e.to_string()))?;
@@ -134,11 +146,55 @@ impl CompanionConfig {
                     return Err(bad("camera.source.path", "empty path"));
                 }
             }
-            CameraSourceConfig::V4l2 { .. } => {
-                return Err(bad(
-                    "camera.source.kind",
-                    "v4l2 is not built into this binary (the `v4l` crate needs libclang/libv4l headers); use image_dir or hil",
-                ));
+            CameraSourceConfig::V4l2 {
+                device,
+                width_px,
+                height_px,
+                fps,
+                buffers,
+                ..
+            } => {
+                if device.as_os_str().is_empty() {
+                    return Err(bad("camera.source.device", "empty path"));
+                }
+                if *width_px != c.intrinsics.width_px {
+                    return Err(bad(
+                        "camera.source.width_px",
+                        format!(
+                            "must equal camera.intrinsics.width_px ({}): the calibration is for the streamed size",
+                            c.intrinsics.width_px
+                        ),
+                    ));
+                }
+                if *height_px != c.intrinsics.height_px {
+                    return Err(bad(
+                        "camera.source.height_px",
+                        format!(
+                            "must equal camera.intrinsics.height_px ({}): the calibration is for the streamed size",
+                            c.intrinsics.height_px
+                        ),
+                    ));
+                }
+                crate::camera::v4l2::negotiate::frame_interval(*fps)
+                    .map_err(|e| bad("camera.source.fps", e.to_string()))?;
+                if !(2..=32).contains(buffers) {
+                    return Err(bad("camera.source.buffers", "must be 2..=32"));
+                }
+            }
+            CameraSourceConfig::Gstreamer { pipeline } => {
+                gstreamer_built_in()?;
+                if pipeline.trim().is_empty() {
+                    return Err(bad("camera.source.pipeline", "empty pipeline"));
+                }
+                if !pipeline.contains("name=aircap") {
+                    return Err(bad("camera.source.pipeline", "must end in `appsink name=aircap`"));
+                }
+            }
+            CameraSourceConfig::VideoFile { path, .. } => {
+                gstreamer_built_in()?;
+                if path.as_os_str().is_empty() {
+                    return Err(bad("camera.source.path", "empty path"));
+                }
             }
             CameraSourceConfig::Hil | CameraSourceConfig::None => {}
         }

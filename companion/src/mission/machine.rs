@@ -30,6 +30,7 @@ pub struct VehicleSnapshot {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PersonSnapshot {
     pub position_enu_m: [f64; 3],
+    pub velocity_enu_mps: [f64; 3],
     /// Time of the last accepted measurement behind the estimate.
     pub last_update: Timestamp,
 }

@@ -3,9 +3,9 @@
 //! each observation.
 
 mod machine;
-mod planner;
+pub mod planner;
 
 pub use machine::{
     AutopilotRequest, Mission, MissionOutput, MissionSettings, Observation, PersonSnapshot, VehicleSnapshot,
 };
-pub use planner::{FixedViewpointPlanner, Planner, PlannerContext};
+pub use planner::{FixedViewpointPlanner, OffsetFollowPlanner, Planner, PlannerContext};

@@ -36,7 +36,8 @@ pub struct LoopCounters {
 #[derive(Debug, Clone, PartialEq)]
 pub struct StateOutput {
     pub estimate: PersonEstimate,
-    /// Where the detector should look next (`None`: no track, or the person behind the camera).
+    /// Where the person appears now (`None`: no track, or the person behind the camera); for
+    /// the record: the detector uses the ROI predicted for each image's own capture time.
     pub roi: Option<RoiFeedback>,
 }
 
@@ -125,38 +126,46 @@ impl PerceptionCore {
         });
         self.own_position_cov_m2 = finite_cov(&s.position_cov_m2);
         self.filter.predict_to(s.stamp);
-        let roi = self.filter.state().and_then(|st| {
-            let pose = self
-                .calibration
-                .mount
-                .camera_pose(&self.filter.corrected_position_enu_m(&position_enu_m), &enu_from_frd);
-            let cov = st.p.fixed_view::<3, 3>(0, 0).into_owned();
-            point_to_roi(
-                &self.calibration.intrinsics,
-                &pose,
-                &self.person,
-                &st.position(),
-                &cov,
-                self.roi_sigma_scale,
-            )
-            .map(|r| RoiFeedback {
-                stamp: s.stamp,
-                rect: r.rect,
-            })
-        });
+        let pose = self
+            .calibration
+            .mount
+            .camera_pose(&self.filter.corrected_position_enu_m(&position_enu_m), &enu_from_frd);
+        let roi = self.roi_at(s.stamp, &pose);
         Some(StateOutput {
             estimate: self.filter.estimate(),
             roi,
         })
     }
 
-    /// The detector job for a captured frame: the believed camera pose at its capture time.
+    /// Where the tracked person should appear at `t` seen from `pose`: the track at `t` (in
+    /// the cached past for an image that waited in the pipeline, so the ROI does not run ahead
+    /// of the image), projected with its uncertainty.
+    fn roi_at(&self, t: aircap_protocol::Timestamp, pose: &CameraPose) -> Option<RoiFeedback> {
+        let st = self.filter.state_at(t)?;
+        let cov = st.p.fixed_view::<3, 3>(0, 0).into_owned();
+        point_to_roi(
+            &self.calibration.intrinsics,
+            pose,
+            &self.person,
+            &st.position(),
+            &cov,
+            self.roi_sigma_scale,
+        )
+        .map(|r| RoiFeedback { stamp: t, rect: r.rect })
+    }
+
+    /// The detector job for a captured frame: the believed camera pose at its capture time and
+    /// the ROI for that time (from the offset-corrected pose).
     pub fn job_for(&mut self, f: CapturedFrame) -> Result<DetectionJob, PoseLookupError> {
         let pose = self
             .history
             .camera_pose_at(f.stamp, &self.calibration.mount)
             .inspect_err(|_| self.counters.frames_without_pose += 1)?;
+        let mut corrected = pose;
+        corrected.position_enu_m -= self.filter.self_offset_enu_m();
+        let roi = self.roi_at(f.stamp, &corrected);
         Ok(DetectionJob {
+            roi,
             frame: CameraFrame {
                 mav: self.me,
                 stamp: f.stamp,

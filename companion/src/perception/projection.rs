@@ -1,9 +1,12 @@
 //! Pure geometry between person boxes and 3D points.
 //!
-//! Box → point: the person is a vertical segment of height `h` standing in the world (ENU z
-//! up). The box's top-centre pixel sees the head, its bottom-centre pixel the feet; the two
-//! rays and `h` fix the distance (least squares of `c + a·r_feet + h·ẑ = c + b·r_head`). The
-//! tracked point is the body centre, `h/2` above the feet (≈ the pelvis). Uncertainty of the
+//! Box → point: the person is a vertical cylinder of height `h` and depth `d` standing in the
+//! world (ENU z up). Seen from above, the box's top-centre pixel sees the top of the head on
+//! its *far* side and the bottom-centre pixel the toes on its *near* side; the two rays, `h` and
+//! `d` fix the distance (least squares of `a·r_feet − b·r_head = −h·ẑ + d·û`, û the horizontal
+//! direction toward the camera). A pure vertical segment (`d` = 0, the original's model) puts
+//! the person too close from a 45° view: the box also spans the body's depth. The tracked point
+//! is the body centre, `h/2` above the ground on the axis (≈ the pelvis). Uncertainty of the
 //! corners, of `h` and of the camera pose (GPS antenna position, attitude, lever arm of the
 //! camera mount) is propagated with a numerical Jacobian.
 //!
@@ -24,16 +27,19 @@ pub struct PersonModel {
     pub height_var_m2: f64,
     /// Shoulder width, used only to size the ROI.
     pub width_m: f64,
+    /// Front-to-back extent that a box seen from above also spans (body, feet, head).
+    pub depth_m: f64,
 }
 
 impl Default for PersonModel {
-    /// The original's: mean 1.7 m, variance 1 m² (deliberately loose: heights of children to
-    /// tall adults, crouching, partial boxes).
+    /// The original's height prior: mean 1.7 m, variance 1 m² (deliberately loose: heights of
+    /// children to tall adults, crouching, partial boxes); 0.3 m depth.
     fn default() -> Self {
         PersonModel {
             height_mean_m: 1.7,
             height_var_m2: 1.0,
             width_m: 0.6,
+            depth_m: 0.3,
         }
     }
 }
@@ -96,6 +102,7 @@ const N_IN: usize = 11;
 fn centre_from_inputs(
     intr: &Intrinsics,
     pose: &CameraPose,
+    depth_m: f64,
     v: &SMatrix<f64, N_IN, 1>,
 ) -> Result<(Vector3<f64>, f64), ProjectionError> {
     let (x0, y0, x1, y1, h) = (v[0], v[1], v[2], v[3], v[4]);
@@ -106,15 +113,24 @@ fn centre_from_inputs(
     let xc = 0.5 * (x0 + x1);
     let r_head = rot * intr.unproject(&Vector2::new(xc, y0));
     let r_feet = rot * intr.unproject(&Vector2::new(xc, y1));
-    // a·r_feet − b·r_head = −h·ẑ, in least squares.
+    // a·r_feet − b·r_head = −h·ẑ + d·û (near toes to far head top), in least squares; û points
+    // from the person toward the camera, horizontally (opposite the rays' mean).
     let z = Vector3::z();
+    let mean_ray = r_feet.normalize() + r_head.normalize();
+    let horizontal = Vector3::new(-mean_ray.x, -mean_ray.y, 0.0);
+    let u = if horizontal.norm() > 1e-9 {
+        horizontal.normalize()
+    } else {
+        Vector3::zeros() // straight down: the depth adds no vertical extent
+    };
+    let rhs = -h * z + depth_m * u;
     let ata = Matrix2::new(
         r_feet.dot(&r_feet),
         -r_feet.dot(&r_head),
         -r_feet.dot(&r_head),
         r_head.dot(&r_head),
     );
-    let atb = Vector2::new(-h * r_feet.dot(&z), h * r_head.dot(&z));
+    let atb = Vector2::new(r_feet.dot(&rhs), -r_head.dot(&rhs));
     if ata.determinant().abs() < 1e-12 {
         return Err(ProjectionError::Degenerate);
     }
@@ -122,9 +138,10 @@ fn centre_from_inputs(
     if !(ab.x > 0.0 && ab.y > 0.0) {
         return Err(ProjectionError::BehindCamera);
     }
-    // Average the feet and head estimates of the centre (they differ by the residual).
-    let feet = c + ab.x * r_feet;
-    let head = c + ab.y * r_head;
+    // Average the feet and head estimates of the centre on the axis (they differ by the
+    // residual): the toes are d/2 nearer than the axis, the far head top d/2 farther.
+    let feet = c + ab.x * r_feet - 0.5 * depth_m * u;
+    let head = c + ab.y * r_head + 0.5 * depth_m * u;
     let centre = 0.5 * (feet + 0.5 * h * z + head - 0.5 * h * z);
     Ok((centre, (centre - c).norm()))
 }
@@ -146,7 +163,7 @@ pub fn box_to_point(
     let mut v = SMatrix::<f64, N_IN, 1>::zeros();
     v.fixed_rows_mut::<4>(0).copy_from_slice(&corners);
     v[4] = person.height_mean_m;
-    let (centre, range) = centre_from_inputs(intr, pose, &v)?;
+    let (centre, range) = centre_from_inputs(intr, pose, person.depth_m, &v)?;
 
     // Input covariance: corners, height, attitude, antenna position (+ lever-arm swing, which
     // moves the camera centre by δθ × l: folded into the position block's cross terms).
@@ -172,8 +189,8 @@ pub fn box_to_point(
         let mut vm = v;
         vp[k] += step;
         vm[k] -= step;
-        let (pp, _) = centre_from_inputs(intr, pose, &vp)?;
-        let (pm, _) = centre_from_inputs(intr, pose, &vm)?;
+        let (pp, _) = centre_from_inputs(intr, pose, person.depth_m, &vp)?;
+        let (pm, _) = centre_from_inputs(intr, pose, person.depth_m, &vm)?;
         jac.set_column(k, &((pp - pm) / (2.0 * step)));
     }
     let cov = jac * cov_in * jac.transpose();
@@ -257,9 +274,20 @@ mod tests {
         (intr, pose)
     }
 
+    /// The box of a vertical segment (feet to head) of height `h`.
     fn true_box(intr: &Intrinsics, pose: &CameraPose, feet: Vector3<f64>, h: f64) -> BoxDetection {
-        let head = intr.project_world(pose, &(feet + Vector3::new(0.0, 0.0, h))).unwrap();
-        let foot = intr.project_world(pose, &feet).unwrap();
+        deep_box(intr, pose, feet, h, 0.0)
+    }
+
+    /// The box of a cylinder of height `h` and depth `d` seen from `pose`: the far top edge
+    /// and the near bottom edge (centre column).
+    fn deep_box(intr: &Intrinsics, pose: &CameraPose, feet: Vector3<f64>, h: f64, d: f64) -> BoxDetection {
+        let to_camera = pose.position_enu_m - feet;
+        let u = Vector3::new(to_camera.x, to_camera.y, 0.0).normalize();
+        let head = intr
+            .project_world(pose, &(feet + Vector3::new(0.0, 0.0, h) - 0.5 * d * u))
+            .unwrap();
+        let foot = intr.project_world(pose, &(feet + 0.5 * d * u)).unwrap();
         BoxDetection {
             rect: PixelRect {
                 x_min_px: head.x - 10.0,
@@ -273,10 +301,31 @@ mod tests {
     }
 
     #[test]
+    fn a_deep_body_seen_from_above_is_placed_right_and_the_segment_model_places_it_short() {
+        let (intr, pose) = setup();
+        let feet = Vector3::new(0.2, 0.4, 0.0);
+        let det = deep_box(&intr, &pose, feet, 1.7, 0.3);
+        let truth = feet + Vector3::new(0.0, 0.0, 0.85);
+        let deep = box_to_point(&intr, &pose, &PoseUncertainty::exact(), &PersonModel::default(), &det).unwrap();
+        assert!((deep.centre_enu_m - truth).norm() < 0.05, "{:?}", deep.centre_enu_m);
+        let segment = PersonModel {
+            depth_m: 0.0,
+            ..PersonModel::default()
+        };
+        let flat = box_to_point(&intr, &pose, &PoseUncertainty::exact(), &segment, &det).unwrap();
+        let truth_range = (truth - pose.position_enu_m).norm();
+        assert!(
+            flat.range_m < truth_range - 0.5,
+            "segment model range {} vs {truth_range}",
+            flat.range_m
+        );
+    }
+
+    #[test]
     fn exact_box_gives_the_body_centre() {
         let (intr, pose) = setup();
         let feet = Vector3::new(0.5, 0.3, 0.0);
-        let det = true_box(&intr, &pose, feet, 1.7);
+        let det = deep_box(&intr, &pose, feet, 1.7, PersonModel::default().depth_m);
         let p = box_to_point(&intr, &pose, &PoseUncertainty::exact(), &PersonModel::default(), &det).unwrap();
         // Head and feet are off the image centre line, so the box's centre column is only
         // approximately both: a few centimetres of model error.

@@ -15,6 +15,9 @@ pub struct RoiPolicy {
     pub aspect: f64,
     /// Smallest crop height, px (a tiny crop upsampled to the network input helps no one).
     pub min_height_px: f64,
+    /// After this many ROI crops in a row without a person, look at the full frame once: a
+    /// track that drifted must not keep the detector looking at the wrong place.
+    pub full_frame_after_misses: u32,
 }
 
 impl Default for RoiPolicy {
@@ -23,6 +26,7 @@ impl Default for RoiPolicy {
             max_feedback_age_s: 1.0,
             aspect: 4.0 / 3.0,
             min_height_px: 96.0,
+            full_frame_after_misses: 3,
         }
     }
 }
@@ -35,16 +39,21 @@ pub struct RoiFeedback {
 }
 
 impl RoiPolicy {
-    /// The crop for an image taken at `image_stamp`.
+    /// The crop for an image taken at `image_stamp`, after `misses` ROI crops in a row that
+    /// found nobody.
     pub fn crop(
         &self,
         width_px: u32,
         height_px: u32,
         image_stamp: Timestamp,
         feedback: Option<&RoiFeedback>,
+        misses: u32,
     ) -> CropRect {
         let full = CropRect::full(width_px, height_px);
         let Some(fb) = feedback else { return full };
+        if self.full_frame_after_misses > 0 && misses >= self.full_frame_after_misses {
+            return full;
+        }
         let age = image_stamp.seconds_since(fb.stamp).abs();
         let r = fb.rect;
         if age.is_nan()
@@ -106,6 +115,7 @@ mod tests {
             720,
             Timestamp::from_secs_f64(10.5),
             Some(&fb(10.0, 600.0, 200.0, 650.0, 440.0)),
+            0,
         );
         assert_eq!(c.height_px, 240);
         assert_eq!(c.width_px, 320);
@@ -126,17 +136,36 @@ mod tests {
                 640,
                 480,
                 Timestamp::from_secs_f64(12.0),
-                Some(&fb(10.0, 10.0, 10.0, 50.0, 90.0))
+                Some(&fb(10.0, 10.0, 10.0, 50.0, 90.0)),
+                0
             ),
             full
         );
-        assert_eq!(p.crop(640, 480, Timestamp::ZERO, None), full);
+        assert_eq!(p.crop(640, 480, Timestamp::ZERO, None, 0), full);
+    }
+
+    #[test]
+    fn repeated_misses_in_the_roi_fall_back_to_the_full_frame() {
+        let p = RoiPolicy::default();
+        let fresh = fb(10.0, 600.0, 200.0, 650.0, 440.0);
+        let t = Timestamp::from_secs_f64(10.1);
+        let misses = p.full_frame_after_misses;
+        assert_ne!(
+            p.crop(1280, 720, t, Some(&fresh), misses - 1),
+            CropRect::full(1280, 720)
+        );
+        assert_eq!(p.crop(1280, 720, t, Some(&fresh), misses), CropRect::full(1280, 720));
+        let never = RoiPolicy {
+            full_frame_after_misses: 0,
+            ..p
+        };
+        assert_ne!(never.crop(1280, 720, t, Some(&fresh), 100), CropRect::full(1280, 720));
     }
 
     #[test]
     fn crops_at_the_border_slide_inside_and_huge_ones_fit_the_image() {
         let p = RoiPolicy::default();
-        let c = p.crop(640, 480, Timestamp::ZERO, Some(&fb(0.0, -40.0, 400.0, 20.0, 520.0)));
+        let c = p.crop(640, 480, Timestamp::ZERO, Some(&fb(0.0, -40.0, 400.0, 20.0, 520.0)), 0);
         assert!(
             c.x0_px == 0 && c.y0_px + c.height_px <= 480 && c.width_px * 3 == c.height_px * 4,
             "{c:?}"
@@ -146,6 +175,7 @@ mod tests {
             480,
             Timestamp::ZERO,
             Some(&fb(0.0, -500.0, -500.0, 2000.0, 2000.0)),
+            0,
         );
         assert_eq!(c, CropRect::full(640, 480));
     }
@@ -163,6 +193,7 @@ mod tests {
                 240,
                 Timestamp::ZERO,
                 Some(&fb(0.0, -3.1 * k as f64 / 7.0, -1.0, x1, y1)),
+                0,
             );
             assert!(c.x0_px + c.width_px <= 320 && c.y0_px + c.height_px <= 240, "{c:?}");
         }

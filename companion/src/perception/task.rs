@@ -126,8 +126,13 @@ pub async fn run_perception(inputs: PerceptionInputs) -> Result<(), PerceptionEr
     let mut link = TeamLink::open_with(&session, keys, mav, config.team_silence_timeout_s, options).await?;
     link.publish_calibration(&calibration).await?;
     let mut frames_open = true;
+    let mut health = tokio::time::interval(std::time::Duration::from_secs(5));
+    health.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
         tokio::select! {
+            _ = health.tick() => {
+                tracing::info!(counters = ?core.counters(), worker = ?worker.stats(), cdt = ?core.filter().counters(), "perception health");
+            }
             f = frames.recv(), if frames_open => {
                 // Without a camera we still fuse teammates' detections and publish.
                 let Some(f) = f else {
@@ -142,7 +147,6 @@ pub async fn run_perception(inputs: PerceptionInputs) -> Result<(), PerceptionEr
             s = states.recv() => match s {
                 Ok(s) => {
                     let Some(out) = core.on_state(&s) else { continue };
-                    worker.set_roi_feedback(out.roi);
                     if let Err(e) = link.publish_estimate(&out.estimate).await {
                         tracing::warn!(error = %e, "could not publish the estimate");
                     }
@@ -156,8 +160,9 @@ pub async fn run_perception(inputs: PerceptionInputs) -> Result<(), PerceptionEr
             },
             d = results.recv() => {
                 let Some(d) = d else { return Err(PerceptionError::WorkerStopped) };
+                let age_s = core.filter().now().seconds_since(d.image_stamp);
                 let (msg, outcome) = core.on_own_detections(d);
-                tracing::trace!(?outcome, boxes = msg.detections.len(), "own detections");
+                tracing::debug!(?outcome, age_s, boxes = msg.detections.len(), "own detections");
                 if let Err(e) = link.publish_detections(&msg).await {
                     tracing::warn!(error = %e, "could not publish detections");
                 }
@@ -169,8 +174,9 @@ pub async fn run_perception(inputs: PerceptionInputs) -> Result<(), PerceptionEr
                     TeamMessage::Calibration(c) => core.set_teammate_calibration(c),
                     TeamMessage::Detections(d) => {
                         let state = link.team().view(from).and_then(|v| v.state.as_ref());
+                        let age_s = core.filter().now().seconds_since(d.image_stamp);
                         let outcome = core.on_teammate_detections(&d, state);
-                        tracing::trace!(?outcome, %from, "teammate detections");
+                        tracing::debug!(?outcome, %from, age_s, "teammate detections");
                     }
                     _ => {}
                 },

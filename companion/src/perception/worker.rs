@@ -11,13 +11,16 @@ use aircap_protocol::{CameraFrame, MavId, PersonDetections};
 use tokio::sync::mpsc;
 
 use super::detector::PersonDetector;
+use super::preprocess::CropRect;
 use super::roi::{RoiFeedback, RoiPolicy};
 
-/// One frame to look at, with this MAV's (believed) camera pose at its capture time.
+/// One frame to look at, with this MAV's (believed) camera pose at its capture time and the
+/// tracker's ROI predicted for that same time (`None`: look at the full frame).
 #[derive(Debug, Clone)]
 pub struct DetectionJob {
     pub frame: CameraFrame,
     pub camera_pose: CameraPose,
+    pub roi: Option<RoiFeedback>,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -40,7 +43,6 @@ struct Slot {
 struct Shared {
     slot: Mutex<Slot>,
     wake: Condvar,
-    feedback: Mutex<Option<RoiFeedback>>,
     stats: Mutex<WorkerStats>,
 }
 
@@ -60,7 +62,6 @@ impl DetectorWorker {
         let shared = Arc::new(Shared {
             slot: Mutex::new(Slot::default()),
             wake: Condvar::new(),
-            feedback: Mutex::new(None),
             stats: Mutex::new(WorkerStats::default()),
         });
         let (tx, rx) = mpsc::unbounded_channel();
@@ -89,11 +90,6 @@ impl DetectorWorker {
         self.shared.wake.notify_one();
     }
 
-    /// The tracker's latest predicted ROI for this camera.
-    pub fn set_roi_feedback(&self, feedback: Option<RoiFeedback>) {
-        *self.shared.feedback.lock().unwrap_or_else(PoisonError::into_inner) = feedback;
-    }
-
     pub fn stats(&self) -> WorkerStats {
         *self.shared.stats.lock().unwrap_or_else(PoisonError::into_inner)
     }
@@ -116,6 +112,7 @@ fn run(
     shared: &Shared,
     tx: &mpsc::UnboundedSender<PersonDetections>,
 ) {
+    let mut roi_misses = 0u32;
     loop {
         let job = {
             let mut slot = shared.slot.lock().unwrap_or_else(PoisonError::into_inner);
@@ -130,10 +127,20 @@ fn run(
             }
         };
         let started = Instant::now();
-        let feedback = *shared.feedback.lock().unwrap_or_else(PoisonError::into_inner);
         let frame = &job.frame;
-        let crop = policy.crop(frame.width_px, frame.height_px, frame.stamp, feedback.as_ref());
+        let crop = policy.crop(
+            frame.width_px,
+            frame.height_px,
+            frame.stamp,
+            job.roi.as_ref(),
+            roi_misses,
+        );
         let result = detector.detect(frame, crop);
+        roi_misses = match &result {
+            Ok(d) if d.is_empty() && crop != CropRect::full(frame.width_px, frame.height_px) => roi_misses + 1,
+            Ok(_) => 0,
+            Err(_) => roi_misses,
+        };
         let latency = detector.simulated_latency_s();
         if latency > 0.0 {
             std::thread::sleep(Duration::from_secs_f64(latency.min(5.0)));

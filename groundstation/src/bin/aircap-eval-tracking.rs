@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use aircap_groundstation::tracking_eval::{TrackingEvaluator, format_table};
+use aircap_groundstation::tracking_eval::{TrackingEvaluator, format_csv, format_table};
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
 use aircap_protocol::{PersonEstimate, PersonTruth, Timestamp};
 use aircap_transport::{TypedSubscriber, ZenohEndpoints, open_session};
@@ -27,6 +27,9 @@ struct Args {
     /// Fail (exit 1) when any MAV's median horizontal error exceeds this.
     #[arg(long)]
     max_median_error_m: Option<f64>,
+    /// Also write every evaluated estimate next to the truth as CSV.
+    #[arg(long, value_name = "PATH")]
+    csv: Option<std::path::PathBuf>,
 }
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
@@ -60,6 +63,9 @@ async fn main() -> anyhow::Result<()> {
                 if let Some(ev) = eval.as_mut() { ev.add_estimate(&e.msg); }
             }
         }
+    }
+    if let (Some(path), Some(ev)) = (&args.csv, &eval) {
+        std::fs::write(path, format_csv(&ev.rows())).with_context(|| format!("writing {}", path.display()))?;
     }
     let stats = eval.map(|e| e.stats()).unwrap_or_default();
     if stats.is_empty() {

@@ -171,7 +171,9 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     let mut workers = Vec::new();
     if render_on {
         for _ in 0..n_workers {
-            let (tx, rx) = std::sync::mpsc::sync_channel::<Capture>(4);
+            // One capture waiting at most: when rendering can't keep up, frames are dropped at
+            // capture (as a real camera's driver would) instead of queueing up latency.
+            let (tx, rx) = std::sync::mpsc::sync_channel::<Capture>(1);
             job_txs.push(tx);
             let out = out_tx.clone();
             let terrain = *world.terrain();
@@ -183,6 +185,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
 
     println!("aircap-hil: running");
     let wall0 = Instant::now();
+    let wall_anchored = args.speed > 0.0 && !args.keep_scenario_clock;
     let sim0 = world.elapsed_s();
     let mut next_truth_s = 0.0;
     let mut next_calibration_s = 0.0;
@@ -201,7 +204,12 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             send_all(&mut world, &links, index, replies);
         }
         // Advance the simulation to where the wall clock says it should be.
-        let target_s = if args.speed > 0.0 {
+        let target_s = if wall_anchored {
+            // Paced from the scenario's start stamp (set to the wall clock at start-up), not
+            // from `wall0`: the set-up time (loading, sockets, Zenoh) would otherwise become
+            // a constant lag of every frame and truth stamp behind the companions' clocks.
+            wall_s_since(scenario.start_unix_ns) * args.speed
+        } else if args.speed > 0.0 {
             sim0 + wall0.elapsed().as_secs_f64() * args.speed
         } else {
             world.elapsed_s() + 0.05
@@ -266,6 +274,15 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         world.elapsed_s() / wall.max(1e-9)
     );
     Ok(())
+}
+
+/// Seconds of wall-clock time since `start_unix_ns` (0 if the clock is before it).
+fn wall_s_since(start_unix_ns: i64) -> f64 {
+    let now_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(start_unix_ns);
+    ((now_ns - start_unix_ns) as f64 * 1e-9).max(0.0)
 }
 
 /// Sends messages on link `i`, unless the link is cut or a packet is lost.

@@ -1,0 +1,150 @@
+//! The main job's tracking, as real processes: `aircap-hil` (3 MAVs, rendered cameras, the
+//! walking person), three `aircap-companion`s from the example hil configs (perception on, the
+//! sim detector on the hil frames' truth boxes so that the test needs no ONNX model and little
+//! CPU, offset following), `aircap-gcs` for takeoff and follow, and `aircap-eval-tracking`,
+//! which must find every MAV's median horizontal error below a bound and the tracks Tracking.
+
+mod companion_support;
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use aircap_tests::{ChildGuard, bin_path, workspace_root};
+use aircap_transport::free_loopback_port;
+use companion_support::free_mavlink_base;
+
+const MEDIAN_ERROR_BOUND_M: f64 = 1.0;
+
+fn companion_config(dir: &std::path::Path, i: u16, mav_port: u16, listen: u16, hub: u16) -> std::path::PathBuf {
+    let name = format!("companion/config/hil-mav{i}.toml");
+    let mut text = std::fs::read_to_string(workspace_root().join(&name)).unwrap();
+    let listen_default = format!("tcp/127.0.0.1:745{}", i);
+    let replace = [
+        (
+            format!("udpout:127.0.0.1:{}", 14550 + 10 * (i - 1)),
+            format!("udpout:127.0.0.1:{mav_port}"),
+        ),
+        (listen_default, format!("tcp/127.0.0.1:{listen}")),
+        ("tcp/127.0.0.1:7447".to_string(), format!("tcp/127.0.0.1:{hub}")),
+        (
+            "dir = \"recordings\"".to_string(),
+            format!("dir = {:?}", dir.join("rec").display().to_string()),
+        ),
+        // 320×240 frames (the hil renders them with --camera-size): the same 70° camera.
+        (
+            "width_px = 640, height_px = 480, fx_px = 456.96, fy_px = 456.96, cx_px = 320.0, cy_px = 240.0".to_string(),
+            "width_px = 320, height_px = 240, fx_px = 228.48, fy_px = 228.48, cx_px = 160.0, cy_px = 120.0".to_string(),
+        ),
+        (
+            "detector = { kind = \"onnx\", model = \"detectors/ssd_mobilenetv2_oidv4.toml\", threads = 1 }".to_string(),
+            format!("detector = {{ kind = \"sim\", seed = {i} }}"),
+        ),
+        // No ground-station heartbeats between CLI calls: keep the network failsafe out.
+        ("network_hold_s = 5.0".to_string(), "network_hold_s = 600.0".to_string()),
+        (
+            "network_land_s = 20.0".to_string(),
+            "network_land_s = 1200.0".to_string(),
+        ),
+    ];
+    for (a, b) in &replace {
+        assert!(text.contains(a.as_str()), "{name} has no {a:?}");
+        text = text.replace(a.as_str(), b);
+    }
+    let p = dir.join(format!("mav{i}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn three_companion_processes_track_the_walking_person() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = free_mavlink_base();
+    let hub = free_loopback_port();
+    let mut hil_cmd = Command::new(bin_path("aircap-hil").unwrap());
+    hil_cmd
+        .current_dir(workspace_root())
+        .args(["--mavlink-base-port", &base.to_string()])
+        .args(["--zenoh-listen", &hub.to_string()])
+        .args(["--gps-fix-after-s", "1", "--camera-size", "320x240"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    let _hil = ChildGuard::spawn("aircap-hil", &mut hil_cmd).unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut companions = Vec::new();
+    for i in 1..=3u16 {
+        let cfg = companion_config(dir.path(), i, base + 10 * (i - 1), free_loopback_port(), hub);
+        companions.push(
+            ChildGuard::spawn(
+                "aircap-companion",
+                Command::new(bin_path("aircap-companion").unwrap())
+                    .arg("--config")
+                    .arg(&cfg)
+                    .env("RUST_LOG", "warn")
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::inherit()),
+            )
+            .unwrap(),
+        );
+    }
+    let connect = format!("tcp/127.0.0.1:{hub}");
+    let gcs = |args: &[&str]| {
+        let out = Command::new(bin_path("aircap-gcs").unwrap())
+            .args(["--fleet", "aircap", "--connect", &connect])
+            .args(args)
+            .stderr(Stdio::inherit())
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        eprintln!("aircap-gcs {}: {}", args.join(" "), text.trim());
+        (out.status.success(), text)
+    };
+    // The three companions answer through the hub.
+    let t0 = std::time::Instant::now();
+    while gcs(&["status", "--duration-s", "1"])
+        .1
+        .lines()
+        .filter(|l| l.starts_with("mav"))
+        .count()
+        < 3
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the companions never all reported"
+        );
+    }
+    let (ok, text) = gcs(&["cmd", "takeoff", "8", "--timeout-s", "90", "--wait", "completed"]);
+    assert!(ok && text.matches("Completed").count() == 3, "takeoff: {text}");
+    let (ok, text) = gcs(&["cmd", "follow"]);
+    assert!(ok, "follow: {text}");
+
+    let csv = dir.path().join("tracking.csv");
+    let out = Command::new(bin_path("aircap-eval-tracking").unwrap())
+        .args(["--fleet", "aircap", "--connect", &connect])
+        .args(["--duration-s", "25", "--warmup-s", "8"])
+        .args(["--max-median-error-m", &MEDIAN_ERROR_BOUND_M.to_string()])
+        .arg("--csv")
+        .arg(&csv)
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&out.stdout).to_string();
+    eprintln!("{table}");
+    assert!(
+        out.status.success(),
+        "median error above {MEDIAN_ERROR_BOUND_M} m, or nothing to evaluate:\n{table}"
+    );
+    // Every MAV evaluated, and its track Tracking most of the time.
+    let rows: Vec<&str> = table.lines().filter(|l| l.starts_with("mav")).collect();
+    assert_eq!(rows.len(), 3, "{table}");
+    for row in rows {
+        let tracking: f64 = row
+            .split_whitespace()
+            .nth(2)
+            .and_then(|c| c.trim_end_matches('%').parse().ok())
+            .unwrap_or_else(|| panic!("no tracking column in {row:?}"));
+        assert!(tracking >= 80.0, "{row}");
+    }
+    let lines = std::fs::read_to_string(&csv).unwrap().lines().count();
+    assert!(lines > 300, "the CSV has {lines} lines");
+    let _ = gcs(&["cmd", "land", "--timeout-s", "60", "--wait", "completed"]);
+}
