@@ -4,11 +4,21 @@
 //! eyes, ears, toes, heels, knuckles): `X = P_joint + G_joint · offset`, with the offset given in
 //! the body-model frame at rest (T-pose, facing +z, x = the body's left). Left/right are the
 //! person's own, as in every detector's convention.
+//!
+//! [`KeypointLayout::sources`] uses anthropometric offsets (one table for every body).
+//! [`KeypointLayout::sources_for_model`] (= [`BodyModel::keypoint_sources`]) instead takes nose,
+//! eyes, ears, big/small toes and heels from the model's mesh regressors when it has them: the
+//! landmark of the β = 0 rest mesh, minus the rest position of the joint the table puts it on
+//! (head, foot, ankle). At rest every global rotation is the identity, so that difference *is*
+//! the joint-frame offset; the vertices averaged are skinned (almost) only to that joint, so the
+//! rigid landmark follows the skinned mesh (`body/tests/landmark_regressors.rs` measures how
+//! closely). Marks without a regressor next to one that has it (eye corners, mouth, MediaPipe's
+//! toe tip) keep their table displacement from it, so one face is not mixed from two head models.
 
 use nalgebra::Vector3;
 
 use crate::joints::*;
-use crate::model::Skeleton;
+use crate::model::{BodyModel, Skeleton};
 
 /// Supported detector layouts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -177,7 +187,74 @@ enum Mark {
     Thumb,
 }
 
-fn mark(m: Mark, left: bool) -> KeypointSource {
+/// A keypoint before it is placed on a particular body.
+#[derive(Clone, Copy)]
+enum Spec {
+    Joint(usize),
+    Mark(Mark, bool),
+}
+
+fn mark(m: Mark, left: bool) -> Spec {
+    Spec::Mark(m, left)
+}
+
+/// The mesh regressor a mark is taken from (its name without the `left_`/`right_` side) and the
+/// table mark that regressor stands for. Eye corners, mouth and toe tip have no regressor of their
+/// own and ride on a neighbour's, with their table displacement from it.
+fn mesh_anchor(m: Mark) -> Option<(&'static str, Mark)> {
+    Some(match m {
+        Mark::Nose | Mark::Mouth => ("nose", Mark::Nose),
+        Mark::Eye | Mark::EyeInner | Mark::EyeOuter => ("eye", Mark::Eye),
+        Mark::Ear => ("ear", Mark::Ear),
+        Mark::BigToe | Mark::ToeTip => ("big_toe", Mark::BigToe),
+        Mark::SmallToe => ("small_toe", Mark::SmallToe),
+        Mark::Heel => ("heel", Mark::Heel),
+        Mark::HeadTop | Mark::Pinky | Mark::Index | Mark::Thumb => return None,
+    })
+}
+
+/// A mark from the model's mesh regressors, or `None` when the model has no regressor for it.
+fn mesh_mark(model: &BodyModel, m: Mark, left: bool) -> Option<KeypointSource> {
+    let (base, anchor) = mesh_anchor(m)?;
+    let name = match base {
+        "nose" => base.to_string(),
+        _ if left => format!("left_{base}"),
+        _ => format!("right_{base}"),
+    };
+    let reg = model.landmark_regressor(&name)?;
+    let (KeypointSource::Landmark { joint, offset_m }, KeypointSource::Landmark { offset_m: anchor_m, .. }) =
+        (table_mark(m, left), table_mark(anchor, left))
+    else {
+        return None;
+    };
+    // β = 0 rest mesh and joints: all global rotations are identity there, so the world
+    // difference is the offset in the joint's frame.
+    let rest_joint_m = model.joint_template.get(joint)?;
+    let landmark_m = reg.rest_position_m();
+    Some(KeypointSource::Landmark {
+        joint,
+        offset_m: landmark_m - rest_joint_m + (offset_m - anchor_m),
+    })
+}
+
+impl Spec {
+    fn table(self) -> KeypointSource {
+        match self {
+            Spec::Joint(i) => KeypointSource::Joint(i),
+            Spec::Mark(m, left) => table_mark(m, left),
+        }
+    }
+
+    fn on_model(self, model: &BodyModel) -> KeypointSource {
+        match self {
+            Spec::Mark(m, left) => mesh_mark(model, m, left).unwrap_or_else(|| table_mark(m, left)),
+            Spec::Joint(_) => self.table(),
+        }
+    }
+}
+
+/// A mark at its anthropometric (table) offset.
+fn table_mark(m: Mark, left: bool) -> KeypointSource {
     let (joint_l, joint_r, o) = match m {
         Mark::Nose => (HEAD, HEAD, [0.0, 0.06, 0.11]),
         Mark::Eye => (HEAD, HEAD, [0.033, 0.1, 0.09]),
@@ -202,8 +279,8 @@ fn mark(m: Mark, left: bool) -> KeypointSource {
     }
 }
 
-fn j(i: usize) -> KeypointSource {
-    KeypointSource::Joint(i)
+fn j(i: usize) -> Spec {
+    Spec::Joint(i)
 }
 
 impl KeypointLayout {
@@ -245,8 +322,22 @@ impl KeypointLayout {
         Self::ALL.into_iter().find(|l| l.id().eq_ignore_ascii_case(id))
     }
 
-    /// Where each keypoint sits on an SMPL-24 body, in layout order.
+    /// Where each keypoint sits on an SMPL-24 body, in layout order (anthropometric offsets).
     pub fn sources(&self) -> Vec<KeypointSource> {
+        self.specs().into_iter().map(Spec::table).collect()
+    }
+
+    /// Where each keypoint sits on `model`, in layout order: [`Self::sources`] with the marks the
+    /// model's mesh regressors cover taken from its mesh (see the module docs). Models without
+    /// regressors, or outside the SMPL-24 topology the joint indices assume, get [`Self::sources`].
+    pub fn sources_for_model(&self, model: &BodyModel) -> Vec<KeypointSource> {
+        if model.landmark_regressors().is_empty() || !model.is_smpl24() {
+            return self.sources();
+        }
+        self.specs().into_iter().map(|s| s.on_model(model)).collect()
+    }
+
+    fn specs(&self) -> Vec<Spec> {
         use Mark::*;
         let limbs_coco = [
             j(L_SHOULDER),

@@ -22,5 +22,5 @@ mod procedural;
 pub mod rotation;
 
 pub use error::BodyError;
-pub use model::{BodyModel, BodyPart, BodyPose, PosedBody, Shape};
+pub use model::{BodyModel, BodyPart, BodyPose, LandmarkRegressor, PosedBody, Shape};
 pub use motion::{MotionClip, Playback};

@@ -129,6 +129,37 @@ pub struct BodyModel {
     pub(crate) joint_shapedirs: Vec<DMatrix<f64>>,
     pub(crate) vertex_parts: Vec<BodyPart>,
     pub(crate) num_shape: usize,
+    /// Named landmarks regressed from mesh vertices (the file's `coco_regressor` /
+    /// `coco_foot_regressor`); empty when the model has none.
+    pub(crate) landmark_regressors: Vec<LandmarkRegressor>,
+}
+
+/// A landmark (nose, eye, big toe…) as a fixed weighted average of mesh vertices, like
+/// `J_regressor` rows for joints: it follows the mesh under any pose and shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LandmarkRegressor {
+    /// Detector-style name as stored in the file (`"nose"`, `"left_eye"`, `"left_big_toe"`…).
+    pub name: String,
+    /// The non-zero (vertex, weight) entries; the weights sum to 1 (checked by the loader), so
+    /// the landmark moves with the vertices it averages.
+    pub weights: Vec<(usize, f64)>,
+    /// The landmark on the model's β = 0 rest mesh, computed once at load: keypoint sources are
+    /// rebuilt on every objective evaluation, and some rows average thousands of vertices.
+    pub(crate) rest_m: Vector3<f64>,
+}
+
+impl LandmarkRegressor {
+    /// The landmark on the model's β = 0 rest mesh (body-model frame).
+    pub fn rest_position_m(&self) -> Vector3<f64> {
+        self.rest_m
+    }
+
+    /// The landmark on a vertex set (rest, shaped or posed); out-of-range vertices count as absent.
+    pub fn apply(&self, vertices_m: &[Vector3<f64>]) -> Vector3<f64> {
+        self.weights.iter().fold(Vector3::zeros(), |acc, &(v, w)| {
+            acc + vertices_m.get(v).map_or_else(Vector3::zeros, |p| w * p)
+        })
+    }
 }
 
 impl BodyModel {
@@ -169,6 +200,27 @@ impl BodyModel {
 
     pub fn has_pose_blend_shapes(&self) -> bool {
         self.posedirs.is_some()
+    }
+
+    /// Landmarks the model regresses from its mesh (empty for the embedded default and for
+    /// SMPL files without `coco_regressor` / `coco_foot_regressor`).
+    pub fn landmark_regressors(&self) -> &[LandmarkRegressor] {
+        &self.landmark_regressors
+    }
+
+    /// The regressor of a named landmark (`"nose"`, `"left_heel"`…), if the model has one.
+    pub fn landmark_regressor(&self, name: &str) -> Option<&LandmarkRegressor> {
+        self.landmark_regressors.iter().find(|r| r.name == name)
+    }
+
+    /// Where each keypoint of `layout` sits on this body, in layout order: like
+    /// [`KeypointLayout::sources`], but nose, eyes, ears, toes and heels come from the model's
+    /// mesh regressors when it has them (rigid offsets from the rest mesh, see
+    /// [`crate::keypoints`]). Same type, so fitting Jacobians are unchanged in form.
+    ///
+    /// [`KeypointLayout::sources`]: crate::keypoints::KeypointLayout::sources
+    pub fn keypoint_sources(&self, layout: crate::keypoints::KeypointLayout) -> Vec<crate::keypoints::KeypointSource> {
+        layout.sources_for_model(self)
     }
 
     /// Whether the joints are the SMPL-24 set in SMPL order.

@@ -2,18 +2,105 @@
 //!
 //! Keys: `v_template` (V,3), `f` (F,3), `shapedirs` (V,3,S), `J_regressor` (J,V), `weights`
 //! (V,J), `kintree_table` (2,J); optional `posedirs` (V,3,9(J−1)) or (V·3, 9(J−1)),
-//! `joint_names` (J,) strings, `vertex_part` (V,) labels of [`BodyPart`].
+//! `joint_names` (J,) strings, `vertex_part` (V,) labels of [`BodyPart`], and landmark
+//! regressors `coco_regressor` (K,V) dense with names `coco_keypoint_names` (K,) (COCO-17 order
+//! when absent) and `coco_foot_regressor` (K,V) with `coco_foot_keypoint_names` (required: no
+//! foot order is standard enough to assume).
 
 use std::path::Path;
 
 use nalgebra::{DMatrix, Vector3};
 
-use crate::model::{BodyModel, BodyPart};
+use crate::model::{BodyModel, BodyPart, LandmarkRegressor};
 use crate::npz_read::Npz;
 use crate::{BodyError, joints};
 
 /// Skinning weights below this are dropped (SMPL stores many ~1e-9 entries).
 const MIN_WEIGHT: f64 = 1e-6;
+
+/// A landmark regressor row must sum to 1 within this: only an affine average of vertices moves
+/// rigidly with them (a row summing to 0.9 would shrink towards the origin).
+const REGRESSOR_SUM_TOLERANCE: f64 = 1e-3;
+
+/// COCO-17 keypoint names, the row order of a `coco_regressor` stored without names.
+const COCO17_NAMES: [&str; 17] = [
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+];
+
+/// Reads an optional dense (K, V) landmark regressor and its row names; absent key → empty.
+/// All-zero rows are skipped (a file's way of saying "no such landmark on this mesh").
+fn read_landmark_regressors(
+    npz: &Npz,
+    key: &str,
+    names_key: &str,
+    default_names: Option<&[&str]>,
+    v_template: &[Vector3<f64>],
+) -> Result<Vec<LandmarkRegressor>, BodyError> {
+    let nv = v_template.len();
+    if !npz.has(key) {
+        return Ok(Vec::new());
+    }
+    let r = npz.floats(key)?;
+    if r.ndim() != 2 || r.shape()[1] != nv || r.shape()[0] == 0 {
+        return Err(npz.bad_shape(key, r.shape(), format!("(K, {nv}) dense")));
+    }
+    let nk = r.shape()[0];
+    let names: Vec<String> = if npz.has(names_key) {
+        let names = npz.strings(names_key)?;
+        if names.len() != nk {
+            return Err(npz.bad_shape(names_key, &[names.len()], format!("({nk},) to match `{key}`")));
+        }
+        names
+    } else {
+        match default_names {
+            Some(d) if d.len() == nk => d.iter().map(|s| s.to_string()).collect(),
+            _ => {
+                return Err(BodyError::MissingKey {
+                    path: npz.path().to_path_buf(),
+                    key: names_key.to_string(),
+                });
+            }
+        }
+    };
+    let mut out: Vec<LandmarkRegressor> = Vec::with_capacity(nk);
+    for (k, name) in names.into_iter().enumerate() {
+        let weights: Vec<(usize, f64)> = (0..nv).map(|v| (v, r[[k, v]])).filter(|&(_, w)| w != 0.0).collect();
+        if weights.is_empty() {
+            continue;
+        }
+        let total: f64 = weights.iter().map(|x| x.1).sum();
+        if (total - 1.0).abs() > REGRESSOR_SUM_TOLERANCE {
+            return Err(npz.bad_value(key, format!("row {k} (`{name}`) sums to {total}, expected 1")));
+        }
+        if out.iter().any(|o| o.name == name) {
+            return Err(npz.bad_value(names_key, format!("landmark `{name}` appears twice")));
+        }
+        let mut reg = LandmarkRegressor {
+            name,
+            weights,
+            rest_m: Vector3::zeros(),
+        };
+        reg.rest_m = reg.apply(v_template);
+        out.push(reg);
+    }
+    Ok(out)
+}
 
 pub fn load(path: &Path) -> Result<BodyModel, BodyError> {
     let npz = Npz::open(path)?;
@@ -169,6 +256,29 @@ pub fn load(path: &Path) -> Result<BodyModel, BodyError> {
             .collect()
     };
 
+    let mut landmark_regressors = read_landmark_regressors(
+        &npz,
+        "coco_regressor",
+        "coco_keypoint_names",
+        Some(&COCO17_NAMES),
+        &v_template,
+    )?;
+    for foot in read_landmark_regressors(
+        &npz,
+        "coco_foot_regressor",
+        "coco_foot_keypoint_names",
+        None,
+        &v_template,
+    )? {
+        if landmark_regressors.iter().any(|r| r.name == foot.name) {
+            return Err(npz.bad_value(
+                "coco_foot_keypoint_names",
+                format!("landmark `{}` is also in `coco_keypoint_names`", foot.name),
+            ));
+        }
+        landmark_regressors.push(foot);
+    }
+
     let name = npz
         .path()
         .file_name()
@@ -187,5 +297,6 @@ pub fn load(path: &Path) -> Result<BodyModel, BodyError> {
         joint_shapedirs,
         vertex_parts,
         num_shape: ns,
+        landmark_regressors,
     })
 }

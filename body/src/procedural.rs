@@ -355,6 +355,8 @@ pub fn embedded_default() -> BodyModel {
         joint_template,
         joint_shapedirs,
         vertex_parts: mesh.parts,
+        // No mesh regressors: keypoints keep the anthropometric joint-frame offsets.
+        landmark_regressors: Vec::new(),
         num_shape: ns,
     }
 }

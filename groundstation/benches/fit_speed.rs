@@ -79,7 +79,12 @@ fn main() {
             s.root_error_mean_m
         );
     };
-    let fitter = |solver| FrameFitter::new(&model, &prior, FitConfig::default(), 3, solver);
+    // The synthetic person walks on flat ground at ENU z = 0 (ground-contact term on).
+    let grounded = FitConfig {
+        ground_height_enu_m: Some(0.0),
+        ..Default::default()
+    };
+    let fitter = |solver| FrameFitter::new(&model, &prior, grounded.clone(), 3, solver);
     // First frame (cold start) timed on its own, then the whole sequence.
     // VPoser rows: speed only. No real weights ship, so the decoder is random (identity output
     // bias) and cannot represent the walk: its accuracy here means nothing and is not printed.
@@ -133,5 +138,18 @@ fn main() {
     run("LM sequence (3 sweeps)", &|| {
         fit_sequence(&lm, &seq.frames, &SequenceConfig::default())
     });
+    let no_ground = FrameFitter::new(&model, &prior, FitConfig::default(), 3, Solver::LevenbergMarquardt);
+    run("LM, no ground height", &|| no_ground.fit_sequence(&seq.frames));
+    let logged = FrameFitter::new(
+        &model,
+        &prior,
+        FitConfig {
+            refine_cameras: false,
+            ..Default::default()
+        },
+        3,
+        Solver::LevenbergMarquardt,
+    );
+    run("LM, logged cameras", &|| logged.fit_sequence(&seq.frames));
     println!("reference PyTorch Adam baseline (aircap.md): 1.39 s/frame later frames, 15.7 s first frame, 1 thread");
 }

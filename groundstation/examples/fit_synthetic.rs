@@ -37,7 +37,12 @@ fn main() -> anyhow::Result<()> {
         ..Default::default()
     };
     let seq = generate(&model, &cfg);
-    let fitter = |solver| FrameFitter::new(&model, &prior, FitConfig::default(), 3, solver);
+    // The synthetic person walks on flat ground at ENU z = 0: the ground-contact term is on.
+    let grounded = FitConfig {
+        ground_height_enu_m: Some(0.0),
+        ..Default::default()
+    };
+    let fitter = |solver| FrameFitter::new(&model, &prior, grounded.clone(), 3, solver);
     let score = |fits: &[FrameFit]| -> Vec<FrameErrors> {
         fits.iter()
             .zip(&seq.truth)
@@ -51,10 +56,15 @@ fn main() -> anyhow::Result<()> {
         &SequenceConfig::default(),
     ));
     let adam = score(&fitter(Solver::Adam(AdamSchedule::scaled())).fit_sequence(&seq.frames));
+    let no_ground = score(
+        &FrameFitter::new(&model, &prior, FitConfig::default(), 3, Solver::LevenbergMarquardt)
+            .fit_sequence(&seq.frames),
+    );
     let logged = score(
         &FrameFitter::new(
             &model,
             &prior,
+            // The plain logged-pose fit (no refinement, no ground term), the baseline to beat.
             FitConfig {
                 refine_cameras: false,
                 ..Default::default()
@@ -64,17 +74,19 @@ fn main() -> anyhow::Result<()> {
         )
         .fit_sequence(&seq.frames),
     );
-    let methods: [(&str, &[FrameErrors]); 4] = [
+    let methods: [(&str, &[FrameErrors]); 5] = [
         ("LM per frame", &lm),
         ("LM sequence", &sequence),
         ("Adam (paper schedule)", &adam),
         ("LM, logged cameras", &logged),
+        ("LM, no ground height", &no_ground),
     ];
     let summaries: Vec<_> = methods.iter().map(|(n, e)| (*n, summarize(e))).collect();
     let refs: Vec<(&str, &_)> = summaries.iter().map(|(n, s)| (*n, s)).collect();
     let header = format!(
         "Synthetic: {frames} frames, 3 cameras at 8 m altitude / 8 m distance, procedural walk 1.2 m/s, \
          Halpe-26 + BODY_25, 4 px noise, 3 % outliers, 0.5 m / 2 deg camera error,\n\
+         ground height known (ENU z = 0) except in \"logged cameras\" and \"no ground height\";\n\
          frames {}..{} seen by one camera only. Pose prior: {}.\n\
          e_jp: per-joint position error, pelvis aligned, global position and rotation zeroed (m); \
          e_ja: per-joint angle error (deg).\n\n",
@@ -88,8 +100,8 @@ fn main() -> anyhow::Result<()> {
     plot_root_boxplots(&out.join("fitting-root-error.png"), &methods)?;
     for (n, s) in &summaries {
         println!(
-            "{n:<24} MPJPE {:.3} m  PA-MPJPE {:.3} m  root mean {:.3} m",
-            s.mpjpe_mean_m, s.pa_mpjpe_mean_m, s.root_error_mean_m
+            "{n:<24} MPJPE {:.3} m  PA-MPJPE {:.3} m  root mean {:.3} m (vertical {:.3} m)",
+            s.mpjpe_mean_m, s.pa_mpjpe_mean_m, s.root_error_mean_m, s.root_error_vertical_mean_m
         );
     }
     println!("wrote {}", out.display());

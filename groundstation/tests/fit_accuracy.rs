@@ -69,8 +69,13 @@ fn per_frame_lm_meets_joint_error_bounds() {
 fn camera_refinement_reduces_root_error_against_logged_poses() {
     let m = BodyModel::embedded_default();
     let prior = held_out_prior(&m);
-    let (mut refined, mut logged, mut mpjpe_refined, mut mpjpe_logged) = (0.0, 0.0, 0.0, 0.0);
-    for seed in 1..=4 {
+    // The person stands on known ground (ENU z = 0), in both runs.
+    let with_ground = FitConfig {
+        ground_height_enu_m: Some(0.0),
+        ..Default::default()
+    };
+    let (mut mpjpe_refined, mut mpjpe_logged) = (0.0, 0.0);
+    for seed in 1..=6 {
         let seq = generate(
             &m,
             &SyntheticConfig {
@@ -79,30 +84,61 @@ fn camera_refinement_reduces_root_error_against_logged_poses() {
                 ..Default::default()
             },
         );
-        let (_, r) = per_frame(&m, &prior, &seq, FitConfig::default(), Solver::LevenbergMarquardt);
-        let (_, l) = per_frame(
-            &m,
-            &prior,
-            &seq,
-            FitConfig {
+        let (_, r) = per_frame(&m, &prior, &seq, with_ground.clone(), Solver::LevenbergMarquardt);
+        // Logged cameras with and without the ground term (cameras held, the ground can only
+        // bend the body): refinement must beat both.
+        for logged_cfg in [FitConfig::default(), with_ground.clone()] {
+            let ground = logged_cfg.ground_height_enu_m.is_some();
+            let cfg = FitConfig {
                 refine_cameras: false,
-                ..Default::default()
-            },
-            Solver::LevenbergMarquardt,
-        );
-        refined += r.root_error_mean_m;
-        logged += l.root_error_mean_m;
+                ..logged_cfg
+            };
+            let (_, l) = per_frame(&m, &prior, &seq, cfg, Solver::LevenbergMarquardt);
+            assert!(
+                r.root_error_mean_m < l.root_error_mean_m,
+                "seed {seed}: root error refined {} vs logged {} (logged with ground term: {ground})",
+                r.root_error_mean_m,
+                l.root_error_mean_m
+            );
+            if !ground {
+                mpjpe_logged += l.mpjpe_mean_m;
+            }
+        }
+        // Ground contact pins the fleet's shared vertical error, which refinement alone cannot see.
+        let vertical = r.root_error_vertical_mean_m;
+        assert!(vertical < 0.05, "seed {seed}: vertical root error {vertical}");
         mpjpe_refined += r.mpjpe_mean_m;
-        mpjpe_logged += l.mpjpe_mean_m;
     }
-    assert!(
-        refined < logged,
-        "root error refined {refined} vs logged {logged} (sum over 4 seeds)"
-    );
     // Cameras that may move no longer bend the body to fit inconsistent rays.
     assert!(
         mpjpe_refined < 0.8 * mpjpe_logged,
         "MPJPE refined {mpjpe_refined} vs logged {mpjpe_logged}"
+    );
+}
+
+#[test]
+fn without_ground_height_refinement_leaves_the_shared_vertical_error() {
+    // The gauge the images cannot see: with no ground term the vertical error is the fleet's.
+    let m = BodyModel::embedded_default();
+    let prior = held_out_prior(&m);
+    let seq = generate(
+        &m,
+        &SyntheticConfig {
+            num_frames: 6,
+            seed: 4,
+            ..Default::default()
+        },
+    );
+    let (_, free) = per_frame(&m, &prior, &seq, FitConfig::default(), Solver::LevenbergMarquardt);
+    let grounded = FitConfig {
+        ground_height_enu_m: Some(0.0),
+        ..Default::default()
+    };
+    let (_, pinned) = per_frame(&m, &prior, &seq, grounded, Solver::LevenbergMarquardt);
+    let (v_free, v_pinned) = (free.root_error_vertical_mean_m, pinned.root_error_vertical_mean_m);
+    assert!(
+        v_pinned < 0.5 * v_free,
+        "vertical with ground {v_pinned} vs without {v_free}"
     );
 }
 

@@ -30,10 +30,10 @@ fn tables_and_plots_are_written() {
     let s = summarize(&errs);
     let text = text_table(&[("lm", &s)]);
     assert!(text.contains("L_Elbow") && text.contains("MPJPE"), "{text}");
-    assert_eq!(text.lines().count(), 1 + 24 + 5);
+    assert_eq!(text.lines().count(), 1 + 24 + 6);
     let csv = csv_table(&[("lm", &s)]);
     assert!(csv.starts_with("method,joint,e_jp_m,e_ja_deg\n"));
-    assert_eq!(csv.lines().count(), 1 + 24 + 5);
+    assert_eq!(csv.lines().count(), 1 + 24 + 6);
     assert!(csv.contains("lm,summary,mpjpe_m,"));
 
     let dir = tempfile::tempdir().unwrap();

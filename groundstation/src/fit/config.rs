@@ -40,6 +40,14 @@ pub struct FitConfig {
     /// corrections toward the previous frame's (GPS error is a slowly varying bias; without it the
     /// weakly observed common shift of cameras and body wanders from frame to frame).
     pub camera_continuity: f64,
+    /// Height of the ground the person stands on (ENU up, metres; e.g. the take-off point's), or
+    /// `None` when unknown: then no ground-contact term. It pins the vertical of the camera error
+    /// the whole fleet shares, which the images cannot see.
+    pub ground_height_enu_m: Option<f64>,
+    /// Ground-contact weight λ (bounded cost when the lowest sole is far above the ground) and
+    /// Geman–McClure scale σ (metres).
+    pub weight_ground: f64,
+    pub sigma_ground_m: f64,
 }
 
 impl Default for FitConfig {
@@ -64,6 +72,9 @@ impl Default for FitConfig {
             weight_temporal_root: 200.0,
             weight_temporal_camera: 200.0,
             camera_continuity: 0.1,
+            ground_height_enu_m: None,
+            weight_ground: 50.0,
+            sigma_ground_m: 0.1,
         }
     }
 }

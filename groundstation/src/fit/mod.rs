@@ -2,7 +2,7 @@
 //! corrections from multi-view 2D keypoints. Pure, deterministic library code: data in, data out.
 //!
 //! - [`objective`]: the per-frame objective (robust reprojection, camera prior on rotation and
-//!   translation, pose/shape priors, temporal anchors) with analytic derivatives ([`kinematics`]).
+//!   translation, pose/shape priors, temporal anchors, [`ground`] contact) with analytic derivatives ([`kinematics`]).
 //! - [`lm`] (ours) and [`adam`] (the paper's schedule) minimise it; [`frame_fit`] drives a frame,
 //!   [`sequence`] a whole recording (one β, temporal smoothness).
 //! - [`sync`] builds frames from unsynchronised cameras; [`eval`] scores against ground truth;
@@ -14,6 +14,7 @@ pub mod adam;
 pub mod config;
 pub mod eval;
 pub mod frame_fit;
+pub mod ground;
 pub mod init;
 pub mod kinematics;
 pub mod latent;

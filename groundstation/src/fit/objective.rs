@@ -2,7 +2,8 @@
 //!
 //! `E = λ₂ Σ_{views, detectors, keypoints, x/y} c·ρ(e; σ₁)`
 //!   `+ Σ_cams [λ_R ρ(‖δθ‖; σ_R) + λ_t ρ(‖δc‖; σ_t)]`
-//!   `+ λ_θ Σ ((θ−μ)/s)² + λ_lim Σ hinge² + λ_β ‖β‖² + temporal anchors`.
+//!   `+ λ_θ Σ ((θ−μ)/s)² + λ_lim Σ hinge² + λ_β ‖β‖² + temporal anchors`
+//!   `+ ground contact of the lowest sole point` (when the ground height is known, [`super::ground`]).
 //!
 //! ρ is Geman–McClure, applied per pixel coordinate as in the original code.
 
@@ -11,6 +12,7 @@ use aircap_body::rotation::so3_left_jacobian;
 use nalgebra::{DVector, Matrix2x3, Vector3};
 
 use super::config::FitConfig;
+use super::ground::{GroundWeights, SolePoints, add_ground_contact};
 use super::kinematics::Kinematics;
 use super::normal_equations::NormalEquations;
 use super::observation::FrameObservation;
@@ -96,6 +98,8 @@ pub struct FrameProblem<'a> {
     pub fixed: Vec<bool>,
     /// Joints whose Gaussian prior and limits are skipped (VPoser's latent prior covers them).
     pub skip_pose_prior_joints: std::ops::Range<usize>,
+    /// Sole points of the ground-contact term (empty: no term).
+    pub soles: SolePoints,
 }
 
 impl<'a> FrameProblem<'a> {
@@ -130,6 +134,11 @@ impl<'a> FrameProblem<'a> {
             anchors: Vec::new(),
             fixed,
             skip_pose_prior_joints: 0..0,
+            soles: if config.ground_height_enu_m.is_some() {
+                SolePoints::for_model(model)
+            } else {
+                SolePoints { points: Vec::new() }
+            },
         }
     }
 
@@ -157,6 +166,7 @@ impl<'a> FrameProblem<'a> {
         let s = l.unpack(x);
         let mut ne = NormalEquations::new(l.len(), with_hessian);
         self.add_reprojection(&s, &mut ne);
+        self.add_ground(&s, &mut ne);
         self.add_camera_prior(&s, &mut ne);
         self.add_pose_prior(&s, &mut ne);
         self.add_shape_prior(&s, &mut ne);
@@ -174,7 +184,8 @@ impl<'a> FrameProblem<'a> {
             let pose = corr.apply(&view.logged_pose);
             let jl_cam = so3_left_jacobian(&corr.rotation_rad);
             for det in &view.detections {
-                let sources = det.layout.sources();
+                // The model's own landmarks (mesh-regressed where it has them), as in the data.
+                let sources = self.model.keypoint_sources(det.layout);
                 for (kp, src) in det.keypoints.iter().zip(&sources) {
                     let Some(kp) = kp else { continue };
                     if kp.confidence.is_nan()
@@ -214,6 +225,22 @@ impl<'a> FrameProblem<'a> {
                 }
             }
         }
+    }
+
+    fn add_ground(&self, s: &FrameState, ne: &mut NormalEquations) {
+        let cfg = self.config;
+        let Some(ground_m) = cfg.ground_height_enu_m else {
+            return;
+        };
+        if self.soles.points.is_empty() || cfg.weight_ground == 0.0 {
+            return;
+        }
+        let kin = Kinematics::new(self.model, &s.pose, &s.shape);
+        let w = GroundWeights {
+            weight: cfg.weight_ground,
+            sigma_m: cfg.sigma_ground_m,
+        };
+        add_ground_contact(&self.soles, &kin, ground_m, w, &self.layout, ne);
     }
 
     fn add_camera_prior(&self, s: &FrameState, ne: &mut NormalEquations) {

@@ -116,7 +116,19 @@ pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
     let heading = rng.random_range(0.0..std::f64::consts::TAU);
     let world_from_body = Rot::from_axis_angle(&Vector3::z_axis(), heading) * e;
     let origin = Vector3::new(3.0, -2.0, 0.0);
-    let body_at = |t_s: f64| -> BodyPose { clip.sample(t_s, Playback::LoopAdvancing) };
+    // The clip's root height is not made for this body (shape, bent knees): lift it so that the
+    // lowest mesh point over the first 2 s touches the ground (ENU z = 0), as a person's soles do.
+    let lowest_y_m = (0..20)
+        .map(|k| clip.sample(0.1 * k as f64, Playback::LoopAdvancing))
+        .flat_map(|p| model.pose(&p, &shape).vertices_m)
+        .map(|v| v.y)
+        .fold(f64::INFINITY, f64::min);
+    let lift_m = if lowest_y_m.is_finite() { -lowest_y_m } else { 0.0 };
+    let body_at = |t_s: f64| -> BodyPose {
+        let mut p = clip.sample(t_s, Playback::LoopAdvancing);
+        p.root_translation_m.y += lift_m;
+        p
+    };
     let to_world = |p_body: &Vector3<f64>| origin + world_from_body * p_body;
     let mut frames = Vec::with_capacity(cfg.num_frames);
     let mut truth = Vec::with_capacity(cfg.num_frames);
@@ -151,8 +163,9 @@ pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
             if !dropped {
                 let sk = model.skeleton(&pose_c, &shape);
                 for layout in &cfg.detectors {
-                    let keypoints = layout
-                        .sources()
+                    // The same model-aware sources the objective fits, so the truth is reachable.
+                    let keypoints = model
+                        .keypoint_sources(*layout)
                         .iter()
                         .map(|src| {
                             let x = to_world(&src.position(&sk));

@@ -1,6 +1,7 @@
 //! Error measures.
 //!
-//! - root error: distance of the fitted pelvis from the true one (world, metres);
+//! - root error: distance of the fitted pelvis from the true one (world, metres), and its
+//!   vertical (ENU up) part on its own (the ground-contact term's target);
 //! - MPJPE: mean joint error after aligning the pelvises; PA-MPJPE: after a similarity
 //!   (Procrustes) alignment;
 //! - e_jp (paper): per joint, with global position *and* rotation zeroed (both skeletons posed
@@ -17,6 +18,8 @@ use crate::fit::params::FrameState;
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameErrors {
     pub root_error_m: f64,
+    /// |ENU up component| of the root error.
+    pub root_error_vertical_m: f64,
     pub mpjpe_m: f64,
     pub pa_mpjpe_m: f64,
     pub e_jp_m: Vec<f64>,
@@ -88,6 +91,7 @@ pub fn frame_errors(
     let jt: Vec<Vector3<f64>> = model.joints(truth, truth_shape).iter().map(|p| e * p).collect();
     let n = je.len().min(jt.len());
     let root_error_m = (je[0] - jt[0]).norm();
+    let root_error_vertical_m = (je[0].z - jt[0].z).abs();
     let mpjpe_m = (0..n).map(|i| ((je[i] - je[0]) - (jt[i] - jt[0])).norm()).sum::<f64>() / n as f64;
     let pa_mpjpe_m = procrustes_error(&je, &jt);
     let ze = model.joints(&zeroed(&est.pose), &est.shape);
@@ -103,6 +107,7 @@ pub fn frame_errors(
         .collect();
     FrameErrors {
         root_error_m,
+        root_error_vertical_m,
         mpjpe_m,
         pa_mpjpe_m,
         e_jp_m,
@@ -119,6 +124,7 @@ pub struct SequenceSummary {
     pub root_error_mean_m: f64,
     pub root_error_median_m: f64,
     pub root_error_max_m: f64,
+    pub root_error_vertical_mean_m: f64,
     pub mpjpe_mean_m: f64,
     pub pa_mpjpe_mean_m: f64,
     pub e_jp_mean_m: Vec<f64>,
@@ -136,6 +142,7 @@ pub fn summarize(errors: &[FrameErrors]) -> SequenceSummary {
         root_error_mean_m: roots.iter().sum::<f64>() / n,
         root_error_median_m: median,
         root_error_max_m: roots.last().copied().unwrap_or(0.0),
+        root_error_vertical_mean_m: errors.iter().map(|e| e.root_error_vertical_m).sum::<f64>() / n,
         mpjpe_mean_m: errors.iter().map(|e| e.mpjpe_m).sum::<f64>() / n,
         pa_mpjpe_mean_m: errors.iter().map(|e| e.pa_mpjpe_m).sum::<f64>() / n,
         e_jp_mean_m: (0..nj)

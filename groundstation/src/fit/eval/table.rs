@@ -28,6 +28,7 @@ pub fn text_table(methods: &[(&str, &SequenceSummary)]) -> String {
         ("root mean m", |m| m.root_error_mean_m),
         ("root med m", |m| m.root_error_median_m),
         ("root max m", |m| m.root_error_max_m),
+        ("root vert m", |m| m.root_error_vertical_mean_m),
     ] {
         s += &format!("{label:<12}");
         for (_, m) in methods {
@@ -56,6 +57,7 @@ pub fn csv_table(methods: &[(&str, &SequenceSummary)]) -> String {
             ("root_mean_m", m.root_error_mean_m),
             ("root_median_m", m.root_error_median_m),
             ("root_max_m", m.root_error_max_m),
+            ("root_vertical_mean_m", m.root_error_vertical_mean_m),
         ] {
             s += &format!("{name},summary,{k},{v:.5}\n");
         }
