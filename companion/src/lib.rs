@@ -9,6 +9,7 @@ pub mod camera;
 pub mod cdt;
 pub mod config;
 pub mod daemon;
+pub mod formation;
 pub mod mission;
 pub mod perception;
 pub mod recording;

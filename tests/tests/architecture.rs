@@ -13,6 +13,7 @@ const PURE_CORES: &[&str] = &[
     "companion/src/mission",
     "companion/src/safety",
     "companion/src/cdt",
+    "companion/src/formation",
     "companion/src/perception/projection.rs",
     "companion/src/perception/roi.rs",
     "companion/src/perception/loop_core.rs",
