@@ -3,7 +3,7 @@
 //! Everything decided here is decided by the pure cores ([`crate::mission`],
 //! [`crate::safety`]); this file moves data between them and the outside world.
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::AtomicU64;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -13,7 +13,7 @@ use aircap_protocol::geodesy::{FleetOrigin, Geodetic};
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
 use aircap_protocol::{
     AckResult, Alert, CameraCalibration, CommandAck, CommandKind, CommandTarget, Heartbeat, MavId, MissionState,
-    NodeRole, OperatorCommand, PersonEstimate, Severity, TrackStatus, VehicleState,
+    NodeRole, OperatorCommand, PersonEstimate, PlannedTrajectory, Severity, TrackStatus, VehicleState,
 };
 use aircap_transport::{TypedPublisher, TypedSubscriber, open_session};
 use anyhow::Context;
@@ -23,6 +23,7 @@ use crate::autopilot::command::CommandError;
 use crate::autopilot::link::{AutopilotLink, wall_now};
 use crate::camera::CapturedFrame;
 use crate::config::{CompanionConfig, FollowMode};
+use crate::formation::MpcFormationPlanner;
 use crate::mission::{
     AutopilotRequest, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation, OffsetFollowPlanner,
     PersonSnapshot, Planner, VehicleSnapshot,
@@ -271,15 +272,41 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         failsafe: cfg.failsafe,
         limits,
     };
-    let planner: Box<dyn Planner> = match cfg.mission.follow {
-        FollowMode::FixedViewpoint => Box::new(FixedViewpointPlanner {
-            viewpoint_enu_m: cfg.mission.viewpoint_enu_m,
-        }),
-        FollowMode::Offset => Box::new(OffsetFollowPlanner {
+    // The formation MPC is shared: the mission plans with it, this loop feeds it teammates'
+    // plans and publishes its own.
+    let formation: Option<Arc<Mutex<MpcFormationPlanner>>> = match cfg.mission.follow {
+        FollowMode::Formation => Some(Arc::new(Mutex::new(
+            MpcFormationPlanner::new(cfg.formation, mav).context("formation planner")?,
+        ))),
+        _ => None,
+    };
+    let planner: Box<dyn Planner> = match (cfg.mission.follow, &formation) {
+        (FollowMode::Formation, Some(f)) => Box::new(f.clone()),
+        (FollowMode::Offset, _) => Box::new(OffsetFollowPlanner {
             viewpoint_enu_m: cfg.mission.viewpoint_enu_m,
             person_expected_enu_m: cfg.mission.person_expected_enu_m,
         }),
+        _ => Box::new(FixedViewpointPlanner {
+            viewpoint_enu_m: cfg.mission.viewpoint_enu_m,
+        }),
     };
+    let plan_pub = TypedPublisher::<PlannedTrajectory>::new(&session, keys.mav(mav, Topic::Plan)).await?;
+    let team_plans: Arc<Mutex<BTreeMap<MavId, PlannedTrajectory>>> = Arc::new(Mutex::new(BTreeMap::new()));
+    if formation.is_some() {
+        let mut sub = TypedSubscriber::<PlannedTrajectory>::new(&session, keys.every_node(Topic::Plan)).await?;
+        let (plans, keys2) = (team_plans.clone(), keys.clone());
+        tokio::spawn(async move {
+            while let Some(r) = sub.recv().await {
+                match keys2.parse(&r.key) {
+                    Some((Node::Mav(id), _)) if id != mav && r.msg.mav == id => {
+                        lock(&plans).insert(id, r.msg);
+                    }
+                    _ => {}
+                }
+            }
+        });
+    }
+    let mut plan_ticks: u64 = 0;
     let mut mission = Mission::new(settings, planner);
     let mut safety = SafetyFilter::new(limits);
     let mut alerts = Alerts {
@@ -322,6 +349,14 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             _ = &mut shutdown => break,
             _ = control.tick() => {
                 let obs = observe(&link);
+                if let Some(f) = &formation {
+                    let plans: Vec<PlannedTrajectory> = lock(&team_plans).values().cloned().collect();
+                    let mut f = lock(f);
+                    f.set_teammates(&plans, obs.now);
+                    if let Some(sigma) = state_rx.borrow().as_ref().and_then(horizontal_sigma_m) {
+                        f.set_self_uncertainty(sigma);
+                    }
+                }
                 outputs.extend(mission.on_tick(&obs));
                 let desired = mission.desired_setpoint(&obs);
                 if mission.wants_setpoints() {
@@ -336,6 +371,15 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                         teammates: &mates,
                     });
                     link.set_setpoint(out.map(|o| o.setpoint));
+                    // Teammates space themselves against this plan (10 Hz at a 20 Hz loop).
+                    plan_ticks += 1;
+                    let plan = formation
+                        .as_ref()
+                        .filter(|_| mission.state() == MissionState::Following && plan_ticks.is_multiple_of(2))
+                        .and_then(|f| lock(f).planned_trajectory(obs.now));
+                    if let Some(p) = plan && let Err(e) = plan_pub.put(&p).await {
+                        tracing::debug!(%e, "plan not published");
+                    }
                 } else {
                     safety.reset();
                     link.set_setpoint(None);
@@ -359,9 +403,12 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                             let result = stop_recording(&recorder).await;
                             outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result });
                         }
-                        CommandKind::SetFormation(_) => {
-                            // The formation planner (its own issue) consumes these.
-                            outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result: AckResult::Rejected { reason: "no formation planner in this build".into() } });
+                        CommandKind::SetFormation(settings) => {
+                            let result = match &formation {
+                                Some(f) => apply_formation(f, settings, mav),
+                                None => AckResult::Rejected { reason: "mission.follow is not \"formation\" on this MAV".into() },
+                            };
+                            outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result });
                         }
                         _ => outputs.extend(mission.on_command(&cmd, &observe(&link))),
                     }
@@ -377,6 +424,12 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 }
             }
             _ = slow.tick() => {
+                if let Some(f) = &formation
+                    && mission.state() == MissionState::Following
+                    && let Some(e) = lock(f).last_error()
+                {
+                    tracing::warn!(error = %e, "formation planner holds");
+                }
                 let rec_alert = lock(&recorder).as_ref().and_then(|r| r.take_alert());
                 if let Some(a) = rec_alert {
                     alerts.push(a);
@@ -551,5 +604,35 @@ async fn shutdown_signal() {
     #[cfg(not(unix))]
     {
         let _ = ctrl_c.await;
+    }
+}
+
+/// This MAV's horizontal position uncertainty (1σ, m) from its own state, for the formation
+/// planner's teammate-distance dilation; `None` when the covariance is unusable.
+fn horizontal_sigma_m(s: &VehicleState) -> Option<f64> {
+    let c = &s.position_cov_m2;
+    let var = c[0][0].max(c[1][1]);
+    (var.is_finite() && var >= 0.0).then(|| var.sqrt())
+}
+
+/// An operator's formation settings onto the running planner (validated first; a refused
+/// setting leaves the planner as it was). Separation stays the safety layer's job.
+fn apply_formation(
+    planner: &Mutex<MpcFormationPlanner>,
+    settings: &aircap_protocol::FormationSettings,
+    mav: MavId,
+) -> AckResult {
+    let mut params = *lock(planner).params();
+    params.radius_m = settings.radius_m;
+    params.altitude_above_person_m = settings.altitude_above_person_m;
+    params.person_keepout_m = settings.person_keepout_m;
+    params.max_horizontal_speed_mps = settings.max_horizontal_speed_mps;
+    params.max_vertical_speed_mps = settings.max_vertical_speed_mps;
+    match MpcFormationPlanner::new(params, mav) {
+        Ok(p) => {
+            *lock(planner) = p;
+            AckResult::Completed
+        }
+        Err(e) => AckResult::Rejected { reason: e.to_string() },
     }
 }

@@ -89,6 +89,12 @@ fn invalid_values_name_their_field() {
             "source = { kind = \"v4l2\", device = \"/dev/video0\", width_px = 1280, height_px = 480, fps = 30.0 }",
             "camera.source.width_px",
         ),
+        ("[formation]\n", "[formation]\ndt_s = -0.1\n", "formation.dt_s"),
+        (
+            "[formation]\n",
+            "[formation]\nperson_keepout_m = 9.0\n",
+            "formation.person_keepout_m",
+        ),
     ];
     for (from, to, field) in cases {
         assert!(base.contains(from), "fixture lacks {from:?}");

@@ -53,6 +53,21 @@ pub struct TrackingEvaluator {
     estimates: BTreeMap<MavId, Vec<Sample>>,
     /// Estimates before this time are ignored (filter convergence).
     ignore_before: Option<Timestamp>,
+    /// True vehicle positions per MAV (stamp, ENU), for the formation geometry.
+    vehicles: BTreeMap<MavId, Vec<(Timestamp, [f64; 3])>>,
+}
+
+/// The formation's geometry against truth: where the MAVs flew relative to the person.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FormationStats {
+    /// Per MAV: median horizontal distance to the person, median height above the person's
+    /// pelvis, samples.
+    pub per_mav: Vec<(MavId, f64, f64, usize)>,
+    /// Smallest distance between any two MAVs at the same time (3D), metres.
+    pub min_separation_m: f64,
+    /// Median over time of the smallest angular gap between neighbours around the person
+    /// (360°/N when evenly spaced), degrees.
+    pub min_gap_median_deg: f64,
 }
 
 impl TrackingEvaluator {
@@ -61,6 +76,76 @@ impl TrackingEvaluator {
             ignore_before,
             ..Default::default()
         }
+    }
+
+    pub fn add_vehicle_truth(&mut self, v: &aircap_protocol::VehicleTruth) {
+        if self.ignore_before.is_some_and(|t| v.stamp < t) {
+            return;
+        }
+        self.vehicles
+            .entry(v.mav)
+            .or_default()
+            .push((v.stamp, v.position_enu_m));
+    }
+
+    /// The formation geometry over the vehicle truth that person truth covers; `None` with
+    /// fewer than one MAV sample.
+    pub fn formation_stats(&self) -> Option<FormationStats> {
+        let mut per_mav = vec![];
+        // Samples bucketed to 0.1 s so the MAVs' positions compare at one time.
+        let mut by_time: BTreeMap<i64, BTreeMap<MavId, [f64; 3]>> = BTreeMap::new();
+        let mut person_at: BTreeMap<i64, [f64; 3]> = BTreeMap::new();
+        for (&mav, list) in &self.vehicles {
+            let (mut dist, mut up) = (vec![], vec![]);
+            for (t, p) in list {
+                let Some(q) = self.truth_at(*t) else { continue };
+                dist.push(((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt());
+                up.push(p[2] - q[2]);
+                let bucket = t.as_nanos() / 100_000_000;
+                by_time.entry(bucket).or_default().insert(mav, *p);
+                person_at.entry(bucket).or_insert(q);
+            }
+            if !dist.is_empty() {
+                let n = dist.len();
+                per_mav.push((mav, quantile(&mut dist, 0.5), quantile(&mut up, 0.5), n));
+            }
+        }
+        if per_mav.is_empty() {
+            return None;
+        }
+        let mut min_separation_m = f64::INFINITY;
+        let mut min_gaps = vec![];
+        for (bucket, at) in &by_time {
+            let ps: Vec<[f64; 3]> = at.values().copied().collect();
+            for (i, a) in ps.iter().enumerate() {
+                for b in &ps[i + 1..] {
+                    min_separation_m =
+                        min_separation_m.min(((0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>()).sqrt());
+                }
+            }
+            if ps.len() >= 2
+                && let Some(q) = person_at.get(bucket)
+            {
+                let mut angles: Vec<f64> = ps
+                    .iter()
+                    .map(|p| (p[1] - q[1]).atan2(p[0] - q[0]).to_degrees())
+                    .collect();
+                angles.sort_by(f64::total_cmp);
+                let wrap = angles[0] + 360.0 - angles[angles.len() - 1];
+                let gap = angles.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::min);
+                min_gaps.push(gap);
+            }
+        }
+        let min_gap_median_deg = if min_gaps.is_empty() {
+            f64::NAN
+        } else {
+            quantile(&mut min_gaps, 0.5)
+        };
+        Some(FormationStats {
+            per_mav,
+            min_separation_m,
+            min_gap_median_deg,
+        })
     }
 
     pub fn add_truth(&mut self, t: &PersonTruth) {
@@ -153,6 +238,19 @@ impl TrackingEvaluator {
         }
         out
     }
+}
+
+/// A plain-text summary of the formation geometry.
+pub fn format_formation(f: &FormationStats) -> String {
+    let mut s = String::from("MAV    distance to person  height above pelvis\n");
+    for (mav, d, up, _) in &f.per_mav {
+        s += &format!("{:<6} {:>16.2} m  {:>17.2} m\n", mav.to_string(), d, up);
+    }
+    s += &format!(
+        "closest MAV pair {:.2} m; smallest angular gap around the person, median {:.0}°\n",
+        f.min_separation_m, f.min_gap_median_deg
+    );
+    s
 }
 
 /// The rows as CSV: `mav,t_s,status,est_e_m,est_n_m,est_u_m,truth_e_m,truth_n_m,truth_u_m,data_age_s`.
@@ -266,6 +364,41 @@ mod tests {
                 .nth(1)
                 .is_some_and(|l| l.starts_with("1,") && l.contains(",Tracking,"))
         );
+    }
+
+    #[test]
+    fn formation_geometry_against_truth() {
+        let mut ev = TrackingEvaluator::new(None);
+        // Samples every 50 ms: two per MAV in a time bucket must not count as a close pair.
+        for i in 0..=100 {
+            let t = i as f64 * 0.05;
+            ev.add_truth(&truth(t, t));
+            // Three MAVs 8 m from the walking person, 120° apart, 7 m above the pelvis.
+            for (k, deg) in [(1u16, 0.0f64), (2, 120.0), (3, 240.0)] {
+                let a = deg.to_radians();
+                ev.add_vehicle_truth(&aircap_protocol::VehicleTruth {
+                    mav: MavId(k),
+                    stamp: Timestamp::from_secs_f64(t),
+                    position_enu_m: [t + 8.0 * a.cos(), 8.0 * a.sin(), 8.0],
+                    velocity_enu_mps: [1.0, 0.0, 0.0],
+                    attitude: aircap_protocol::frames::Quat::IDENTITY,
+                });
+            }
+        }
+        let f = ev.formation_stats().unwrap();
+        assert_eq!(f.per_mav.len(), 3);
+        for (_, d, up, n) in &f.per_mav {
+            assert!((d - 8.0).abs() < 1e-9 && (up - 7.0).abs() < 1e-9 && *n == 101);
+        }
+        // Within a 0.1 s bucket the person and the MAVs are sampled up to 50 ms apart.
+        assert!((f.min_gap_median_deg - 120.0).abs() < 1.0, "{}", f.min_gap_median_deg);
+        assert!(
+            (f.min_separation_m - 8.0 * 3f64.sqrt()).abs() < 0.1,
+            "{}",
+            f.min_separation_m
+        );
+        assert!(format_formation(&f).contains("mav3"));
+        assert!(TrackingEvaluator::new(None).formation_stats().is_none());
     }
 
     #[test]

@@ -1,8 +1,10 @@
 //! The main job's tracking, as real processes: `aircap-hil` (3 MAVs, rendered cameras, the
 //! walking person), three `aircap-companion`s from the example hil configs (perception on, the
 //! sim detector on the hil frames' truth boxes so that the test needs no ONNX model and little
-//! CPU, offset following), `aircap-gcs` for takeoff and follow, and `aircap-eval-tracking`,
-//! which must find every MAV's median horizontal error below a bound and the tracks Tracking.
+//! CPU, offset following), `aircap-gcs` for takeoff and follow,
+//! and `aircap-eval-tracking`, which must find every MAV's median horizontal error below a
+//! bound, the tracks Tracking, and — from the hil's vehicle truth — the formation flown: each
+//! MAV near its 8 m slot, evenly spread around the person, never closer than the separation.
 
 mod companion_support;
 
@@ -79,7 +81,7 @@ fn three_companion_processes_track_the_walking_person() {
                 Command::new(bin_path("aircap-companion").unwrap())
                     .arg("--config")
                     .arg(&cfg)
-                    .env("RUST_LOG", "warn")
+                    .env("RUST_LOG", "warn,zenoh=error")
                     .stdout(Stdio::null())
                     .stderr(Stdio::inherit()),
             )
@@ -122,6 +124,7 @@ fn three_companion_processes_track_the_walking_person() {
         .args(["--fleet", "aircap", "--connect", &connect])
         .args(["--duration-s", "25", "--warmup-s", "8"])
         .args(["--max-median-error-m", &MEDIAN_ERROR_BOUND_M.to_string()])
+        .args(["--min-separation-m", "3.0"])
         .arg("--csv")
         .arg(&csv)
         .stderr(Stdio::inherit())
@@ -134,7 +137,10 @@ fn three_companion_processes_track_the_walking_person() {
         "median error above {MEDIAN_ERROR_BOUND_M} m, or nothing to evaluate:\n{table}"
     );
     // Every MAV evaluated, and its track Tracking most of the time.
-    let rows: Vec<&str> = table.lines().filter(|l| l.starts_with("mav")).collect();
+    let rows: Vec<&str> = table
+        .lines()
+        .filter(|l| l.starts_with("mav") && l.split_whitespace().count() > 5)
+        .collect();
     assert_eq!(rows.len(), 3, "{table}");
     for row in rows {
         let tracking: f64 = row
@@ -144,6 +150,29 @@ fn three_companion_processes_track_the_walking_person() {
             .unwrap_or_else(|| panic!("no tracking column in {row:?}"));
         assert!(tracking >= 80.0, "{row}");
     }
+    // The formation: each MAV's median horizontal distance to the person near the 8 m radius,
+    // and the smallest angular gap near 120° most of the time.
+    let formation: Vec<Vec<&str>> = table
+        .lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .filter(|w| w.len() == 5 && w[0].starts_with("mav"))
+        .collect();
+    assert_eq!(formation.len(), 3, "{table}");
+    for w in &formation {
+        let d: f64 = w[1].parse().unwrap();
+        assert!(
+            (6.5..=9.5).contains(&d),
+            "{} flew {d} m from the person:\n{table}",
+            w[0]
+        );
+    }
+    let gap: f64 = table
+        .lines()
+        .find(|l| l.starts_with("closest MAV pair"))
+        .and_then(|l| l.rsplit("median ").next())
+        .and_then(|g| g.trim_end_matches('°').parse().ok())
+        .unwrap_or_else(|| panic!("no angular gap in\n{table}"));
+    assert!(gap > 90.0, "smallest angular gap median {gap}° (120° when even)");
     let lines = std::fs::read_to_string(&csv).unwrap().lines().count();
     assert!(lines > 300, "the CSV has {lines} lines");
     let _ = gcs(&["cmd", "land", "--timeout-s", "60", "--wait", "completed"]);

@@ -26,6 +26,9 @@ pub struct CompanionConfig {
     /// Person detection and tracking; absent = no perception (e.g. a pure flight test).
     #[serde(default)]
     pub perception: Option<crate::perception::PerceptionConfig>,
+    /// The formation MPC (`mission.follow = "formation"`); missing fields = the reference's.
+    #[serde(default)]
+    pub formation: crate::formation::FormationMpcParams,
 }
 
 /// Geodetic origin of the fleet ENU frame. `alt_m` must be in the same vertical datum the
@@ -248,8 +251,9 @@ pub struct MissionConfig {
     /// The viewpoint (fleet ENU) "Following" flies to: held fixed, or kept at its offset from
     /// the person (`follow`), until the formation planner exists.
     pub viewpoint_enu_m: [f64; 3],
-    /// `fixed_viewpoint` (default) or `offset` (keep the viewpoint's horizontal offset from
-    /// the person estimate, at the viewpoint's altitude).
+    /// `fixed_viewpoint` (default), `offset` (keep the viewpoint's horizontal offset from
+    /// the person estimate, at the viewpoint's altitude) or `formation` (the formation MPC,
+    /// `[formation]`, spaced against teammates' shared plans).
     #[serde(default)]
     pub follow: FollowMode,
     /// Where the person is expected (fleet ENU); the camera faces it while searching starts.
@@ -272,6 +276,7 @@ pub enum FollowMode {
     #[default]
     FixedViewpoint,
     Offset,
+    Formation,
 }
 
 fn default_goto_reached_m() -> f64 {

@@ -78,6 +78,15 @@ impl CompanionConfig {
         self.validate_limits()?;
         self.validate_failsafe()?;
         self.validate_mission()?;
+        self.formation.validate().map_err(|e| {
+            use crate::formation::ParamError as P;
+            let field = match &e {
+                P::NotPositive { field, .. } | P::EmptyRange { field, .. } => *field,
+                P::Horizon(_) => "horizon_steps",
+                P::KeepoutInsideSlot { .. } => "person_keepout_m",
+            };
+            bad(&format!("formation.{field}"), e.to_string())
+        })?;
         let r = &self.recording;
         if r.dir.as_os_str().is_empty() {
             return Err(bad("recording.dir", "empty path"));

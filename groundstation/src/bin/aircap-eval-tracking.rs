@@ -3,9 +3,9 @@
 
 use std::time::Duration;
 
-use aircap_groundstation::tracking_eval::{TrackingEvaluator, format_csv, format_table};
+use aircap_groundstation::tracking_eval::{TrackingEvaluator, format_csv, format_formation, format_table};
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
-use aircap_protocol::{PersonEstimate, PersonTruth, Timestamp};
+use aircap_protocol::{PersonEstimate, PersonTruth, Timestamp, VehicleTruth};
 use aircap_transport::{TypedSubscriber, ZenohEndpoints, open_session};
 use anyhow::Context;
 use clap::Parser;
@@ -27,6 +27,9 @@ struct Args {
     /// Fail (exit 1) when any MAV's median horizontal error exceeds this.
     #[arg(long)]
     max_median_error_m: Option<f64>,
+    /// Fail (exit 1) when two MAVs came closer than this (from the hil's vehicle truth).
+    #[arg(long)]
+    min_separation_m: Option<f64>,
     /// Also write every evaluated estimate next to the truth as CSV.
     #[arg(long, value_name = "PATH")]
     csv: Option<std::path::PathBuf>,
@@ -47,6 +50,7 @@ async fn main() -> anyhow::Result<()> {
     let mut truth =
         TypedSubscriber::<PersonTruth>::new(&session, keys.key(Node::Simulator, Topic::PersonTruth)).await?;
     let mut estimates = TypedSubscriber::<PersonEstimate>::new(&session, keys.every_node(Topic::Estimate)).await?;
+    let mut vehicles = TypedSubscriber::<VehicleTruth>::new(&session, keys.every_node(Topic::VehicleTruth)).await?;
 
     let mut eval: Option<TrackingEvaluator> = None;
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(args.duration_s);
@@ -62,11 +66,15 @@ async fn main() -> anyhow::Result<()> {
             Some(e) = estimates.recv() => {
                 if let Some(ev) = eval.as_mut() { ev.add_estimate(&e.msg); }
             }
+            Some(v) = vehicles.recv() => {
+                if let Some(ev) = eval.as_mut() { ev.add_vehicle_truth(&v.msg); }
+            }
         }
     }
     if let (Some(path), Some(ev)) = (&args.csv, &eval) {
         std::fs::write(path, format_csv(&ev.rows())).with_context(|| format!("writing {}", path.display()))?;
     }
+    let formation = eval.as_ref().and_then(|e| e.formation_stats());
     let stats = eval.map(|e| e.stats()).unwrap_or_default();
     if stats.is_empty() {
         anyhow::bail!(
@@ -78,6 +86,15 @@ async fn main() -> anyhow::Result<()> {
         );
     }
     print!("{}", format_table(&stats));
+    if let Some(f) = &formation {
+        print!("{}", format_formation(f));
+    }
+    if let Some(limit) = args.min_separation_m
+        && let Some(f) = &formation
+        && f.min_separation_m < limit
+    {
+        anyhow::bail!("two MAVs came {:.2} m close (limit {limit} m)", f.min_separation_m);
+    }
     if let Some(limit) = args.max_median_error_m
         && let Some(bad) = stats.iter().find(|s| s.horizontal_median_m > limit)
     {
