@@ -58,7 +58,8 @@ impl KeypointSource {
     }
 }
 
-const COCO17: [&str; 17] = [
+/// COCO-17 keypoint names in their standard order.
+pub const COCO17: [&str; 17] = [
     "nose",
     "left_eye",
     "right_eye",

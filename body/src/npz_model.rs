@@ -11,6 +11,7 @@ use std::path::Path;
 
 use nalgebra::{DMatrix, Vector3};
 
+use crate::keypoints::KeypointLayout;
 use crate::model::{BodyModel, BodyPart, LandmarkRegressor};
 use crate::npz_read::Npz;
 use crate::{BodyError, joints};
@@ -21,27 +22,6 @@ const MIN_WEIGHT: f64 = 1e-6;
 /// A landmark regressor row must sum to 1 within this: only an affine average of vertices moves
 /// rigidly with them (a row summing to 0.9 would shrink towards the origin).
 const REGRESSOR_SUM_TOLERANCE: f64 = 1e-3;
-
-/// COCO-17 keypoint names, the row order of a `coco_regressor` stored without names.
-const COCO17_NAMES: [&str; 17] = [
-    "nose",
-    "left_eye",
-    "right_eye",
-    "left_ear",
-    "right_ear",
-    "left_shoulder",
-    "right_shoulder",
-    "left_elbow",
-    "right_elbow",
-    "left_wrist",
-    "right_wrist",
-    "left_hip",
-    "right_hip",
-    "left_knee",
-    "right_knee",
-    "left_ankle",
-    "right_ankle",
-];
 
 /// Reads an optional dense (K, V) landmark regressor and its row names; absent key → empty.
 /// All-zero rows are skipped (a file's way of saying "no such landmark on this mesh").
@@ -260,7 +240,8 @@ pub fn load(path: &Path) -> Result<BodyModel, BodyError> {
         &npz,
         "coco_regressor",
         "coco_keypoint_names",
-        Some(&COCO17_NAMES),
+        // Stored without names: rows in COCO-17 order.
+        Some(KeypointLayout::Coco17.names()),
         &v_template,
     )?;
     for foot in read_landmark_regressors(

@@ -6,7 +6,6 @@
 #[path = "support/smpl_fixture.rs"]
 mod smpl_fixture;
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use aircap_body::joints::{HEAD, L_ANKLE, L_FOOT, R_ANKLE, R_FOOT};
@@ -18,40 +17,6 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use smpl_fixture::{COCO17, FOOT, NV, SmplFixture};
 
-/// A 1-D numpy `<Un` string array.
-fn npy_strings(items: &[&str]) -> Vec<u8> {
-    let width = items.iter().map(|s| s.chars().count()).max().unwrap_or(1).max(1);
-    let mut h = format!(
-        "{{'descr': '<U{width}', 'fortran_order': False, 'shape': ({},), }}",
-        items.len()
-    );
-    while (10 + h.len() + 1) % 64 != 0 {
-        h.push(' ');
-    }
-    h.push('\n');
-    let mut out = b"\x93NUMPY\x01\x00".to_vec();
-    out.extend_from_slice(&(h.len() as u16).to_le_bytes());
-    out.extend_from_slice(h.as_bytes());
-    for s in items {
-        let mut c: Vec<u32> = s.chars().map(|c| c as u32).collect();
-        c.resize(width, 0);
-        for x in c {
-            out.extend_from_slice(&x.to_le_bytes());
-        }
-    }
-    out
-}
-
-/// Appends a string key to an `.npz` (`NpzWriter` writes numbers only).
-fn append_strings(path: &Path, key: &str, items: &[&str]) {
-    let file = std::fs::OpenOptions::new().read(true).write(true).open(path).unwrap();
-    let mut zip = zip::ZipWriter::new_append(file).unwrap();
-    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
-    zip.start_file(format!("{key}.npy"), opts).unwrap();
-    zip.write_all(&npy_strings(items)).unwrap();
-    zip.finish().unwrap();
-}
-
 fn foot_names() -> Vec<&'static str> {
     FOOT.iter().map(|f| f.0).collect()
 }
@@ -59,12 +24,13 @@ fn foot_names() -> Vec<&'static str> {
 /// The generated model with both regressors and their names.
 fn generated(dir: &Path) -> BodyModel {
     let path = dir.join("with_landmarks.npz");
-    SmplFixture::smpl_like(7, false)
+    let mut e = SmplFixture::smpl_like(7, false)
         .with_coco_regressor()
         .with_foot_regressor()
-        .write(&path);
-    append_strings(&path, "coco_keypoint_names", &COCO17);
-    append_strings(&path, "coco_foot_keypoint_names", &foot_names());
+        .entries();
+    e.set_strings("coco_keypoint_names", COCO17);
+    e.set_strings("coco_foot_keypoint_names", &foot_names());
+    e.write(&path);
     BodyModel::load_smpl_npz(&path).unwrap()
 }
 
@@ -217,10 +183,11 @@ fn load_err(mutate: impl FnOnce(&mut SmplFixture), names: &[(&str, Vec<&str>)]) 
         .with_coco_regressor()
         .with_foot_regressor();
     mutate(&mut f);
-    f.write(&path);
+    let mut e = f.entries();
     for (key, items) in names {
-        append_strings(&path, key, items);
+        e.set_strings(key, items);
     }
+    e.write(&path);
     BodyModel::load_smpl_npz(&path).unwrap_err()
 }
 

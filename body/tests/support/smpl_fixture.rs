@@ -1,16 +1,17 @@
-//! A small SMPL-format model written as `.npz` for tests: the keys and dtypes of SMPL (the same
-//! generator as `smpl_npz.rs`, V = 300), optionally with the landmark regressors of the prepared
-//! anny file. Written with `ndarray_npy::NpzWriter` only, so crates without a direct `zip`
-//! dependency (groundstation tests include this file with `#[path]`) can use it; string keys
-//! (landmark names) are left to the caller.
+//! A small SMPL-format model written as `.npz` for tests: the keys and dtypes of SMPL (V = 300,
+//! joint names included), optionally with the landmark regressors of the prepared anny file.
+//! [`NpzEntries`] holds the raw `.npy` members, so tests can replace, add (numbers or numpy
+//! strings, which `ndarray_npy` cannot write) or remove keys before writing. The body tests and
+//! groundstation's (`#[path]`) use this one generator.
 
 #![allow(dead_code)]
 
+use std::io::Write;
 use std::path::Path;
 
-use aircap_body::joints::{L_ANKLE, L_FOOT, R_ANKLE, R_FOOT, SMPL24_PARENTS};
+use aircap_body::joints::{L_ANKLE, L_FOOT, R_ANKLE, R_FOOT, SMPL24_NAMES, SMPL24_PARENTS};
 use ndarray::{Array2, Array3, ArrayD};
-use ndarray_npy::NpzWriter;
+use ndarray_npy::WriteNpyExt;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -18,26 +19,8 @@ pub const NV: usize = 300;
 pub const NJ: usize = 24;
 pub const NS: usize = 10;
 
-/// COCO-17 names, the default row order of `coco_regressor`.
-pub const COCO17: [&str; 17] = [
-    "nose",
-    "left_eye",
-    "right_eye",
-    "left_ear",
-    "right_ear",
-    "left_shoulder",
-    "right_shoulder",
-    "left_elbow",
-    "right_elbow",
-    "left_wrist",
-    "right_wrist",
-    "left_hip",
-    "right_hip",
-    "left_knee",
-    "right_knee",
-    "left_ankle",
-    "right_ankle",
-];
+/// COCO-17 names, the default row order of `coco_regressor` (the crate's own list).
+pub const COCO17: &[&str] = &aircap_body::keypoints::COCO17;
 
 /// The foot rows as the prepared anny file orders them, with the joint that carries each.
 pub const FOOT: [(&str, usize); 6] = [
@@ -114,7 +97,8 @@ impl SmplFixture {
         self
     }
 
-    pub fn write(&self, path: &Path) {
+    /// The file's members, to edit before writing.
+    pub fn entries(&self) -> NpzEntries {
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed.wrapping_add(1000));
         let f = Array2::from_shape_fn((NV - 2, 3), |(i, k)| (i + k) as u32);
         let shapedirs = Array3::from_shape_fn((NV, 3, NS), |_| rng.random_range(-0.01..0.01));
@@ -131,21 +115,25 @@ impl SmplFixture {
             kintree[[0, j]] = SMPL24_PARENTS[j].map(|p| p as i64).unwrap_or(4294967295);
             kintree[[1, j]] = j as i64;
         }
-        let file = std::fs::File::create(path).expect("create fixture npz");
-        let mut npz = NpzWriter::new(file);
-        npz.add_array("v_template", &self.v_template).unwrap();
-        npz.add_array("f", &f).unwrap();
-        npz.add_array("shapedirs", &shapedirs).unwrap();
-        npz.add_array("J_regressor", &jreg).unwrap();
-        npz.add_array("weights", &self.weights.mapv(|x| x as f32)).unwrap();
-        npz.add_array("kintree_table", &kintree).unwrap();
+        let mut e = NpzEntries::default();
+        e.set("v_template", &self.v_template);
+        e.set("f", &f);
+        e.set("shapedirs", &shapedirs);
+        e.set("J_regressor", &jreg);
+        e.set("weights", &self.weights.mapv(|x| x as f32));
+        e.set("kintree_table", &kintree);
+        e.set_strings("joint_names", &SMPL24_NAMES);
         if self.with_posedirs {
-            npz.add_array("posedirs", &posedirs).unwrap();
+            e.set("posedirs", &posedirs);
         }
         for (key, rows) in &self.regressors {
-            npz.add_array(key.as_str(), rows).unwrap();
+            e.set(key, rows);
         }
-        npz.finish().unwrap();
+        e
+    }
+
+    pub fn write(&self, path: &Path) {
+        self.entries().write(path);
     }
 
     /// Replaces (or adds) a regressor key's array, e.g. with a malformed one.
@@ -153,4 +141,69 @@ impl SmplFixture {
         self.regressors.retain(|(k, _)| k != key);
         self.regressors.push((key.to_string(), rows));
     }
+}
+
+/// The members of an `.npz` as raw `.npy` bytes.
+#[derive(Default)]
+pub struct NpzEntries {
+    entries: Vec<(String, Vec<u8>)>,
+}
+
+impl NpzEntries {
+    /// Replaces (or adds) `key` with a numeric array.
+    pub fn set<T: WriteNpyExt>(&mut self, key: &str, a: &T) {
+        let mut bytes = Vec::new();
+        a.write_npy(&mut bytes).expect("npy in memory");
+        self.set_bytes(key, bytes);
+    }
+
+    /// Replaces (or adds) `key` with a 1-D numpy `<Un` string array.
+    pub fn set_strings(&mut self, key: &str, items: &[&str]) {
+        self.set_bytes(key, npy_strings(items));
+    }
+
+    pub fn set_bytes(&mut self, key: &str, bytes: Vec<u8>) {
+        self.remove(key);
+        self.entries.push((key.to_string(), bytes));
+    }
+
+    pub fn remove(&mut self, key: &str) {
+        self.entries.retain(|(k, _)| k != key);
+    }
+
+    pub fn write(&self, path: &Path) {
+        let file = std::fs::File::create(path).expect("create fixture npz");
+        let mut zip = zip::ZipWriter::new(file);
+        let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+        for (k, bytes) in &self.entries {
+            zip.start_file(format!("{k}.npy"), opts).unwrap();
+            zip.write_all(bytes).unwrap();
+        }
+        zip.finish().unwrap();
+    }
+}
+
+/// A 1-D numpy `<Un` string array (n = the longest item).
+fn npy_strings(items: &[&str]) -> Vec<u8> {
+    let width = items.iter().map(|s| s.chars().count()).max().unwrap_or(1).max(1);
+    let mut h = format!(
+        "{{'descr': '<U{width}', 'fortran_order': False, 'shape': ({},), }}",
+        items.len()
+    );
+    // The header (with magic, version and length) pads to a multiple of 64 bytes.
+    while (10 + h.len() + 1) % 64 != 0 {
+        h.push(' ');
+    }
+    h.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(h.len() as u16).to_le_bytes());
+    out.extend_from_slice(h.as_bytes());
+    for s in items {
+        let mut c: Vec<u32> = s.chars().map(|c| c as u32).collect();
+        c.resize(width, 0);
+        for x in c {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    out
 }
