@@ -30,14 +30,20 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _run(cmd: list[str], cwd: Path | None = None) -> str:
-    try:
-        res = subprocess.run(cmd, cwd=cwd, check=True, capture_output=True, text=True)
-    except FileNotFoundError as e:
-        raise FetchError(f"command not found: {cmd[0]} (install it: see docs/models.md)") from e
-    except subprocess.CalledProcessError as e:
-        raise FetchError(f"{' '.join(cmd)} failed:\n{e.stdout}\n{e.stderr}") from e
-    return res.stdout
+def _run(cmd: list[str], cwd: Path | None = None, attempts: int = 3) -> str:
+    # Registry downloads fail transiently here (seen: a wheel whose bytes did not match its
+    # pinned hash on one try and did on the next), so a failed fetch is retried before failing.
+    for attempt in range(1, attempts + 1):
+        try:
+            res = subprocess.run(cmd, cwd=cwd, check=True, capture_output=True, text=True)
+            return res.stdout
+        except FileNotFoundError as e:
+            raise FetchError(f"command not found: {cmd[0]} (install it: see docs/models.md)") from e
+        except subprocess.CalledProcessError as e:
+            if attempt == attempts:
+                raise FetchError(f"{' '.join(cmd)} failed {attempts} times:\n{e.stdout}\n{e.stderr}") from e
+            print(f"[fetch] attempt {attempt} of {' '.join(cmd[:6])}... failed, retrying", file=sys.stderr)
+    raise AssertionError("unreachable")
 
 
 @contextmanager
