@@ -405,7 +405,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                         }
                         CommandKind::SetFormation(settings) => {
                             let result = match &formation {
-                                Some(f) => apply_formation(f, settings, mav),
+                                Some(f) => apply_formation(f, settings, mav, &limits),
                                 None => AckResult::Rejected { reason: "mission.follow is not \"formation\" on this MAV".into() },
                             };
                             outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result });
@@ -621,6 +621,7 @@ fn apply_formation(
     planner: &Mutex<MpcFormationPlanner>,
     settings: &aircap_protocol::FormationSettings,
     mav: MavId,
+    limits: &Limits,
 ) -> AckResult {
     let mut params = *lock(planner).params();
     params.radius_m = settings.radius_m;
@@ -628,7 +629,11 @@ fn apply_formation(
     params.person_keepout_m = settings.person_keepout_m;
     params.max_horizontal_speed_mps = settings.max_horizontal_speed_mps;
     params.max_vertical_speed_mps = settings.max_vertical_speed_mps;
-    match MpcFormationPlanner::new(params, mav) {
+    // Within the safety layer's limits too (as at start-up), or the plan could not be flown.
+    match params
+        .check_within_safety(limits)
+        .and_then(|()| MpcFormationPlanner::new(params, mav))
+    {
         Ok(p) => {
             *lock(planner) = p;
             AckResult::Completed

@@ -1,11 +1,13 @@
-//! The formation MPC (companion/src/formation) in closed loop: a tiny double-integrator
-//! simulation stepping at the planner's dt, applying each plan's first acceleration.
+//! The formation MPC (companion/src/formation): a tiny double-integrator simulation stepping at
+//! the planner's dt, applying each plan's first acceleration; soft constraints (the cases the
+//! hard QP refused), the fast path against clarabel, the planner's rate and feed-forward.
 
 use std::f64::consts::{PI, TAU};
 
-use aircap_companion::formation::qp::integrate;
+use aircap_companion::formation::qp::KeepOut;
 use aircap_companion::formation::{
-    FlightArea, FormationError, FormationMpcParams, FormationPlan, MpcFormationPlanner, ParamError, PlanInputs, QpError,
+    AdmmSettings, AdmmSolver, FlightArea, FormationError, FormationMpcParams, FormationPlan, MpcFormationPlanner,
+    MpcProblem, ParamError, PlanInputs, SolverKind, sample_plan, solve_mpc, solve_mpc_fast,
 };
 use aircap_companion::mission::planner::{Planner, PlannerContext};
 use aircap_companion::mission::{PersonSnapshot, VehicleSnapshot};
@@ -14,8 +16,11 @@ use aircap_protocol::time::Timestamp;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// Floating-point slack on the limits (the QP already tightens them by 1e-6).
+/// Floating-point slack on the hard limits (the QP already tightens them).
 const EPS: f64 = 1e-9;
+/// Slack on the soft position-type constraints where they can be kept: the fast path's ADMM
+/// tolerance (1e-4) through the horizon.
+const SOFT_EPS: f64 = 2e-3;
 
 #[derive(Clone, Copy, Debug)]
 struct Body {
@@ -79,9 +84,18 @@ fn assert_plan_within_limits(plan: &FormationPlan, p: &FormationMpcParams, what:
             v[2]
         );
     }
+    let fa = &p.flight_area;
+    let inflated = FlightArea {
+        east_min_m: fa.east_min_m - SOFT_EPS,
+        east_max_m: fa.east_max_m + SOFT_EPS,
+        north_min_m: fa.north_min_m - SOFT_EPS,
+        north_max_m: fa.north_max_m + SOFT_EPS,
+        up_min_m: fa.up_min_m - SOFT_EPS,
+        up_max_m: fa.up_max_m + SOFT_EPS,
+    };
     for (k, x) in s.positions_enu_m.iter().enumerate() {
         assert!(
-            p.flight_area.contains(x) || k == 0,
+            inflated.contains(x) || k == 0,
             "{what}: p[{k}] = {x:?} outside the flight area"
         );
     }
@@ -164,7 +178,7 @@ fn the_plan_starts_from_the_measured_velocity() {
     assert!(hnorm(&dv) <= params.max_horizontal_accel_mps2 * params.dt_s + EPS);
     // ...and the plan brakes: the first acceleration opposes the measured velocity, hard.
     assert!(
-        a0[1] < -3.0,
+        a0[1] < -0.9 * params.max_horizontal_accel_mps2,
         "first acceleration {a0:?} does not brake the 4 m/s northward motion"
     );
     assert_plan_within_limits(&plan, &params, "moving start");
@@ -174,7 +188,7 @@ fn the_plan_starts_from_the_measured_velocity() {
     let rest_plan = at_rest.plan(&inputs(&Body { v: [0.0; 3], ..moving }, &person)).unwrap();
     let a0_rest = rest_plan.solution.accelerations_enu_mps2[0];
     assert!(a0_rest[1].abs() < 0.5, "at rest the first acceleration is {a0_rest:?}");
-    assert!((a0[1] - a0_rest[1]).abs() > 2.5);
+    assert!((a0[1] - a0_rest[1]).abs() > 0.8 * params.max_horizontal_accel_mps2);
 
     // Faster than the limit (a gust): still a feasible plan that brakes at full acceleration.
     let too_fast = Body {
@@ -190,10 +204,11 @@ fn the_plan_starts_from_the_measured_velocity() {
         assert!(hnorm(&v[k]) <= hnorm(&v[k - 1]) + EPS, "step {k}: {v:?}");
         let allowed = params
             .max_horizontal_speed_mps
-            .max(6.0 - 0.999 * params.max_horizontal_accel_mps2 * params.dt_s * k as f64);
+            .max(6.0 - 0.99 * params.max_horizontal_accel_mps2 * params.dt_s * k as f64);
         assert!(hnorm(&v[k]) <= allowed + EPS, "step {k}: {:?}", v[k]);
     }
-    assert!(hnorm(&v[3]) <= params.max_horizontal_speed_mps + EPS);
+    // 1 m/s over the limit at 2.5 m/s²: back under it after 0.4 s (+ the funnel's margin).
+    assert!(hnorm(&v[5]) <= params.max_horizontal_speed_mps + EPS);
 }
 
 // (3) + (4) ------------------------------------------------------------------------------
@@ -235,7 +250,7 @@ fn run_fleet(params: FormationMpcParams, start: &[[f64; 3]], person0: Body, seco
                 let d = (x[0] - c[0]).hypot(x[1] - c[1]);
                 min_keep = min_keep.min(d);
                 assert!(
-                    d >= params.person_keepout_m - EPS,
+                    d >= params.person_keepout_m - SOFT_EPS,
                     "mav {i} step {step}: planned point {k} at {d} m"
                 );
             }
@@ -347,7 +362,7 @@ fn planned_positions_never_enter_the_person_keepout() {
             let c = [0, 1, 2].map(|a| person.p[a] + person.v[a] * k as f64 * dt);
             let d = (x[0] - c[0]).hypot(x[1] - c[1]);
             assert!(
-                d >= params.person_keepout_m - EPS,
+                d >= params.person_keepout_m - SOFT_EPS,
                 "step {step}: planned point {k} at {d} m"
             );
             min_d = min_d.min(d);
@@ -438,20 +453,6 @@ fn bad_inputs_give_a_typed_error_or_a_safe_hold() {
         person_expected_enu_m: [0.0; 3],
     };
     assert_eq!(planner.desired(&ctx), None);
-
-    // Outside the flight area: the QP cannot satisfy the box; typed error and a hold.
-    let outside = Body {
-        p: [40.0, 0.0, 8.0],
-        v: [0.0; 3],
-    };
-    let still = Body {
-        p: [30.0, 0.0, 0.0],
-        v: [0.0; 3],
-    };
-    assert_eq!(
-        planner.plan(&inputs(&outside, &still)),
-        Err(FormationError::Qp(QpError::OutsideFlightArea))
-    );
 
     // No person estimate: plans around where the person is expected.
     let v = vehicle([12.0, 0.0, 8.0]);
@@ -601,10 +602,30 @@ fn invalid_params_are_rejected_naming_the_field() {
 
 // (6) ------------------------------------------------------------------------------------
 
-/// The cost written out independently of the crate.
-fn cost(plan: &FormationPlan, acc: &[[f64; 3]]) -> f64 {
-    let pr = &plan.problem;
-    let (pos, vel) = integrate(pr.dt_s, &pr.position_enu_m, &pr.velocity_enu_mps, acc);
+/// Positions and velocities in closed form (the condensed double integrator,
+/// p_k = p_0 + k·dt·v_0 + dt²·Σ_{j<k}(k − j − ½)·a_j, v_k = v_0 + dt·Σ_{j<k} a_j), written here
+/// independently of the crate's step-by-step integration.
+fn closed_form(pr: &MpcProblem, acc: &[[f64; 3]]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    let dt = pr.dt_s;
+    let (p0, v0) = (pr.position_enu_m, pr.velocity_enu_mps);
+    let pos = (0..=acc.len())
+        .map(|k| {
+            [0, 1, 2].map(|i| {
+                p0[i]
+                    + k as f64 * dt * v0[i]
+                    + dt * dt * (0..k).map(|j| ((k - j) as f64 - 0.5) * acc[j][i]).sum::<f64>()
+            })
+        })
+        .collect();
+    let vel = (0..=acc.len())
+        .map(|k| [0, 1, 2].map(|i| v0[i] + dt * (0..k).map(|j| acc[j][i]).sum::<f64>()))
+        .collect();
+    (pos, vel)
+}
+
+/// The cost written out independently of the crate: energy + terminal + μ·(soft violations).
+fn cost(pr: &MpcProblem, acc: &[[f64; 3]]) -> f64 {
+    let (pos, vel) = closed_form(pr, acc);
     let h = acc.len();
     let mut j = 0.0;
     for (a, f) in acc.iter().zip(&pr.forces_enu_mps2) {
@@ -614,28 +635,44 @@ fn cost(plan: &FormationPlan, acc: &[[f64; 3]]) -> f64 {
         j += pr.terminal_weight * (pos[h][i] - pr.goal_position_enu_m[i]).powi(2);
         j += pr.terminal_weight * (vel[h][i] - pr.goal_velocity_enu_mps[i]).powi(2);
     }
+    let fa = &pr.flight_area;
+    let (lo, hi) = (
+        [fa.east_min_m, fa.north_min_m, fa.up_min_m],
+        [fa.east_max_m, fa.north_max_m, fa.up_max_m],
+    );
+    for (k, p) in pos.iter().enumerate().skip(1) {
+        for i in 0..3 {
+            j += pr.soft_weight * ((p[i] - hi[i]).max(0.0) + (lo[i] - p[i]).max(0.0));
+        }
+        if let Some(ko) = &pr.keep_out {
+            let (c, n) = (ko.centres_enu_m[k - 1], ko.normals_en[k - 1]);
+            j += pr.soft_weight * (ko.radius_m - n[0] * (p[0] - c[0]) - n[1] * (p[1] - c[1])).max(0.0);
+        }
+    }
     j
 }
 
-fn feasible(plan: &FormationPlan, params: &FormationMpcParams, acc: &[[f64; 3]]) -> bool {
-    let pr = &plan.problem;
-    let (pos, vel) = integrate(pr.dt_s, &pr.position_enu_m, &pr.velocity_enu_mps, acc);
+/// The hard limits only (positions are soft: in the cost).
+fn feasible(pr: &MpcProblem, acc: &[[f64; 3]]) -> bool {
+    let (_, vel) = closed_form(pr, acc);
+    let v0h = hnorm(&pr.velocity_enu_mps);
+    let funnel = |limit: f64, v0: f64, a: f64, k: usize| limit.max(v0 - 0.99 * a * pr.dt_s * k as f64);
     acc.iter()
-        .all(|a| hnorm(a) <= params.max_horizontal_accel_mps2 && a[2].abs() <= params.max_vertical_accel_mps2)
-        && vel[1..]
-            .iter()
-            .all(|v| hnorm(v) <= params.max_horizontal_speed_mps && v[2].abs() <= params.max_vertical_speed_mps)
-        && pos[1..].iter().all(|p| params.flight_area.contains(p))
-        && pr.keep_out.as_ref().is_none_or(|ko| {
-            pos[1..]
-                .iter()
-                .zip(&ko.centres_enu_m)
-                .all(|(p, c)| (p[0] - c[0]).hypot(p[1] - c[1]) >= ko.radius_m)
+        .all(|a| hnorm(a) <= pr.max_horizontal_accel_mps2 && a[2].abs() <= pr.max_vertical_accel_mps2)
+        && vel.iter().enumerate().skip(1).all(|(k, v)| {
+            hnorm(v) <= funnel(pr.max_horizontal_speed_mps, v0h, pr.max_horizontal_accel_mps2, k)
+                && v[2].abs()
+                    <= funnel(
+                        pr.max_vertical_speed_mps,
+                        pr.velocity_enu_mps[2].abs(),
+                        pr.max_vertical_accel_mps2,
+                        k,
+                    )
         })
 }
 
 #[test]
-fn the_solution_obeys_the_dynamics_exactly_and_is_locally_optimal() {
+fn the_plan_matches_closed_form_dynamics_and_the_reference_is_optimal() {
     let params = FormationMpcParams::default();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut planner = MpcFormationPlanner::new(params, MavId(1)).unwrap();
@@ -645,7 +682,7 @@ fn the_solution_obeys_the_dynamics_exactly_and_is_locally_optimal() {
         mav: MavId(2),
         stamp: now,
         dt_s: 0.1,
-        points: (0..16)
+        points: (0..17)
             .map(|k| TrajectoryPoint {
                 position_enu_m: [9.0, 3.0 + 0.1 * k as f64, 8.0],
                 velocity_enu_mps: [0.0, 1.0, 0.0],
@@ -673,52 +710,343 @@ fn the_solution_obeys_the_dynamics_exactly_and_is_locally_optimal() {
         };
         let plan = planner.plan(&inputs(&mav, &person)).unwrap();
         let s = &plan.solution;
-        let dt = params.dt_s;
-        assert_eq!(s.positions_enu_m[0], mav.p);
-        assert_eq!(s.velocities_enu_mps[0], mav.v);
+        let pr = &plan.problem;
         assert_eq!(s.positions_enu_m.len(), params.horizon_steps + 1);
-        for k in 0..params.horizon_steps {
-            let (p, v, a) = (
-                s.positions_enu_m[k],
-                s.velocities_enu_mps[k],
-                s.accelerations_enu_mps2[k],
-            );
+        // The returned trajectory = the closed-form double integrator driven by its
+        // accelerations (an independent formula, not the crate's recursion).
+        let (pos, vel) = closed_form(pr, &s.accelerations_enu_mps2);
+        for k in 0..=params.horizon_steps {
             for i in 0..3 {
-                let p_next = p[i] + dt * v[i] + 0.5 * dt * dt * a[i];
-                let v_next = v[i] + dt * a[i];
-                assert!(
-                    (s.positions_enu_m[k + 1][i] - p_next).abs() < 1e-9,
-                    "case {case} step {k}"
-                );
-                assert!(
-                    (s.velocities_enu_mps[k + 1][i] - v_next).abs() < 1e-9,
-                    "case {case} step {k}"
-                );
+                assert!((s.positions_enu_m[k][i] - pos[k][i]).abs() < 1e-9, "case {case} step {k}");
+                assert!((s.velocities_enu_mps[k][i] - vel[k][i]).abs() < 1e-9, "case {case} step {k}");
             }
         }
-        // The setpoint is the plan's state one step ahead.
+        // The setpoint is the plan's state one step ahead; the feed-forward its first input.
         assert_eq!(plan.setpoint.position_enu_m, s.positions_enu_m[1]);
         assert_eq!(plan.setpoint.velocity_enu_mps, s.velocities_enu_mps[1]);
+        assert_eq!(plan.feedforward_accel_enu_mps2, s.accelerations_enu_mps2[0]);
         // The reported cost is the true cost.
-        let j = cost(&plan, &s.accelerations_enu_mps2);
-        assert!((j - s.cost).abs() <= 1e-9 * j.max(1.0));
-        // Optimality: no feasible random perturbation does better (up to the solver's tolerance).
+        let j = cost(pr, &s.accelerations_enu_mps2);
+        assert!((j - s.cost).abs() <= 1e-9 * j.max(1.0), "case {case}: {j} vs {}", s.cost);
+        // The reference (clarabel) is optimal: no feasible random perturbation does better.
+        let reference = solve_mpc(pr).unwrap();
+        let jr = cost(pr, &reference.accelerations_enu_mps2);
+        assert!(feasible(pr, &reference.accelerations_enu_mps2), "case {case}");
         for _ in 0..200 {
             let scale = 10f64.powf(rng.random_range(-4.0..-1.0));
-            let acc: Vec<[f64; 3]> = s
+            let acc: Vec<[f64; 3]> = reference
                 .accelerations_enu_mps2
                 .iter()
                 .map(|a| a.map(|x| x + scale * rng.random_range(-1.0..1.0)))
                 .collect();
-            if feasible(&plan, &params, &acc) {
+            if feasible(pr, &acc) {
                 checked += 1;
-                let jp = cost(&plan, &acc);
+                let jp = cost(pr, &acc);
                 assert!(
-                    jp >= j - 1e-6 * j.max(1.0),
-                    "case {case}: perturbed cost {jp} < optimum {j}"
+                    jp >= jr - 1e-6 * jr.max(1.0),
+                    "case {case}: perturbed cost {jp} < optimum {jr}"
                 );
             }
         }
+        // And the fast path's plan is as good, up to its tolerance.
+        assert!(j <= jr * (1.0 + 1e-3) + 1e-3, "case {case}: fast path cost {j}, reference {jr}");
     }
     assert!(checked > 200, "only {checked} feasible perturbations checked");
+}
+
+// (7) soft constraints: the cases the hard QP refused ---------------------------------------
+
+/// A problem as the planner builds it, with a keep-out round a person at `person` (standing)
+/// whose normals point at the MAV's constant-velocity prediction.
+fn problem(p0: [f64; 3], v0: [f64; 3], person: [f64; 3], goal: [f64; 3], params: &FormationMpcParams) -> MpcProblem {
+    let h = params.horizon_steps;
+    let dt = params.dt_s;
+    let normals = (1..=h)
+        .map(|k| {
+            let d = [p0[0] + v0[0] * dt * k as f64 - person[0], p0[1] + v0[1] * dt * k as f64 - person[1]];
+            let n = d[0].hypot(d[1]).max(1e-9);
+            [d[0] / n, d[1] / n]
+        })
+        .collect();
+    MpcProblem {
+        dt_s: dt,
+        position_enu_m: p0,
+        velocity_enu_mps: v0,
+        forces_enu_mps2: vec![[0.0; 3]; h],
+        goal_position_enu_m: goal,
+        goal_velocity_enu_mps: [0.0; 3],
+        energy_weight: params.energy_weight,
+        terminal_weight: params.terminal_weight,
+        max_horizontal_speed_mps: params.max_horizontal_speed_mps,
+        max_vertical_speed_mps: params.max_vertical_speed_mps,
+        max_horizontal_accel_mps2: params.max_horizontal_accel_mps2,
+        max_vertical_accel_mps2: params.max_vertical_accel_mps2,
+        flight_area: params.flight_area,
+        keep_out: Some(KeepOut {
+            centres_enu_m: vec![person; h],
+            normals_en: normals,
+            radius_m: params.person_keepout_m,
+        }),
+        soft_weight: params.soft_constraint_weight,
+    }
+}
+
+fn hard_limits_hold(pr: &MpcProblem, acc: &[[f64; 3]], what: &str) {
+    assert!(feasible(pr, acc), "{what}: a hard limit is broken");
+}
+
+#[test]
+fn cases_the_hard_qp_refused_are_planned_with_minimal_violation() {
+    let params = FormationMpcParams::default();
+    let ko = params.person_keepout_m;
+    // (a) 0.1 m outside the keep-out, flying straight at the person at 3 m/s: at 2.5 m/s² it
+    //     needs 1.8 m to stop, so every hard plan was infeasible from step 1.
+    let a = problem([7.1, 0.0, 8.0], [-3.0, 0.0, 0.0], [0.0; 3], [8.0, 0.0, 8.0], &params);
+    // (b) inside the keep-out (the person estimate jumped 1.5 m toward the MAV).
+    let b = problem([5.5, 0.0, 8.0], [0.0; 3], [0.0; 3], [8.0, 0.0, 8.0], &params);
+    // (c) 10 m outside the flight area (blown out, or the box edited): was refused outright.
+    let c = problem([40.0, 0.0, 8.0], [0.0; 3], [20.0, 0.0, 0.0], [28.0, 0.0, 8.0], &params);
+    // (d) 0.5 m from the box edge at 4 m/s outward: cannot stop inside.
+    let d = problem([29.5, 0.0, 8.0], [4.0, 0.0, 0.0], [20.0, 0.0, 0.0], [28.0, 0.0, 8.0], &params);
+    for (name, pr) in [("a", &a), ("b", &b), ("c", &c), ("d", &d)] {
+        for (solver, sol) in [
+            ("clarabel", solve_mpc(pr).unwrap()),
+            (
+                "fast path",
+                solve_mpc_fast(pr, &mut AdmmSolver::new(AdmmSettings::default())).unwrap(),
+            ),
+        ] {
+            let what = format!("case {name} ({solver})");
+            hard_limits_hold(pr, &sol.accelerations_enu_mps2, &what);
+            assert!(sol.max_soft_violation_m > 0.0, "{what}: the case must be one that needs slack");
+            let last = sol.positions_enu_m.last().unwrap();
+            eprintln!(
+                "{what}: max violation {:.3} m, last planned point {last:?}, first acceleration {:?}",
+                sol.max_soft_violation_m, sol.accelerations_enu_mps2[0]
+            );
+            match name {
+                "a" => {
+                    // Brakes at the full limit and the violation is only what braking cannot avoid:
+                    // (3 m/s)²/(2·2.5 m/s²) = 1.8 m of stopping distance from 7.1 m → ≤ 1.7 m in.
+                    assert!(sol.accelerations_enu_mps2[0][0] > 0.99 * params.max_horizontal_accel_mps2 - 1e-3);
+                    assert!(sol.max_soft_violation_m < 1.8, "{what}");
+                    assert!(last[0].hypot(last[1]) >= ko - SOFT_EPS, "{what}: ends outside the keep-out");
+                }
+                "b" => {
+                    assert!(sol.accelerations_enu_mps2[0][0] > 0.0, "{what}: pushes out");
+                    assert!(sol.max_soft_violation_m <= ko - 5.5 + SOFT_EPS, "{what}");
+                }
+                "c" => {
+                    assert!(last[0] < 40.0 - 3.0, "{what}: returns toward the box");
+                    assert!(sol.max_soft_violation_m <= 10.0 + SOFT_EPS, "{what}");
+                }
+                _ => {
+                    assert!(sol.accelerations_enu_mps2[0][0] < -0.99 * params.max_horizontal_accel_mps2 + 1e-3);
+                    // 0.5 m left, (4 m/s)²/(2·2.5) = 3.2 m to stop: ≤ 2.7 m out, and back.
+                    assert!(sol.max_soft_violation_m < 2.75, "{what}");
+                }
+            }
+        }
+    }
+    // Through the planner: from 10 m outside the box, flown back inside.
+    let mut planner = MpcFormationPlanner::new(params, MavId(1)).unwrap();
+    let mut mav = Body {
+        p: [40.0, 0.0, 8.0],
+        v: [0.0; 3],
+    };
+    let person = Body {
+        p: [22.0, 0.0, 0.0],
+        v: [0.0; 3],
+    };
+    for _ in 0..100 {
+        let plan = planner.plan(&inputs(&mav, &person)).expect("a MAV outside the box is planned back in");
+        mav.step(&plan.solution.accelerations_enu_mps2[0], params.dt_s);
+    }
+    assert!(params.flight_area.contains(&mav.p), "after 10 s still outside: {:?}", mav.p);
+}
+
+// (8) the fast path against the reference -------------------------------------------------------
+
+#[test]
+fn fast_path_matches_clarabel() {
+    let params = FormationMpcParams::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut worst_a, mut worst_p, mut worst_cost, mut fallbacks) = (0.0f64, 0.0f64, 0.0f64, 0);
+    let n = 100;
+    for case in 0..n {
+        let person = [rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0), 0.0];
+        // Anywhere from inside the keep-out to outside the box, at any speed within the limit.
+        let r = rng.random_range(3.0..20.0);
+        let b: f64 = rng.random_range(0.0..TAU);
+        let p0 = [
+            person[0] + r * b.cos(),
+            person[1] + r * b.sin(),
+            rng.random_range(1.0..14.0),
+        ];
+        let sp: f64 = rng.random_range(0.0..4.9);
+        let dir: f64 = rng.random_range(0.0..TAU);
+        let v0 = [sp * dir.cos(), sp * dir.sin(), rng.random_range(-0.45..0.45)];
+        let gb: f64 = b + rng.random_range(-1.0..1.0);
+        let goal = [person[0] + 8.0 * gb.cos(), person[1] + 8.0 * gb.sin(), 8.0];
+        let mut pr = problem(p0, v0, person, goal, &params);
+        pr.forces_enu_mps2 = (0..params.horizon_steps)
+            .map(|_| [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-0.5..0.5)])
+            .collect();
+        let reference = solve_mpc(&pr).unwrap();
+        let fast = solve_mpc_fast(&pr, &mut AdmmSolver::new(AdmmSettings::default())).unwrap();
+        if fast.solver == SolverKind::Clarabel {
+            fallbacks += 1;
+            continue;
+        }
+        hard_limits_hold(&pr, &fast.accelerations_enu_mps2, &format!("case {case}"));
+        for k in 0..params.horizon_steps {
+            for i in 0..3 {
+                worst_a = worst_a.max((fast.accelerations_enu_mps2[k][i] - reference.accelerations_enu_mps2[k][i]).abs());
+            }
+        }
+        for k in 0..=params.horizon_steps {
+            worst_p = worst_p.max(dist(&fast.positions_enu_m[k], &reference.positions_enu_m[k]));
+        }
+        worst_cost = worst_cost.max((fast.cost - reference.cost) / reference.cost.max(1.0));
+    }
+    eprintln!(
+        "fast path vs clarabel over {n} problems: max |Δa| {worst_a:.2e} m/s², max |Δp| {worst_p:.2e} m, max relative cost excess {worst_cost:.2e}, {fallbacks} fallbacks"
+    );
+    // The stated tolerance of the fast path (docs/formation.md).
+    assert!(worst_a <= 0.05, "accelerations differ by {worst_a} m/s²");
+    assert!(worst_p <= 0.02, "positions differ by {worst_p} m");
+    assert!(worst_cost <= 1e-3, "cost excess {worst_cost}");
+    assert!(fallbacks <= n / 20, "{fallbacks} of {n} fell back to clarabel");
+}
+
+// (9) rate: one solve per dt, the plan sampled in between ---------------------------------------
+
+#[test]
+fn the_planner_solves_once_per_dt_and_samples_its_plan_in_between() {
+    let params = FormationMpcParams::default();
+    let mut planner = MpcFormationPlanner::new(params, MavId(1)).unwrap();
+    let mut v = vehicle([14.0, 3.0, 7.0]);
+    let person = PersonSnapshot {
+        position_enu_m: [0.0; 3],
+        velocity_enu_mps: [0.5, 0.0, 0.0],
+        last_update: Timestamp::ZERO,
+    };
+    let t0 = 100.0;
+    let control_dt = 0.05;
+    for tick in 0..40 {
+        let now = Timestamp::from_secs_f64(t0 + tick as f64 * control_dt);
+        planner.set_teammates(&[], now);
+        let solves_before = planner.stats().solves;
+        let sp = planner
+            .desired(&PlannerContext {
+                vehicle: &v,
+                person: Some(&person),
+                person_expected_enu_m: [0.0; 3],
+            })
+            .unwrap();
+        let solved = planner.stats().solves > solves_before;
+        // 20 Hz control, dt = 0.1 s: a solve on every second tick, none in between.
+        assert_eq!(solved, tick % 2 == 0, "tick {tick}");
+        let plan = planner.last_plan().unwrap();
+        let t_plan = plan.planned_at.unwrap();
+        let e = now.seconds_since(t_plan);
+        let (p, vel, _) = sample_plan(&plan.solution, params.dt_s, e + params.dt_s);
+        for i in 0..3 {
+            assert!((sp.position_enu_m[i] - p[i]).abs() < 1e-9, "tick {tick}");
+            assert!((sp.velocity_enu_mps[i] - vel[i]).abs() < 1e-9, "tick {tick}");
+        }
+        let (_, _, ff) = sample_plan(&plan.solution, params.dt_s, e);
+        assert_eq!(planner.feedforward_accel_enu_mps2(), ff, "tick {tick}");
+        // The shared trajectory is stamped with the plan's start, not with this tick.
+        assert_eq!(planner.planned_trajectory(now).unwrap().stamp, t_plan);
+        // The vehicle flies the plan exactly (sampled at the control rate).
+        let (pn, vn, _) = sample_plan(&plan.solution, params.dt_s, e + control_dt);
+        v.position_enu_m = pn;
+        v.velocity_enu_mps = vn;
+    }
+    assert_eq!(planner.stats().solves, 20);
+    assert_eq!(planner.stats().failures, 0);
+}
+
+// (10) MPC limits against the safety layer's ---------------------------------------------------
+
+#[test]
+fn mpc_limits_beyond_the_safety_layer_are_refused() {
+    use aircap_companion::config::{GeofenceConfig, LimitsConfig};
+    use aircap_companion::safety::Limits;
+    let limits = Limits::from_config(&LimitsConfig {
+        geofence: GeofenceConfig::Cylinder { radius_m: 40.0 },
+        min_altitude_m: 2.0,
+        max_altitude_m: 20.0,
+        max_horizontal_speed_mps: 5.0,
+        max_vertical_speed_mps: 1.0,
+        max_acceleration_mps2: 3.0,
+        min_separation_m: 3.0,
+        teammate_stale_s: 2.0,
+        plan_stale_s: 1.0,
+    });
+    let d = FormationMpcParams {
+        flight_area: FlightArea {
+            east_min_m: -28.0,
+            east_max_m: 28.0,
+            north_min_m: -28.0,
+            north_max_m: 28.0,
+            up_min_m: 2.0,
+            up_max_m: 20.0,
+        },
+        ..FormationMpcParams::default()
+    };
+    assert_eq!(d.check_within_safety(&limits), Ok(()));
+    let field_of = |p: FormationMpcParams| match p.check_within_safety(&limits) {
+        Err(ParamError::ExceedsSafety { field, .. }) => field,
+        other => panic!("expected a refusal, got {other:?}"),
+    };
+    // The reference's 5 m/s² horizontal / 11 m/s² vertical: beyond the 3 m/s² the safety allows.
+    assert_eq!(
+        field_of(FormationMpcParams {
+            max_horizontal_accel_mps2: 5.0,
+            max_vertical_accel_mps2: 11.0,
+            ..d
+        }),
+        "max_horizontal_accel_mps2"
+    );
+    assert_eq!(
+        field_of(FormationMpcParams {
+            max_horizontal_speed_mps: 6.0,
+            ..d
+        }),
+        "max_horizontal_speed_mps"
+    );
+    assert_eq!(
+        field_of(FormationMpcParams {
+            max_vertical_speed_mps: 1.5,
+            ..d
+        }),
+        "max_vertical_speed_mps"
+    );
+    // A ±40 m box in a 40 m cylinder: its corners are 56.6 m out.
+    let wide = FlightArea {
+        east_min_m: -40.0,
+        east_max_m: 40.0,
+        north_min_m: -40.0,
+        north_max_m: 40.0,
+        ..d.flight_area
+    };
+    assert_eq!(
+        field_of(FormationMpcParams { flight_area: wide, ..d }),
+        "flight_area (farthest corner)"
+    );
+    let low = FlightArea {
+        up_min_m: 1.0,
+        ..d.flight_area
+    };
+    assert_eq!(field_of(FormationMpcParams { flight_area: low, ..d }), "flight_area.up_min_m");
+    let msg = FormationMpcParams {
+        max_horizontal_speed_mps: 6.0,
+        ..d
+    }
+    .check_within_safety(&limits)
+    .unwrap_err()
+    .to_string();
+    assert!(msg.contains("max_horizontal_speed_mps") && msg.contains("limits.max_horizontal_speed_mps"), "{msg}");
 }

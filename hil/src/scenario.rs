@@ -90,6 +90,10 @@ pub struct MavConfig {
     /// MAVLink endpoint the hil serves for this MAV; default `udpin:127.0.0.1:<14550 + 10·index>`.
     #[serde(default)]
     pub mavlink: Option<String>,
+    /// The autopilot firmware this MAV behaves like: `"ardupilot"` (default) or `"px4"`
+    /// (PX4's modes, OFFBOARD rules, takeoff/land/RTL semantics, ACKs and default streams).
+    #[serde(default)]
+    pub autopilot: crate::world::vehicle::autopilot::Personality,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]

@@ -78,15 +78,20 @@ impl CompanionConfig {
         self.validate_limits()?;
         self.validate_failsafe()?;
         self.validate_mission()?;
-        self.formation.validate().map_err(|e| {
-            use crate::formation::ParamError as P;
-            let field = match &e {
-                P::NotPositive { field, .. } | P::EmptyRange { field, .. } => *field,
-                P::Horizon(_) => "horizon_steps",
-                P::KeepoutInsideSlot { .. } => "person_keepout_m",
-            };
-            bad(&format!("formation.{field}"), e.to_string())
-        })?;
+        // The MPC's limits must fit inside the safety layer's, or the vehicle cannot fly the plan.
+        let safety = crate::safety::Limits::from_config(&self.limits);
+        self.formation
+            .validate()
+            .and_then(|()| self.formation.check_within_safety(&safety))
+            .map_err(|e| {
+                use crate::formation::ParamError as P;
+                let field = match &e {
+                    P::NotPositive { field, .. } | P::EmptyRange { field, .. } | P::ExceedsSafety { field, .. } => *field,
+                    P::Horizon(_) => "horizon_steps",
+                    P::KeepoutInsideSlot { .. } => "person_keepout_m",
+                };
+                bad(&format!("formation.{field}"), e.to_string())
+            })?;
         let r = &self.recording;
         if r.dir.as_os_str().is_empty() {
             return Err(bad("recording.dir", "empty path"));

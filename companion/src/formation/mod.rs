@@ -13,9 +13,11 @@
 //! - [`goal`]: where this MAV's formation slot is (even angular spacing by bearing consensus),
 //!   and where it moves over the horizon.
 //! - [`forces`]: the potential-field accelerations along the horizon.
-//! - [`qp`]: the condensed MPC, solved with clarabel.
+//! - [`qp`]: the condensed MPC, solved with clarabel (the reference and the fallback).
+//! - [`admm`]: the fast path: Riccati-ADMM, warm-started (TinyMPC-style).
 //! - [`planner`]: [`MpcFormationPlanner`], the mission's [`crate::mission::planner::Planner`].
 
+pub mod admm;
 pub mod forces;
 pub mod goal;
 pub mod params;
@@ -25,5 +27,6 @@ pub mod qp;
 pub use forces::{ForceInputs, TeammatePath, external_forces};
 pub use goal::{FormationGoal, bearing_rad, even_spacing_rad, formation_goal, spaced_bearing_rad, wrap_angle_rad};
 pub use params::{FlightArea, FormationMpcParams, ParamError};
-pub use planner::{FormationError, FormationPlan, MpcFormationPlanner, PlanInputs};
-pub use qp::{MpcProblem, MpcSolution, QpError, solve_mpc};
+pub use admm::{AdmmSettings, AdmmSolver, solve_mpc_fast};
+pub use planner::{FormationError, FormationPlan, MpcFormationPlanner, PlanInputs, SolverStats, sample_plan};
+pub use qp::{MpcProblem, MpcSolution, QpError, SolverKind, solve_mpc};

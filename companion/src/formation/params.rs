@@ -3,6 +3,8 @@
 
 use serde::Deserialize;
 
+use crate::safety::{Fence, Limits};
+
 /// The box every planned position must stay in (fleet ENU, metres). The reference's
 /// autopilot geofence: ±30 m north/east, 2–20 m altitude.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -52,7 +54,7 @@ impl FlightArea {
 pub struct FormationMpcParams {
     /// Model and control step.
     pub dt_s: f64,
-    /// Number of steps planned (15 × 0.1 s ≈ 1.5 s).
+    /// Number of steps planned (16 × 0.1 s = 1.6 s).
     pub horizon_steps: usize,
     /// Weight on ‖a − f‖² per step (the reference's input "energy" weight).
     pub energy_weight: f64,
@@ -62,10 +64,16 @@ pub struct FormationMpcParams {
     pub radius_m: f64,
     /// Height of the slot above the person.
     pub altitude_above_person_m: f64,
+    /// Exact L1 penalty per metre (per step) on the soft position-type constraints (flight
+    /// area, person keep-out). Large enough that a plan violates them only when no plan within
+    /// the hard input/velocity limits can keep them; never infeasible.
+    pub soft_constraint_weight: f64,
     /// Bound on the horizontal speed (a true norm, not the reference's per-axis box).
     pub max_horizontal_speed_mps: f64,
     pub max_vertical_speed_mps: f64,
-    /// Bound on the horizontal acceleration norm.
+    /// Bound on the horizontal acceleration norm. With the vertical bound it must fit the
+    /// safety layer's 3-D acceleration limit (hypot ≤ `limits.max_acceleration_mps2`), or the
+    /// vehicle could not fly the plan.
     pub max_horizontal_accel_mps2: f64,
     pub max_vertical_accel_mps2: f64,
     /// Potential-field gain (cotangent fields).
@@ -87,15 +95,17 @@ impl Default for FormationMpcParams {
     fn default() -> Self {
         FormationMpcParams {
             dt_s: 0.1,
-            horizon_steps: 15,
+            horizon_steps: 16,
             energy_weight: 10.0,
             terminal_weight: 100.0,
+            soft_constraint_weight: 1000.0,
             radius_m: 8.0,
             altitude_above_person_m: 8.0,
             max_horizontal_speed_mps: 5.0,
             max_vertical_speed_mps: 0.5,
-            max_horizontal_accel_mps2: 5.0,
-            max_vertical_accel_mps2: 11.0,
+            // The reference's 5 and 11 m/s² exceed the safety layer's 3 m/s² (hypot 2.92).
+            max_horizontal_accel_mps2: 2.5,
+            max_vertical_accel_mps2: 1.5,
             force_gain: 50.0,
             force_clamp_mps2: 12.0,
             neighbour_min_m: 1.5,
@@ -120,12 +130,20 @@ pub enum ParamError {
         "formation MPC parameter `person_keepout_m` = {keepout} must be finite, >= 0 and below `radius_m` = {radius}"
     )]
     KeepoutInsideSlot { keepout: f64, radius: f64 },
+    #[error("formation MPC parameter `{field}` = {value} is beyond the safety layer's `{limit_field}` = {limit}: the vehicle could not fly the plan")]
+    ExceedsSafety {
+        field: &'static str,
+        value: f64,
+        limit_field: &'static str,
+        limit: f64,
+    },
 }
 
 impl FormationMpcParams {
     pub fn validate(&self) -> Result<(), ParamError> {
-        let positive: [(&'static str, f64); 13] = [
+        let positive: [(&'static str, f64); 14] = [
             ("dt_s", self.dt_s),
+            ("soft_constraint_weight", self.soft_constraint_weight),
             ("energy_weight", self.energy_weight),
             ("terminal_weight", self.terminal_weight),
             ("radius_m", self.radius_m),
@@ -177,5 +195,78 @@ impl FormationMpcParams {
             }
         }
         Ok(())
+    }
+}
+
+impl FormationMpcParams {
+    /// The MPC's limits against the safety layer's (which every setpoint passes last): a plan
+    /// faster, harder or outside what the safety layer allows would be cut by it, and the
+    /// vehicle would not fly what was planned. The acceleration bounds are checked as the 3-D
+    /// norm the safety layer limits.
+    pub fn check_within_safety(&self, limits: &Limits) -> Result<(), ParamError> {
+        let exceeds = |field, value: f64, limit_field, limit: f64| {
+            if value > limit {
+                Err(ParamError::ExceedsSafety {
+                    field,
+                    value,
+                    limit_field,
+                    limit,
+                })
+            } else {
+                Ok(())
+            }
+        };
+        exceeds(
+            "max_horizontal_speed_mps",
+            self.max_horizontal_speed_mps,
+            "limits.max_horizontal_speed_mps",
+            limits.max_horizontal_speed_mps,
+        )?;
+        exceeds(
+            "max_vertical_speed_mps",
+            self.max_vertical_speed_mps,
+            "limits.max_vertical_speed_mps",
+            limits.max_vertical_speed_mps,
+        )?;
+        exceeds(
+            "max_horizontal_accel_mps2",
+            self.max_horizontal_accel_mps2.hypot(self.max_vertical_accel_mps2),
+            "limits.max_acceleration_mps2",
+            limits.max_acceleration_mps2,
+        )?;
+        let below = |field, value: f64, limit_field, limit: f64| {
+            if value < limit {
+                Err(ParamError::ExceedsSafety {
+                    field,
+                    value,
+                    limit_field,
+                    limit,
+                })
+            } else {
+                Ok(())
+            }
+        };
+        let a = &self.flight_area;
+        exceeds("flight_area.up_max_m", a.up_max_m, "limits.max_altitude_m", limits.max_altitude_m)?;
+        below("flight_area.up_min_m", a.up_min_m, "limits.min_altitude_m", limits.min_altitude_m)?;
+        match limits.fence {
+            Fence::Cylinder { radius_m } => {
+                // The box's farthest corner from the origin must lie in the cylinder.
+                let e = a.east_min_m.abs().max(a.east_max_m.abs());
+                let n = a.north_min_m.abs().max(a.north_max_m.abs());
+                exceeds("flight_area (farthest corner)", e.hypot(n), "limits.geofence.radius_m", radius_m)
+            }
+            Fence::Box {
+                east_min_m,
+                east_max_m,
+                north_min_m,
+                north_max_m,
+            } => {
+                exceeds("flight_area.east_max_m", a.east_max_m, "limits.geofence.east_max_m", east_max_m)?;
+                exceeds("flight_area.north_max_m", a.north_max_m, "limits.geofence.north_max_m", north_max_m)?;
+                below("flight_area.east_min_m", a.east_min_m, "limits.geofence.east_min_m", east_min_m)?;
+                below("flight_area.north_min_m", a.north_min_m, "limits.geofence.north_min_m", north_min_m)
+            }
+        }
     }
 }

@@ -7,16 +7,24 @@
 //! uncertainty to [`MpcFormationPlanner::set_self_uncertainty`]; after `desired`, it publishes
 //! [`MpcFormationPlanner::planned_trajectory`] (stamped with the same time) for the teammates.
 //! The setpoint still passes the safety layer.
+//!
+//! Rate: the model's step is `dt_s`, so the planner solves once per `dt_s` of the time the
+//! daemon passes with `set_teammates`/`set_time`, whatever the control rate; in between,
+//! [`Planner::desired`] samples the current plan (exactly, along its piecewise-constant
+//! accelerations) one step ahead of the elapsed time. The previous plan is shifted by the
+//! time actually elapsed (not by one step regardless), both for this MAV's predicted path and
+//! for the solver's warm start.
 
 use std::f64::consts::TAU;
 
 use aircap_protocol::messages::{MavId, PlannedTrajectory, TrajectoryPoint};
 use aircap_protocol::time::Timestamp;
 
+use super::admm::{AdmmSettings, AdmmSolver, solve_mpc_fast};
 use super::forces::{ForceInputs, TeammatePath, external_forces};
 use super::goal::{FormationGoal, bearing_rad, formation_goal, spaced_bearing_rad};
 use super::params::{FormationMpcParams, ParamError};
-use super::qp::{KeepOut, MpcProblem, MpcSolution, QpError, solve_mpc};
+use super::qp::{KeepOut, MpcProblem, MpcSolution, QpError, SolverKind};
 use crate::mission::planner::{Planner, PlannerContext, yaw_toward};
 use crate::safety::Setpoint;
 
@@ -38,6 +46,11 @@ pub struct FormationPlan {
     /// The plan's state one step ahead (a consistent position + velocity pair) and the yaw
     /// that points the camera at the person.
     pub setpoint: Setpoint,
+    /// The plan's first acceleration a_0 (fleet ENU, m/s²): the feed-forward that goes with
+    /// the setpoint, so that the autopilot flies the plan rather than lagging it.
+    pub feedforward_accel_enu_mps2: [f64; 3],
+    /// The time the plan starts at (the daemon's clock), when the planner was given one.
+    pub planned_at: Option<Timestamp>,
     pub goal: FormationGoal,
     /// The external forces the QP was given, one per step.
     pub forces_enu_mps2: Vec<[f64; 3]>,
@@ -63,6 +76,23 @@ pub struct MpcFormationPlanner {
     self_uncertainty_m: f64,
     last_plan: Option<FormationPlan>,
     last_error: Option<FormationError>,
+    solver: AdmmSolver,
+    /// The daemon's clock at this tick (`set_time` / `set_teammates`).
+    now: Option<Timestamp>,
+    stats: SolverStats,
+    /// Feed-forward of the last `desired` call (the current plan segment's acceleration).
+    feedforward_accel_enu_mps2: [f64; 3],
+}
+
+/// Counts since the planner was made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SolverStats {
+    /// Solves (planning steps that reached the QP).
+    pub solves: u64,
+    /// Of which answered by clarabel because ADMM did not converge.
+    pub fallbacks: u64,
+    /// Failed steps (held).
+    pub failures: u64,
 }
 
 fn finite3(v: &[f64; 3]) -> bool {
@@ -79,7 +109,26 @@ impl MpcFormationPlanner {
             self_uncertainty_m: 0.0,
             last_plan: None,
             last_error: None,
+            solver: AdmmSolver::new(AdmmSettings::default()),
+            now: None,
+            stats: SolverStats::default(),
+            feedforward_accel_enu_mps2: [0.0; 3],
         })
+    }
+
+    /// The time of this tick (the daemon's clock). [`Self::set_teammates`] sets it too.
+    pub fn set_time(&mut self, now: Timestamp) {
+        self.now = Some(now);
+    }
+
+    pub fn stats(&self) -> SolverStats {
+        self.stats
+    }
+
+    /// The acceleration that goes with the last setpoint [`Planner::desired`] returned
+    /// (zero after a hold).
+    pub fn feedforward_accel_enu_mps2(&self) -> [f64; 3] {
+        self.feedforward_accel_enu_mps2
     }
 
     pub fn params(&self) -> &FormationMpcParams {
@@ -91,6 +140,7 @@ impl MpcFormationPlanner {
     /// velocity). Own, stale (older than `teammate_stale_s`), future-stamped or non-finite
     /// trajectories are dropped. Replaces the previous set: the daemon passes all it has.
     pub fn set_teammates(&mut self, trajectories: &[PlannedTrajectory], now: Timestamp) {
+        self.now = Some(now);
         let p = &self.params;
         self.teammates = trajectories
             .iter()
@@ -146,7 +196,9 @@ impl MpcFormationPlanner {
         let plan = self.last_plan.as_ref()?;
         Some(PlannedTrajectory {
             mav: self.own,
-            stamp,
+            // Point 0 is where the plan started: stamp it with that time, so that teammates
+            // re-sample it correctly between plans.
+            stamp: plan.planned_at.unwrap_or(stamp),
             dt_s: self.params.dt_s,
             points: plan
                 .solution
@@ -163,13 +215,20 @@ impl MpcFormationPlanner {
 
     /// One planning step. On error the previous plan is forgotten.
     pub fn plan(&mut self, inp: &PlanInputs) -> Result<FormationPlan, FormationError> {
-        let r = self.plan_inner(inp);
+        let elapsed_s = self.elapsed_since_plan_s();
+        let r = self.plan_inner(inp, elapsed_s);
         match &r {
             Ok(plan) => {
+                self.stats.solves += 1;
+                if plan.solution.solver == SolverKind::Clarabel {
+                    self.stats.fallbacks += 1;
+                }
                 self.last_plan = Some(plan.clone());
                 self.last_error = None;
             }
             Err(e) => {
+                self.stats.failures += 1;
+                self.solver.reset();
                 self.last_plan = None;
                 self.last_error = Some(e.clone());
             }
@@ -177,7 +236,17 @@ impl MpcFormationPlanner {
         r
     }
 
-    fn plan_inner(&self, inp: &PlanInputs) -> Result<FormationPlan, FormationError> {
+    /// Seconds from the last plan's start to now; one step when no clock was given (each
+    /// `plan` call is then one step); `None` without a previous plan.
+    fn elapsed_since_plan_s(&self) -> Option<f64> {
+        let plan = self.last_plan.as_ref()?;
+        Some(match (plan.planned_at, self.now) {
+            (Some(t0), Some(now)) => now.seconds_since(t0).max(0.0),
+            _ => self.params.dt_s,
+        })
+    }
+
+    fn plan_inner(&mut self, inp: &PlanInputs, elapsed_s: Option<f64>) -> Result<FormationPlan, FormationError> {
         for (name, v) in [
             ("position_enu_m", &inp.position_enu_m),
             ("velocity_enu_mps", &inp.velocity_enu_mps),
@@ -221,7 +290,7 @@ impl MpcFormationPlanner {
         let person_at =
             |k: usize| [0, 1, 2].map(|a| inp.person_position_enu_m[a] + inp.person_velocity_enu_mps[a] * k as f64 * dt);
         let person_pred: Vec<[f64; 3]> = (0..=h).map(person_at).collect();
-        let own_pred = self.predict_own(inp);
+        let own_pred = self.predict_own(inp, elapsed_s);
         let forces = external_forces(&ForceInputs {
             params: p,
             own_mav: self.own.0,
@@ -230,10 +299,9 @@ impl MpcFormationPlanner {
             teammates: &self.teammates,
             self_uncertainty_m: self.self_uncertainty_m,
         });
-        // Hard keep-out only when starting outside it (inside, a half-plane at step 1 is
-        // usually infeasible: the keep-out field pushes the MAV out instead).
-        let d0 = (inp.position_enu_m[0] - person_pred[0][0]).hypot(inp.position_enu_m[1] - person_pred[0][1]);
-        let keep_out = (p.person_keepout_m > 0.0 && d0 >= p.person_keepout_m).then(|| {
+        // The keep-out is soft (exact L1 penalty), so it is imposed from anywhere, inside
+        // included: the plan then leaves the disc as fast as the hard limits allow.
+        let keep_out = (p.person_keepout_m > 0.0).then(|| {
             let normals_en = (1..=h)
                 .map(|k| {
                     let (de, dn) = (own_pred[k][0] - person_pred[k][0], own_pred[k][1] - person_pred[k][1]);
@@ -266,8 +334,14 @@ impl MpcFormationPlanner {
             max_vertical_accel_mps2: p.max_vertical_accel_mps2,
             flight_area: p.flight_area,
             keep_out,
+            soft_weight: p.soft_constraint_weight,
         };
-        let solution = solve_mpc(&problem)?;
+        // Warm start: the previous solution shifted by the steps actually elapsed.
+        match elapsed_s {
+            Some(e) if e <= h as f64 * dt => self.solver.shift((e / dt).round() as usize),
+            _ => self.solver.reset(),
+        }
+        let solution = solve_mpc_fast(&problem, &mut self.solver)?;
         let setpoint = Setpoint {
             position_enu_m: solution.positions_enu_m[1],
             velocity_enu_mps: solution.velocities_enu_mps[1],
@@ -275,6 +349,8 @@ impl MpcFormationPlanner {
         };
         Ok(FormationPlan {
             setpoint,
+            feedforward_accel_enu_mps2: solution.accelerations_enu_mps2[0],
+            planned_at: self.now,
             goal,
             forces_enu_mps2: forces,
             problem,
@@ -283,22 +359,19 @@ impl MpcFormationPlanner {
     }
 
     /// Where this MAV will be over the horizon, for the fields and the keep-out normals: the
-    /// previous plan shifted by one step when it still starts near the measured state,
-    /// otherwise constant velocity from the measured state.
-    fn predict_own(&self, inp: &PlanInputs) -> Vec<[f64; 3]> {
+    /// previous plan advanced by the time elapsed since it started, when it still agrees
+    /// with the measured position within 1 m (offset onto it), otherwise constant velocity.
+    fn predict_own(&self, inp: &PlanInputs, elapsed_s: Option<f64>) -> Vec<[f64; 3]> {
         let h = self.params.horizon_steps;
         let dt = self.params.dt_s;
-        if let Some(prev) = &self.last_plan {
-            let pts = &prev.solution.positions_enu_m;
-            let vel = &prev.solution.velocities_enu_mps;
-            let near = pts.len() == h + 1 && (0..3).all(|a| (pts[1][a] - inp.position_enu_m[a]).abs() < 1.0);
-            if near {
+        if let (Some(prev), Some(e)) = (&self.last_plan, elapsed_s) {
+            let (now_p, _, _) = sample_plan(&prev.solution, dt, e);
+            if (0..3).all(|a| (now_p[a] - inp.position_enu_m[a]).abs() < 1.0) {
+                let shift = [0, 1, 2].map(|a| inp.position_enu_m[a] - now_p[a]);
                 return (0..=h)
                     .map(|k| {
-                        let i = (k + 1).min(h);
-                        let extra = (k + 1).saturating_sub(h) as f64 * dt;
-                        let shift = [0, 1, 2].map(|a| inp.position_enu_m[a] - pts[1][a]);
-                        [0, 1, 2].map(|a| pts[i][a] + vel[i][a] * extra + shift[a])
+                        let (q, _, _) = sample_plan(&prev.solution, dt, e + k as f64 * dt);
+                        [0, 1, 2].map(|a| q[a] + shift[a])
                     })
                     .collect();
             }
@@ -307,6 +380,30 @@ impl MpcFormationPlanner {
             .map(|k| [0, 1, 2].map(|a| inp.position_enu_m[a] + inp.velocity_enu_mps[a] * k as f64 * dt))
             .collect()
     }
+}
+
+/// The plan's exact state `t_s` after its start (zero-order-hold accelerations; past the
+/// horizon, the last velocity held): position, velocity, and the acceleration flown then.
+pub fn sample_plan(sol: &MpcSolution, dt: f64, t_s: f64) -> ([f64; 3], [f64; 3], [f64; 3]) {
+    let h = sol.accelerations_enu_mps2.len();
+    let t = t_s.max(0.0);
+    let j = (t / dt).floor() as usize;
+    if j >= h {
+        let (p, v) = (sol.positions_enu_m[h], sol.velocities_enu_mps[h]);
+        let extra = t - h as f64 * dt;
+        return ([0, 1, 2].map(|a| p[a] + v[a] * extra), v, [0.0; 3]);
+    }
+    let s = t - j as f64 * dt;
+    let (p, v, acc) = (
+        sol.positions_enu_m[j],
+        sol.velocities_enu_mps[j],
+        sol.accelerations_enu_mps2[j],
+    );
+    (
+        [0, 1, 2].map(|i| p[i] + v[i] * s + 0.5 * acc[i] * s * s),
+        [0, 1, 2].map(|i| v[i] + acc[i] * s),
+        acc,
+    )
 }
 
 /// A trajectory's position `t_s` after its stamp.
@@ -330,6 +427,23 @@ impl Planner for MpcFormationPlanner {
     /// or `None` (the mission's own hold) when even the vehicle state is not finite.
     fn desired(&mut self, ctx: &PlannerContext) -> Option<Setpoint> {
         let v = ctx.vehicle;
+        // Between plans (less than dt since the last one started): the current plan, sampled
+        // one step ahead of the time elapsed.
+        if let (Some(plan), Some(e)) = (&self.last_plan, self.elapsed_since_plan_s())
+            && self.now.is_some()
+            && e < self.params.dt_s * (1.0 - 1e-6)
+        {
+            let dt = self.params.dt_s;
+            let (p, vel, _) = sample_plan(&plan.solution, dt, e + dt);
+            let (_, _, acc) = sample_plan(&plan.solution, dt, e);
+            self.feedforward_accel_enu_mps2 = acc;
+            let look_at = ctx.person.map(|q| q.position_enu_m).unwrap_or(ctx.person_expected_enu_m);
+            return Some(Setpoint {
+                position_enu_m: p,
+                velocity_enu_mps: vel,
+                yaw_ned_rad: yaw_toward(&v.position_enu_m, &look_at).unwrap_or(plan.setpoint.yaw_ned_rad),
+            });
+        }
         let (person_position_enu_m, person_velocity_enu_mps) = match ctx.person {
             Some(p) => (p.position_enu_m, p.velocity_enu_mps),
             None => (ctx.person_expected_enu_m, [0.0; 3]),
@@ -342,8 +456,12 @@ impl Planner for MpcFormationPlanner {
             person_velocity_enu_mps,
         };
         match self.plan(&inputs) {
-            Ok(plan) => Some(plan.setpoint),
+            Ok(plan) => {
+                self.feedforward_accel_enu_mps2 = plan.feedforward_accel_enu_mps2;
+                Some(plan.setpoint)
+            }
             Err(_) => {
+                self.feedforward_accel_enu_mps2 = [0.0; 3];
                 if !finite3(&v.position_enu_m) {
                     return None;
                 }

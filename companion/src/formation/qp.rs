@@ -1,19 +1,23 @@
-//! The condensed formation MPC (one convex QP per step, solved with clarabel).
+//! The condensed formation MPC as one convex QP, solved with clarabel: the reference solution
+//! (and the fallback) of the fast path in [`super::admm`].
 //!
 //! Model per ENU axis: double integrator with zero-order-hold acceleration a_k over dt,
 //!   v_{k+1} = v_k + dt·a_k,   p_{k+1} = p_k + dt·v_k + ½dt²·a_k,
 //! starting from the MEASURED position and velocity (the reference hard-coded v_0 = 0, so its
 //! first step ignored the MAV's momentum). Condensed: the only variables are the H
-//! accelerations per axis (3H in all); positions and velocities are affine in them:
+//! accelerations per axis (3H in all) and one slack per soft row; positions and velocities
+//! are affine in the accelerations:
 //!   v_k = v_0 + dt·Σ_{j<k} a_j,   p_k = p_0 + k·dt·v_0 + dt²·Σ_{j<k} (k − j − ½)·a_j.
 //!
-//! Cost: w_e·Σ_k ‖a_k − f_k‖² + w_T·(‖p_H − g_p‖² + ‖v_H − g_v‖²), with f_k the external forces
-//! (so the forces are accelerations the plan gets "for free"), g the goal state at step H.
+//! Cost: w_e·Σ_k ‖a_k − f_k‖² + w_T·(‖p_H − g_p‖² + ‖v_H − g_v‖²) + μ·Σ slack, with f_k the
+//! external forces (accelerations the plan gets "for free"), g the goal state at step H.
 //!
-//! Constraints: ‖(v_E, v_N)_k‖ ≤ v_h and ‖(a_E, a_N)_k‖ ≤ a_h as second-order cones (true norms,
-//! the reference boxed each axis, which allows √2 × the limit diagonally); |v_U| ≤ v_z,
-//! |a_U| ≤ a_z; positions inside the flight area; optionally the person keep-out as half-planes
-//! tangent to the keep-out disc (a convex inner approximation, so no planned point enters it).
+//! Hard constraints (what the vehicle physically cannot exceed, always feasible from any
+//! state thanks to the braking funnel): ‖(a_E, a_N)_k‖ ≤ a_h, |a_U| ≤ a_z, ‖(v_E, v_N)_k‖ and
+//! |v_U| within the funnel. Soft (exact L1 penalty μ per metre): positions inside the flight
+//! area, and the person keep-out as half-planes tangent to the keep-out disc. Soft, because a
+//! person estimate that jumps by its noise, or a MAV blown outside the box, made the hard
+//! version infeasible in flight (docs/formation.md); with the penalty the plan returns.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -51,6 +55,8 @@ pub struct MpcProblem {
     pub max_vertical_accel_mps2: f64,
     pub flight_area: FlightArea,
     pub keep_out: Option<KeepOut>,
+    /// μ: exact L1 penalty per metre of position-type violation per step.
+    pub soft_weight: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -62,16 +68,27 @@ pub struct MpcSolution {
     /// v_0..v_H.
     pub velocities_enu_mps: Vec<[f64; 3]>,
     pub iterations: u32,
-    /// The cost above (without constants dropped: the true value).
+    /// The cost above (without constants dropped: the true value, penalty included).
     pub cost: f64,
+    /// The largest position-type violation of the plan (m): 0 unless the flight area or the
+    /// keep-out could not be kept within the hard limits (e.g. starting outside).
+    pub max_soft_violation_m: f64,
+    /// Which solver produced it.
+    pub solver: SolverKind,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolverKind {
+    /// The Riccati-ADMM fast path ([`super::admm`]).
+    Admm,
+    /// clarabel (the reference; the fallback when ADMM does not converge).
+    Clarabel,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum QpError {
     #[error("MPC input `{0}` is not finite")]
     NonFinite(&'static str),
-    #[error("the MAV is outside the flight area: no plan can satisfy the position box")]
-    OutsideFlightArea,
     #[error("clarabel refused the problem: {0}")]
     Setup(String),
     #[error("QP not solved: {0}")]
@@ -83,9 +100,13 @@ pub enum QpError {
 /// Upper-bound of the horizontal speed at step k: the limit, or, when the MAV is already
 /// faster (a gust, a mode change), the fastest it could have braked to by then, so that the
 /// QP stays feasible and brakes as hard as allowed.
-fn speed_bound(limit: f64, v0: f64, accel: f64, dt: f64, k: usize) -> f64 {
-    limit.max(v0 - 0.999 * accel * dt * k as f64) - LIMIT_MARGIN
+pub(crate) fn speed_bound(limit: f64, v0: f64, accel: f64, dt: f64, k: usize) -> f64 {
+    limit.max(v0 - FUNNEL_FRACTION * accel * dt * k as f64) - LIMIT_MARGIN
 }
+
+/// The braking funnel assumes this fraction of the acceleration limit, leaving the rest as
+/// margin (the fast path's funnel is tighter still, see [`super::admm`]).
+pub(crate) const FUNNEL_FRACTION: f64 = 0.99;
 
 /// The cost of a plan, evaluated directly from the accelerations (used for the reported cost
 /// and by tests as an independent check).
@@ -107,7 +128,27 @@ pub fn plan_cost(prob: &MpcProblem, accelerations_enu_mps2: &[[f64; 3]]) -> f64 
                 (pos[h][i] - prob.goal_position_enu_m[i]).powi(2) + (vel[h][i] - prob.goal_velocity_enu_mps[i]).powi(2)
             })
             .sum::<f64>();
-    j
+    j + prob.soft_weight * soft_violations(prob, &pos).iter().sum::<f64>()
+}
+
+/// Per step k = 1..H: the summed position-type violations (m) of the plan `pos` (p_0..p_H):
+/// how far outside the flight area (per axis) plus how far inside the keep-out half-plane.
+pub fn soft_violations(prob: &MpcProblem, pos: &[[f64; 3]]) -> Vec<f64> {
+    (1..pos.len())
+        .map(|k| {
+            let p = pos[k];
+            let mut v = 0.0;
+            for axis in 0..3 {
+                let (lo, hi) = prob.flight_area.bounds_m(axis);
+                v += (p[axis] - hi).max(0.0) + (lo - p[axis]).max(0.0);
+            }
+            if let Some(ko) = &prob.keep_out {
+                let (c, n) = (ko.centres_enu_m[k - 1], ko.normals_en[k - 1]);
+                v += (ko.radius_m - n[0] * (p[0] - c[0]) - n[1] * (p[1] - c[1])).max(0.0);
+            }
+            v
+        })
+        .collect()
 }
 
 /// Exact forward integration of the double integrator.
@@ -147,7 +188,7 @@ fn to_csc(rows: &[Vec<f64>], ncols: usize, upper: bool) -> CscMatrix<f64> {
     CscMatrix::new(rows.len(), ncols, colptr, rowval, nzval)
 }
 
-fn check_finite(prob: &MpcProblem) -> Result<(), QpError> {
+pub(crate) fn check_finite(prob: &MpcProblem) -> Result<(), QpError> {
     let vecs: [(&'static str, &[f64]); 4] = [
         ("position_enu_m", &prob.position_enu_m),
         ("velocity_enu_mps", &prob.velocity_enu_mps),
@@ -178,12 +219,13 @@ fn check_finite(prob: &MpcProblem) -> Result<(), QpError> {
 
 pub fn solve_mpc(prob: &MpcProblem) -> Result<MpcSolution, QpError> {
     check_finite(prob)?;
-    if !prob.flight_area.contains(&prob.position_enu_m) {
-        return Err(QpError::OutsideFlightArea);
-    }
     let h = prob.forces_enu_mps2.len();
     let dt = prob.dt_s;
-    let n = 3 * h;
+    // Soft rows per step: 6 box rows, + 1 keep-out row.
+    let soft_per_step = 6 + usize::from(prob.keep_out.is_some());
+    let n_acc = 3 * h;
+    let n = n_acc + soft_per_step * h;
+    let mut next_slack = n_acc;
     let idx = |axis: usize, j: usize| axis * h + j;
     let (p0, v0) = (prob.position_enu_m, prob.velocity_enu_mps);
     // dp_k/da_j
@@ -194,6 +236,9 @@ pub fn solve_mpc(prob: &MpcProblem) -> Result<MpcSolution, QpError> {
     let (we, wt) = (prob.energy_weight, prob.terminal_weight);
     let mut p_dense = vec![vec![0.0; n]; n];
     let mut q = vec![0.0; n];
+    for qs in q.iter_mut().skip(n_acc) {
+        *qs = prob.soft_weight;
+    }
     for axis in 0..3 {
         for i in 0..h {
             for j in 0..h {
@@ -238,15 +283,19 @@ pub fn solve_mpc(prob: &MpcProblem) -> Result<MpcSolution, QpError> {
         }
         push!(row.clone(), vb - v0[2]);
         push!(row.iter().map(|x| -x).collect(), vb + v0[2]);
-        // Flight area.
+        // Flight area (soft: each row with its own slack ≥ 0).
         for axis in 0..3 {
             let (lo, hi) = prob.flight_area.bounds_m(axis);
             let mut row = vec![0.0; n];
             for j in 0..k {
                 row[idx(axis, j)] = g(k, j);
             }
-            push!(row.clone(), hi - c(k, axis));
-            push!(row.iter().map(|x| -x).collect(), c(k, axis) - lo);
+            let mut neg: Vec<f64> = row.iter().map(|x| -x).collect();
+            row[next_slack] = -1.0;
+            push!(row, hi - c(k, axis));
+            neg[next_slack + 1] = -1.0;
+            push!(neg, c(k, axis) - lo);
+            next_slack += 2;
         }
         if let Some(ko) = &prob.keep_out {
             let (cen, nrm) = (ko.centres_enu_m[k - 1], ko.normals_en[k - 1]);
@@ -255,6 +304,8 @@ pub fn solve_mpc(prob: &MpcProblem) -> Result<MpcSolution, QpError> {
                 row[idx(0, j)] = -nrm[0] * g(k, j);
                 row[idx(1, j)] = -nrm[1] * g(k, j);
             }
+            row[next_slack] = -1.0;
+            next_slack += 1;
             push!(
                 row,
                 nrm[0] * (c(k, 0) - cen[0]) + nrm[1] * (c(k, 1) - cen[1]) - ko.radius_m - LIMIT_MARGIN,
@@ -269,6 +320,11 @@ pub fn solve_mpc(prob: &MpcProblem) -> Result<MpcSolution, QpError> {
             row.iter().map(|x| -x).collect(),
             prob.max_vertical_accel_mps2 - LIMIT_MARGIN
         );
+    }
+    for sl in n_acc..n {
+        let mut row = vec![0.0; n];
+        row[sl] = -1.0;
+        push!(row, 0.0);
     }
     let n_nonneg = b.len();
     for k in 1..=h {
@@ -317,20 +373,34 @@ pub fn solve_mpc(prob: &MpcProblem) -> Result<MpcSolution, QpError> {
     if !acc.iter().flatten().all(|x| x.is_finite()) {
         return Err(QpError::NotSolved("non-finite solution".into()));
     }
-    let (positions, velocities) = integrate(dt, &p0, &v0, &acc);
-    verify(prob, &acc, &positions, &velocities)?;
+    finish(prob, acc, sol.iterations, SolverKind::Clarabel)
+}
+
+/// Integrate, check the hard limits, and report cost and soft violations.
+pub(crate) fn finish(
+    prob: &MpcProblem,
+    acc: Vec<[f64; 3]>,
+    iterations: u32,
+    solver: SolverKind,
+) -> Result<MpcSolution, QpError> {
+    let (positions, velocities) = integrate(prob.dt_s, &prob.position_enu_m, &prob.velocity_enu_mps, &acc);
+    verify(prob, &acc, &velocities)?;
+    let max_soft_violation_m = soft_violations(prob, &positions).into_iter().fold(0.0, f64::max);
     Ok(MpcSolution {
         cost: plan_cost(prob, &acc),
         accelerations_enu_mps2: acc,
         positions_enu_m: positions,
         velocities_enu_mps: velocities,
-        iterations: sol.iterations,
+        iterations,
+        max_soft_violation_m,
+        solver,
     })
 }
 
-/// The integrated plan against the real limits (not the tightened ones): an "almost solved"
-/// answer that breaks a limit is refused rather than flown.
-fn verify(prob: &MpcProblem, acc: &[[f64; 3]], pos: &[[f64; 3]], vel: &[[f64; 3]]) -> Result<(), QpError> {
+/// The integrated plan against the real hard limits (not the tightened ones): an "almost
+/// solved" answer that breaks one is refused rather than flown. Positions are soft: their
+/// violation is reported, not refused.
+fn verify(prob: &MpcProblem, acc: &[[f64; 3]], vel: &[[f64; 3]]) -> Result<(), QpError> {
     const TOL: f64 = 1e-9;
     let (dt, v0) = (prob.dt_s, prob.velocity_enu_mps);
     for a in acc {
@@ -341,7 +411,7 @@ fn verify(prob: &MpcProblem, acc: &[[f64; 3]], pos: &[[f64; 3]], vel: &[[f64; 3]
             return Err(QpError::Violation("max_vertical_accel_mps2"));
         }
     }
-    for k in 1..pos.len() {
+    for (k, v) in vel.iter().enumerate().skip(1) {
         let vh = speed_bound(
             prob.max_horizontal_speed_mps,
             v0[0].hypot(v0[1]),
@@ -349,7 +419,7 @@ fn verify(prob: &MpcProblem, acc: &[[f64; 3]], pos: &[[f64; 3]], vel: &[[f64; 3]
             dt,
             k,
         );
-        if vel[k][0].hypot(vel[k][1]) > vh + LIMIT_MARGIN + TOL {
+        if v[0].hypot(v[1]) > vh + LIMIT_MARGIN + TOL {
             return Err(QpError::Violation("max_horizontal_speed_mps"));
         }
         let vz = speed_bound(
@@ -359,26 +429,8 @@ fn verify(prob: &MpcProblem, acc: &[[f64; 3]], pos: &[[f64; 3]], vel: &[[f64; 3]
             dt,
             k,
         );
-        if vel[k][2].abs() > vz + LIMIT_MARGIN + TOL {
+        if v[2].abs() > vz + LIMIT_MARGIN + TOL {
             return Err(QpError::Violation("max_vertical_speed_mps"));
-        }
-        let fa = &prob.flight_area;
-        let inflated = FlightArea {
-            east_min_m: fa.east_min_m - TOL,
-            east_max_m: fa.east_max_m + TOL,
-            north_min_m: fa.north_min_m - TOL,
-            north_max_m: fa.north_max_m + TOL,
-            up_min_m: fa.up_min_m - TOL,
-            up_max_m: fa.up_max_m + TOL,
-        };
-        if !inflated.contains(&pos[k]) {
-            return Err(QpError::Violation("flight_area"));
-        }
-        if let Some(ko) = &prob.keep_out {
-            let c = ko.centres_enu_m[k - 1];
-            if (pos[k][0] - c[0]).hypot(pos[k][1] - c[1]) < ko.radius_m - TOL {
-                return Err(QpError::Violation("person_keepout_m"));
-            }
         }
     }
     Ok(())

@@ -1,6 +1,7 @@
-//! The autopilot's MAVLink face (ArduCopter dialect), pure: inbound messages are applied to the
-//! [`World`] and answered; telemetry is built from the autopilot's report. The shell only moves
-//! the resulting messages over UDP with the `mavlink` crate.
+//! The autopilot's MAVLink face (ArduCopter dialect; PX4's conventions for a MAV with the PX4
+//! personality: custom modes, NAV_TAKEOFF's AMSL altitude, default streams), pure: inbound
+//! messages are applied to the [`World`] and answered; telemetry is built from the autopilot's
+//! report. The shell only moves the resulting messages over UDP with the `mavlink` crate.
 
 // ArduPilot still honours the legacy SET_MODE, REQUEST_DATA_STREAM, GET_HOME_POSITION and the
 // *_INT / BODY_NED frame names, and so do we: companions and GCSs in the field use them.
@@ -15,6 +16,7 @@ use nalgebra::Vector3;
 
 use crate::world::vehicle::autopilot::{Command, CommandResult, FORCE_DISARM_MAGIC, SetpointRejection, YawTarget};
 use crate::world::vehicle::modes::CopterMode;
+use crate::world::vehicle::px4::Px4Mode;
 use crate::world::{SetpointPosition, SetpointRequest, VectorFrame, World};
 use streams::StreamScheduler;
 
@@ -34,14 +36,23 @@ pub struct LinkState {
     pub last_rejection: Option<SetpointRejection>,
     /// Messages received from the other side.
     pub received: u64,
+    /// The MAV behaves like PX4 (from the scenario).
+    pub px4: bool,
 }
 
 impl LinkState {
     pub fn new(world: &World, mav_index: usize) -> Self {
+        let px4 = world.report(mav_index).px4_mode.is_some();
+        let now = world.now().as_nanos();
         LinkState {
             mav_index,
             system_id: world.mav_id(mav_index).0 as u8,
-            streams: StreamScheduler::new(world.now().as_nanos()),
+            px4,
+            streams: if px4 {
+                StreamScheduler::new_px4(now)
+            } else {
+                StreamScheduler::new(now)
+            },
             origin_announced: false,
             rejected_setpoints: 0,
             last_rejection: None,
@@ -107,8 +118,12 @@ pub fn handle_inbound(world: &mut World, link: &mut LinkState, msg: &MavMessage)
             if m.target_system != link.system_id && m.target_system != 0 {
                 return out;
             }
-            // ArduPilot acknowledges SET_MODE with a COMMAND_ACK for DO_SET_MODE's semantics.
-            let result = set_mode(world, i, m.base_mode, m.custom_mode);
+            // ArduPilot and PX4 acknowledge SET_MODE with a COMMAND_ACK for DO_SET_MODE.
+            let result = if link.px4 {
+                set_px4_mode(world, i, m.base_mode, Px4Mode::from_custom_mode(m.custom_mode))
+            } else {
+                set_mode(world, i, m.base_mode, m.custom_mode)
+            };
             out.push(ack(MavCmd::MAV_CMD_DO_SET_MODE, result));
         }
         MavMessage::REQUEST_DATA_STREAM(r) if addressed_to_us(link, r.target_system, r.target_component) => {
@@ -159,6 +174,17 @@ fn set_mode(world: &mut World, i: usize, base_mode: MavModeFlag, custom_mode: u3
     }
 }
 
+fn set_px4_mode(world: &mut World, i: usize, base_mode: MavModeFlag, mode: Option<Px4Mode>) -> MavResult {
+    if !base_mode.contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) {
+        return MavResult::MAV_RESULT_UNSUPPORTED;
+    }
+    match mode {
+        Some(m) => result_of(world.command(i, Command::SetPx4Mode(m))),
+        // A PX4 mode this simulator does not fly (AUTO_MISSION, ACRO, …).
+        None => MavResult::MAV_RESULT_UNSUPPORTED,
+    }
+}
+
 fn command(world: &mut World, link: &mut LinkState, cmd: MavCmd, p: &[f32; 7], out: &mut Vec<MavMessage>) -> MavResult {
     let i = link.mav_index;
     let now = world.now().as_nanos();
@@ -173,17 +199,28 @@ fn command(world: &mut World, link: &mut LinkState, cmd: MavCmd, p: &[f32; 7], o
             };
             result_of(world.command(i, c))
         }
-        MavCmd::MAV_CMD_NAV_TAKEOFF => result_of(world.command(
-            i,
-            Command::Takeoff {
-                altitude_m: p[6] as f64,
-            },
-        )),
+        MavCmd::MAV_CMD_NAV_TAKEOFF => {
+            // ArduPilot: param7 is the altitude above home. PX4: AMSL (NaN = MIS_TAKEOFF_ALT).
+            let altitude_m = if link.px4 {
+                match world.home_geodetic(i) {
+                    Some(home) => p[6] as f64 - home.alt_m,
+                    None => f64::NAN,
+                }
+            } else {
+                p[6] as f64
+            };
+            result_of(world.command(i, Command::Takeoff { altitude_m }))
+        }
         MavCmd::MAV_CMD_NAV_LAND => result_of(world.command(i, Command::Land)),
         MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => result_of(world.command(i, Command::ReturnToLaunch)),
         MavCmd::MAV_CMD_DO_SET_MODE => {
             let base = MavModeFlag::from_bits_truncate(p[0] as u8);
-            set_mode(world, i, base, p[1] as u32)
+            if link.px4 {
+                // PX4: param2 = main mode, param3 = sub mode.
+                set_px4_mode(world, i, base, Px4Mode::from_main_sub(p[1] as u32, p[2] as u32))
+            } else {
+                set_mode(world, i, base, p[1] as u32)
+            }
         }
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
             if !p[0].is_finite() || p[0] < 0.0 {

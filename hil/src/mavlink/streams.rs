@@ -1,5 +1,6 @@
 //! Which telemetry messages a link streams and when, like ArduPilot: nothing but HEARTBEAT until
-//! a ground station or companion asks (SET_MESSAGE_INTERVAL or REQUEST_DATA_STREAM).
+//! a ground station or companion asks (SET_MESSAGE_INTERVAL or REQUEST_DATA_STREAM); like PX4
+//! ([`StreamScheduler::new_px4`]): its default set streams from the start.
 
 use std::collections::BTreeMap;
 
@@ -24,6 +25,18 @@ pub const STREAMABLE: [u32; 9] = [
     GPS_GLOBAL_ORIGIN,
     BATTERY_STATUS,
     HOME_POSITION,
+];
+
+/// PX4's default streams (message id, Hz) on an onboard link, for the messages we have.
+pub const PX4_DEFAULT_STREAMS: [(u32, f64); 8] = [
+    (HEARTBEAT, 1.0),
+    (SYS_STATUS, 5.0),
+    (GPS_RAW_INT, 5.0),
+    (ATTITUDE, 100.0),
+    (LOCAL_POSITION_NED, 30.0),
+    (GLOBAL_POSITION_INT, 50.0),
+    (BATTERY_STATUS, 0.5),
+    (HOME_POSITION, 0.5),
 ];
 
 /// Fastest stream: the physics step rate.
@@ -78,6 +91,17 @@ impl StreamScheduler {
         let mut streams = BTreeMap::new();
         streams.insert(HEARTBEAT, (1_000_000_000, now_ns));
         StreamScheduler { streams }
+    }
+
+    /// PX4 streams a default message set on every link without being asked (its onboard link
+    /// profile; rates of PX4's `MAVLINK_MODE_ONBOARD`, for the messages this simulator has).
+    /// SET_MESSAGE_INTERVAL changes them as usual.
+    pub fn new_px4(now_ns: i64) -> Self {
+        let mut s = Self::new(now_ns);
+        for (id, rate_hz) in PX4_DEFAULT_STREAMS {
+            s.set_rate(id, rate_hz, now_ns);
+        }
+        s
     }
 
     fn set_rate(&mut self, msg_id: u32, rate_hz: f64, now_ns: i64) {

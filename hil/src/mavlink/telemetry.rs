@@ -73,10 +73,20 @@ pub fn build(world: &mut World, link: &LinkState, msg_id: u32) -> Option<MavMess
             } else {
                 ap::MavState::MAV_STATE_STANDBY
             };
+            // PX4: its custom-mode encoding, and AUTO modes flag AUTO_ENABLED.
+            let (custom_mode, autopilot) = match r.px4_mode {
+                Some(m) => {
+                    if m.main_sub().0 == crate::world::vehicle::px4::MAIN_AUTO {
+                        base |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED;
+                    }
+                    (m.custom_mode(), ap::MavAutopilot::MAV_AUTOPILOT_PX4)
+                }
+                None => (r.mode.custom_mode(), ap::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA),
+            };
             MavMessage::HEARTBEAT(ap::HEARTBEAT_DATA {
-                custom_mode: r.mode.custom_mode(),
+                custom_mode,
                 mavtype: ap::MavType::MAV_TYPE_QUADROTOR,
-                autopilot: ap::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                autopilot,
                 base_mode: base,
                 system_status,
                 mavlink_version: 3,

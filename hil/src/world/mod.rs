@@ -192,7 +192,7 @@ impl World {
                 truth,
                 sensors,
                 Battery::new(v.battery_capacity_mah),
-                Autopilot::new(speed),
+                Autopilot::new(speed).with_personality(m.autopilot),
                 limits,
                 mount,
                 boot_ns,

@@ -4,13 +4,29 @@
 //!
 //! Simplification (documented in docs/hil.md): with no RC transmitter, STABILIZE, ALT_HOLD and
 //! BRAKE hold position like LOITER.
+//!
+//! Personalities: ArduPilot (the default) or PX4 ([`Personality`], per MAV in the scenario).
+//! With PX4 the same flight behaviours run under PX4's modes and rules ([`super::px4`]): the
+//! PX4 mode is reported, OFFBOARD needs the setpoint stream first and is left on its loss,
+//! NAV_TAKEOFF climbs in AUTO_TAKEOFF then holds, refusals are TEMPORARILY_REJECTED.
 
 use nalgebra::Vector3;
 
 use super::controller::{PositionController, SpeedLimits, Target};
 use super::dynamics::{Actuation, BodyState, MAX_YAW_RATE_RADPS, wrap_pi};
 use super::modes::CopterMode;
+use super::px4::{DEFAULT_TAKEOFF_ALT_M, DISARM_AFTER_LAND_S, Px4Mode, Px4State};
 use super::sensors::Estimate;
+
+/// Which firmware the simulated autopilot behaves like (`autopilot = "px4"` per MAV in the
+/// scenario; ArduPilot by default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Personality {
+    #[default]
+    ArduPilot,
+    Px4,
+}
 
 /// ArduPilot's GUID_TIMEOUT: velocity/acceleration setpoints older than this stop the vehicle.
 pub const GUIDED_TIMEOUT_S: f64 = 3.0;
@@ -56,6 +72,8 @@ pub enum Command {
     Land,
     ReturnToLaunch,
     SetMode(CopterMode),
+    /// PX4's DO_SET_MODE / SET_MODE (PX4 personality only).
+    SetPx4Mode(Px4Mode),
 }
 
 /// MAV_RESULT equivalents.
@@ -139,6 +157,8 @@ pub struct Autopilot {
     gps_bad_since_s: Option<f64>,
     failure_reported: bool,
     texts: Vec<StatusText>,
+    /// `Some` with the PX4 personality.
+    px4: Option<Px4State>,
 }
 
 impl Autopilot {
@@ -158,7 +178,26 @@ impl Autopilot {
             gps_bad_since_s: None,
             failure_reported: false,
             texts: Vec::new(),
+            px4: None,
         }
+    }
+
+    pub fn with_personality(mut self, p: Personality) -> Self {
+        self.px4 = (p == Personality::Px4).then(Px4State::default);
+        self
+    }
+
+    pub fn personality(&self) -> Personality {
+        if self.px4.is_some() {
+            Personality::Px4
+        } else {
+            Personality::ArduPilot
+        }
+    }
+
+    /// The PX4 mode (PX4 personality only).
+    pub fn px4_mode(&self) -> Option<Px4Mode> {
+        self.px4.map(|p| p.mode)
     }
 
     fn say(&mut self, severity: TextSeverity, text: impl Into<String>) {
@@ -178,6 +217,9 @@ impl Autopilot {
     }
 
     fn set_mode_internal(&mut self, mode: CopterMode, est: &Estimate) {
+        if let Some(p) = &mut self.px4 {
+            p.mode = Px4Mode::of_behaviour(mode);
+        }
         self.mode = mode;
         self.hold_enu_m = est.position_enu_m;
         self.guided = Guided::Hold(est.position_enu_m);
@@ -186,6 +228,9 @@ impl Autopilot {
     }
 
     pub fn command(&mut self, cmd: Command, inp: &Inputs) -> CommandResult {
+        if self.px4.is_some() {
+            return self.px4_command(cmd, inp);
+        }
         let est = inp.estimate;
         match cmd {
             Command::Arm => {
@@ -248,7 +293,131 @@ impl Autopilot {
             }
             Command::ReturnToLaunch => self.try_set_mode(CopterMode::Rtl, inp),
             Command::SetMode(m) => self.try_set_mode(m, inp),
+            // PX4's mode numbers mean nothing to ArduPilot.
+            Command::SetPx4Mode(_) => CommandResult::Unsupported,
         }
+    }
+
+    fn set_px4_mode(&mut self, m: Px4Mode, est: &Estimate) {
+        self.set_mode_internal(m.behaviour(), est);
+        if let Some(p) = &mut self.px4 {
+            p.mode = m;
+        }
+    }
+
+    /// PX4's commander: the same checks, PX4's modes and answers (a refusal that depends on
+    /// the vehicle's state is TEMPORARILY_REJECTED, as PX4 answers it).
+    fn px4_command(&mut self, cmd: Command, inp: &Inputs) -> CommandResult {
+        let est = inp.estimate;
+        let Some(px4) = self.px4 else {
+            return CommandResult::Unsupported;
+        };
+        let rejected = CommandResult::TemporarilyRejected;
+        let has_position = inp.gps_ok && self.ekf_origin_enu_m.is_some();
+        match cmd {
+            Command::Arm => {
+                if self.armed {
+                    return CommandResult::Accepted;
+                }
+                let why = if inp.vehicle_failed {
+                    Some("Arming denied: vehicle failure")
+                } else if !has_position {
+                    Some("Arming denied: no 3D fix / position estimate")
+                } else if !px4.mode.armable() {
+                    Some("Arming denied: not allowed in this mode")
+                } else if px4.mode == Px4Mode::Offboard && !px4.offboard.ready(inp.now_s) {
+                    Some("Arming denied: offboard signal lost")
+                } else {
+                    None
+                };
+                if let Some(why) = why {
+                    self.say(TextSeverity::Critical, why);
+                    return rejected;
+                }
+                self.armed = true;
+                self.home_enu_m = Some(est.position_enu_m);
+                self.hold_enu_m = est.position_enu_m;
+                self.guided = Guided::Hold(est.position_enu_m);
+                self.landed_since_s = Some(inp.now_s);
+                self.controller.reset();
+                self.say(TextSeverity::Info, "Armed by external command");
+                CommandResult::Accepted
+            }
+            Command::Disarm { force } => {
+                if !self.armed {
+                    return CommandResult::Accepted;
+                }
+                if !self.landed() && !force {
+                    self.say(TextSeverity::Critical, "Disarming denied: not landed");
+                    return rejected;
+                }
+                self.disarm("Disarmed by external command");
+                CommandResult::Accepted
+            }
+            Command::Takeoff { altitude_m } => {
+                if !self.armed || !self.landed() || inp.vehicle_failed || !has_position {
+                    self.say(TextSeverity::Critical, "Takeoff denied: must be armed, landed, with a position");
+                    return rejected;
+                }
+                // NAV_TAKEOFF without an altitude (NaN), or one below MIS_TAKEOFF_ALT: the default.
+                let alt = if altitude_m.is_finite() && altitude_m >= DEFAULT_TAKEOFF_ALT_M {
+                    altitude_m
+                } else {
+                    DEFAULT_TAKEOFF_ALT_M
+                };
+                if alt > 1000.0 {
+                    return CommandResult::Denied;
+                }
+                let home_z = self.home_enu_m.map_or(est.position_enu_m.z, |h| h.z);
+                self.set_px4_mode(Px4Mode::AutoTakeoff, est);
+                self.guided = Guided::Takeoff {
+                    target_z_m: home_z + alt,
+                    hold_xy: est.position_enu_m,
+                };
+                self.landed_since_s = None;
+                self.controller.reset();
+                self.say(TextSeverity::Info, "Takeoff to target altitude");
+                CommandResult::Accepted
+            }
+            Command::Land => {
+                self.set_px4_mode(Px4Mode::AutoLand, est);
+                CommandResult::Accepted
+            }
+            Command::ReturnToLaunch => self.px4_try_mode(Px4Mode::AutoRtl, inp),
+            Command::SetPx4Mode(m) => self.px4_try_mode(m, inp),
+            Command::SetMode(m) => self.px4_try_mode(Px4Mode::of_behaviour(m), inp),
+        }
+    }
+
+    fn px4_try_mode(&mut self, m: Px4Mode, inp: &Inputs) -> CommandResult {
+        let Some(px4) = self.px4 else {
+            return CommandResult::Unsupported;
+        };
+        if m == px4.mode {
+            return CommandResult::Accepted;
+        }
+        let has_position = inp.gps_ok && self.ekf_origin_enu_m.is_some();
+        let why = if inp.vehicle_failed && m != Px4Mode::AutoLand {
+            Some("Mode change denied: vehicle failure".to_string())
+        } else if m.needs_position() && !has_position {
+            Some(format!("Switching to {} is currently not available: no position", m.name()))
+        } else if m == Px4Mode::Offboard && !px4.offboard.ready(inp.now_s) {
+            // PX4: the offboard control signal must be present first (≥ 2 Hz for ≥ 1 s).
+            Some("Switching to Offboard is currently not available".to_string())
+        } else if m == Px4Mode::AutoRtl && self.home_enu_m.is_none() {
+            Some("Switching to AUTO_RTL is currently not available: no home".to_string())
+        } else if m == Px4Mode::AutoTakeoff {
+            // Through NAV_TAKEOFF only (it carries the altitude).
+            Some("Switching to AUTO_TAKEOFF: use NAV_TAKEOFF".to_string())
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            self.say(TextSeverity::Critical, why);
+            return CommandResult::TemporarilyRejected;
+        }
+        self.set_px4_mode(m, inp.estimate);
+        CommandResult::Accepted
     }
 
     fn try_set_mode(&mut self, m: CopterMode, inp: &Inputs) -> CommandResult {
@@ -278,12 +447,24 @@ impl Autopilot {
         if inp.vehicle_failed {
             return Err(SetpointRejection::Failed);
         }
-        if self.mode != CopterMode::Guided {
-            return Err(SetpointRejection::NotGuided);
-        }
-        // Like ArduCopter: a landed copter needs NAV_TAKEOFF first.
-        if !self.armed || self.landed() {
-            return Err(SetpointRejection::NotFlying);
+        if let Some(p) = &mut self.px4 {
+            // Every setpoint feeds PX4's offboard control signal, in any mode; only OFFBOARD
+            // flies it, and (unlike ArduCopter) also from the ground.
+            p.offboard.record(inp.now_s);
+            if p.mode != Px4Mode::Offboard {
+                return Err(SetpointRejection::NotGuided);
+            }
+            if !self.armed {
+                return Err(SetpointRejection::NotFlying);
+            }
+        } else {
+            if self.mode != CopterMode::Guided {
+                return Err(SetpointRejection::NotGuided);
+            }
+            // Like ArduCopter: a landed copter needs NAV_TAKEOFF first.
+            if !self.armed || self.landed() {
+                return Err(SetpointRejection::NotFlying);
+            }
         }
         if sp.position_enu_m.is_none() && sp.velocity_enu_mps.is_none() && sp.accel_enu_mps2.is_none() {
             // Everything ignored: ArduPilot treats it as invalid and stops.
@@ -332,6 +513,27 @@ impl Autopilot {
             self.say(TextSeverity::Critical, "EKF Failsafe: changed to LAND Mode");
             self.set_mode_internal(CopterMode::Land, est);
         }
+        if let Some(p) = self.px4 {
+            // OFFBOARD loss failsafe (COM_OF_LOSS_T), then COM_OBL_RC_ACT without RC: Hold, or
+            // Land without a position.
+            if p.mode == Px4Mode::Offboard && self.armed && p.offboard.lost(inp.now_s) {
+                if inp.gps_ok {
+                    self.say(TextSeverity::Critical, "Failsafe activated: offboard signal lost, Hold");
+                    self.set_px4_mode(Px4Mode::AutoLoiter, est);
+                } else {
+                    self.say(TextSeverity::Critical, "Failsafe activated: offboard signal lost, Land");
+                    self.set_px4_mode(Px4Mode::AutoLand, est);
+                }
+            }
+            // AUTO_TAKEOFF ends in Hold at the takeoff altitude.
+            if p.mode == Px4Mode::AutoTakeoff
+                && let Guided::Hold(at) = self.guided
+            {
+                self.set_px4_mode(Px4Mode::AutoLoiter, est);
+                self.hold_enu_m = at;
+                self.say(TextSeverity::Info, "Takeoff complete, Hold");
+            }
+        }
         if !self.armed {
             return Actuation::Off;
         }
@@ -350,7 +552,8 @@ impl Autopilot {
         if inp.truth.on_ground && !wants_up {
             let since = *self.landed_since_s.get_or_insert(inp.now_s);
             let idle = inp.now_s - since;
-            if descending && idle > 1.0 {
+            let land_disarm_s = if self.px4.is_some() { DISARM_AFTER_LAND_S } else { 1.0 };
+            if descending && idle > land_disarm_s {
                 self.disarm("Land complete: disarming");
                 return Actuation::Off;
             }

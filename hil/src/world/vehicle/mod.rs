@@ -5,6 +5,7 @@ pub mod battery;
 pub mod controller;
 pub mod dynamics;
 pub mod modes;
+pub mod px4;
 pub mod sensors;
 
 use aircap_protocol::frames::CameraMount;
@@ -22,6 +23,8 @@ pub struct AutopilotReport {
     pub stamp_ns: i64,
     pub boot_ns: i64,
     pub mode: modes::CopterMode,
+    /// The PX4 mode, with the PX4 personality (`mode` is then the behaviour it flies).
+    pub px4_mode: Option<px4::Px4Mode>,
     pub armed: bool,
     pub landed: bool,
     pub estimate: Estimate,
@@ -143,6 +146,7 @@ impl Vehicle {
             stamp_ns: now_ns,
             boot_ns: self.boot_ns,
             mode: ap.mode,
+            px4_mode: ap.px4_mode(),
             armed: ap.armed,
             landed: ap.landed(),
             estimate: self.estimate(),

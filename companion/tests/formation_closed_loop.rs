@@ -1,0 +1,317 @@
+//! The formation MPC in closed loop, in process, on a virtual clock: N MAVs, each planning with
+//! its own `MpcFormationPlanner` against the teammates' shared plans, every setpoint through the
+//! real `SafetyFilter`, each vehicle a position controller with the safety layer's acceleration
+//! limit (not the MPC's perfect double integrator), the person estimate noisy (0.5 m, the
+//! measured median error of the CDT estimate in the hil). Reports per run: hold (failed) steps
+//! by cause, |distance − radius|, angular spacing error, minimum inter-MAV distance.
+//!
+//! `cargo test -p aircap-companion --test formation_closed_loop -- --nocapture` prints the table.
+
+use std::collections::BTreeMap;
+use std::f64::consts::TAU;
+
+use aircap_companion::config::{GeofenceConfig, LimitsConfig};
+use aircap_companion::formation::{FlightArea, FormationMpcParams, MpcFormationPlanner, PlanInputs};
+use aircap_companion::safety::{Limits, SafetyFilter, SafetyInputs, Setpoint, Teammate};
+use aircap_protocol::messages::{MavId, PlannedTrajectory};
+use aircap_protocol::time::Timestamp;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    mavs: usize,
+    seed: u64,
+    /// Seconds between planner calls.
+    plan_period_s: f64,
+    /// σ of the person-estimate error (m).
+    person_noise_m: f64,
+    params: FormationMpcParams,
+    duration_s: f64,
+}
+
+#[derive(Debug, Default, Clone)]
+struct Report {
+    plans: usize,
+    holds: BTreeMap<String, usize>,
+    /// Over the last 60 % of the run (after the formation has had time to form).
+    max_radius_error_m: f64,
+    median_radius_error_m: f64,
+    max_spacing_error_rad: f64,
+    min_separation_m: f64,
+}
+
+fn limits() -> Limits {
+    Limits::from_config(&LimitsConfig {
+        geofence: GeofenceConfig::Cylinder { radius_m: 40.0 },
+        min_altitude_m: 2.0,
+        max_altitude_m: 20.0,
+        max_horizontal_speed_mps: 5.0,
+        max_vertical_speed_mps: 1.0,
+        max_acceleration_mps2: 3.0,
+        min_separation_m: 3.0,
+        teammate_stale_s: 2.0,
+        plan_stale_s: 1.0,
+    })
+}
+
+/// The person: walks north at 1.2 m/s for 20 s, stands 5 s, walks east at 1.5 m/s for 10 s,
+/// turns back west (a sharp reversal) for 10 s, then stands.
+fn person_at(t: f64) -> ([f64; 3], [f64; 3]) {
+    let legs: [(f64, [f64; 2]); 5] = [
+        (20.0, [0.0, 1.2]),
+        (5.0, [0.0, 0.0]),
+        (10.0, [1.5, 0.0]),
+        (10.0, [-1.5, 0.0]),
+        (f64::INFINITY, [0.0, 0.0]),
+    ];
+    let (mut p, mut t0) = ([0.0, 0.0], 0.0);
+    for (len, v) in legs {
+        let dt = (t - t0).min(len);
+        if dt <= 0.0 {
+            break;
+        }
+        p = [p[0] + v[0] * dt, p[1] + v[1] * dt];
+        if t - t0 <= len {
+            return ([p[0], p[1], 0.0], [v[0], v[1], 0.0]);
+        }
+        t0 += len;
+    }
+    ([p[0], p[1], 0.0], [0.0; 3])
+}
+
+/// A multicopter position controller (P on position, P on velocity with feed-forward), the
+/// acceleration limited to the safety layer's, integrated at 100 Hz.
+#[derive(Clone, Copy)]
+struct Vehicle {
+    p: [f64; 3],
+    v: [f64; 3],
+}
+
+impl Vehicle {
+    fn step(&mut self, sp: &Setpoint, max_accel: f64, dt: f64) {
+        let mut a = [0, 1, 2].map(|i| {
+            let v_cmd = sp.velocity_enu_mps[i] + 1.0 * (sp.position_enu_m[i] - self.p[i]);
+            2.5 * (v_cmd - self.v[i])
+        });
+        let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        if n > max_accel {
+            a = a.map(|x| x * max_accel / n);
+        }
+        for i in 0..3 {
+            self.p[i] += dt * self.v[i] + 0.5 * dt * dt * a[i];
+            self.v[i] += dt * a[i];
+        }
+    }
+}
+
+fn hold_kind(e: &aircap_companion::formation::FormationError) -> String {
+    let s = format!("{e:?}");
+    s.split(['(', '{']).take(3).collect::<Vec<_>>().join("/")
+}
+
+fn run(r: &Run) -> Report {
+    let mut rng = ChaCha8Rng::seed_from_u64(r.seed);
+    let lim = limits();
+    let n = r.mavs;
+    let radius = r.params.radius_m;
+    let mut planners: Vec<MpcFormationPlanner> = (0..n)
+        .map(|i| MpcFormationPlanner::new(r.params, MavId(i as u16 + 1)).unwrap())
+        .collect();
+    let mut safety: Vec<SafetyFilter> = (0..n).map(|_| SafetyFilter::new(lim)).collect();
+    // Take-off spots on a 10 m circle round the person's start, 8 m up, random bearings.
+    let mut vehicles: Vec<Vehicle> = (0..n)
+        .map(|i| {
+            let b = TAU * i as f64 / n as f64 + rng.random_range(-0.4..0.4);
+            Vehicle {
+                p: [10.0 * b.cos(), 10.0 * b.sin() - 2.0, 8.0],
+                v: [0.0; 3],
+            }
+        })
+        .collect();
+    let mut setpoints: Vec<Option<Setpoint>> = vec![None; n];
+    // The safety layer's output: what each vehicle's controller tracks.
+    let mut targets: Vec<Setpoint> = vehicles
+        .iter()
+        .map(|v| Setpoint {
+            position_enu_m: v.p,
+            velocity_enu_mps: [0.0; 3],
+            yaw_ned_rad: 0.0,
+        })
+        .collect();
+    let mut plans: Vec<Option<PlannedTrajectory>> = vec![None; n];
+    let noise = Normal::new(0.0, r.person_noise_m.max(1e-12)).unwrap();
+    let vel_noise = Normal::new(0.0, 0.5 * r.person_noise_m.max(1e-12)).unwrap();
+    let mut rep = Report {
+        min_separation_m: f64::INFINITY,
+        ..Default::default()
+    };
+    let mut radius_errors = vec![];
+    let sim_dt = 0.01;
+    let control_dt = 0.05;
+    let steps = (r.duration_s / sim_dt).round() as usize;
+    let plan_every = (r.plan_period_s / sim_dt).round() as usize;
+    let control_every = (control_dt / sim_dt).round() as usize;
+    let t0 = 1_000.0;
+    for step in 0..steps {
+        let t = step as f64 * sim_dt;
+        let now = Timestamp::from_secs_f64(t0 + t);
+        let (person_p, person_v) = person_at(t);
+        if step % plan_every == 0 {
+            let all: Vec<PlannedTrajectory> = plans.iter().flatten().cloned().collect();
+            for i in 0..n {
+                let est_p = [0, 1, 2].map(|a| person_p[a] + if a < 2 { noise.sample(&mut rng) } else { 0.0 });
+                let est_v = [0, 1, 2].map(|a| person_v[a] + if a < 2 { vel_noise.sample(&mut rng) } else { 0.0 });
+                planners[i].set_teammates(&all, now);
+                let inp = PlanInputs {
+                    position_enu_m: vehicles[i].p,
+                    velocity_enu_mps: vehicles[i].v,
+                    yaw_ned_rad: 0.0,
+                    person_position_enu_m: est_p,
+                    person_velocity_enu_mps: est_v,
+                };
+                rep.plans += 1;
+                match planners[i].plan(&inp) {
+                    Ok(plan) => setpoints[i] = Some(plan.setpoint),
+                    Err(e) => {
+                        *rep.holds.entry(hold_kind(&e)).or_default() += 1;
+                        setpoints[i] = Some(Setpoint {
+                            position_enu_m: vehicles[i].p,
+                            velocity_enu_mps: [0.0; 3],
+                            yaw_ned_rad: 0.0,
+                        });
+                    }
+                }
+            }
+            for i in 0..n {
+                plans[i] = planners[i].planned_trajectory(now);
+            }
+        }
+        if step % control_every == 0 {
+            for i in 0..n {
+                let mates: Vec<Teammate> = (0..n)
+                    .filter(|&j| j != i)
+                    .map(|j| Teammate {
+                        position_enu_m: vehicles[j].p,
+                        stamp: now,
+                    })
+                    .collect();
+                let out = safety[i].step(&SafetyInputs {
+                    now,
+                    desired: setpoints[i].map(|s| (s, now)),
+                    vehicle_position_enu_m: vehicles[i].p,
+                    vehicle_velocity_enu_mps: vehicles[i].v,
+                    vehicle_yaw_ned_rad: 0.0,
+                    teammates: &mates,
+                });
+                if let Some(o) = out {
+                    targets[i] = o.setpoint;
+                }
+            }
+        }
+        for (v, sp) in vehicles.iter_mut().zip(&targets) {
+            v.step(sp, lim.max_acceleration_mps2, sim_dt);
+        }
+        // Metrics over the last 60 % of the run.
+        if t > 0.4 * r.duration_s {
+            let mut bearings = vec![];
+            for v in &vehicles {
+                let (de, dn) = (v.p[0] - person_p[0], v.p[1] - person_p[1]);
+                radius_errors.push((de.hypot(dn) - radius).abs());
+                bearings.push(dn.atan2(de).rem_euclid(TAU));
+            }
+            bearings.sort_by(f64::total_cmp);
+            if n >= 2 {
+                for k in 0..n {
+                    let gap = if k + 1 < n {
+                        bearings[k + 1] - bearings[k]
+                    } else {
+                        bearings[0] + TAU - bearings[k]
+                    };
+                    rep.max_spacing_error_rad = rep.max_spacing_error_rad.max((gap - TAU / n as f64).abs());
+                }
+            }
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = (0..3)
+                    .map(|a| (vehicles[i].p[a] - vehicles[j].p[a]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                rep.min_separation_m = rep.min_separation_m.min(d);
+            }
+        }
+    }
+    radius_errors.sort_by(f64::total_cmp);
+    rep.median_radius_error_m = radius_errors[radius_errors.len() / 2];
+    rep.max_radius_error_m = *radius_errors.last().unwrap();
+    rep
+}
+
+fn area() -> FlightArea {
+    FlightArea {
+        east_min_m: -28.0,
+        east_max_m: 28.0,
+        north_min_m: -28.0,
+        north_max_m: 28.0,
+        up_min_m: 2.0,
+        up_max_m: 20.0,
+    }
+}
+
+#[test]
+fn closed_loop_table() {
+    let base = FormationMpcParams {
+        flight_area: area(),
+        ..FormationMpcParams::default()
+    };
+    let run0 = Run {
+        mavs: 3,
+        seed: 1,
+        plan_period_s: 0.05,
+        person_noise_m: 0.5,
+        params: base,
+        duration_s: 60.0,
+    };
+    let variants: Vec<(&str, Run)> = vec![
+        ("as flown (20 Hz, noise 0.5 m, MPC accel default)", run0),
+        (
+            "no person noise",
+            Run {
+                person_noise_m: 0.0,
+                ..run0
+            },
+        ),
+        (
+            "planner at 1/dt = 10 Hz",
+            Run {
+                plan_period_s: 0.1,
+                ..run0
+            },
+        ),
+        (
+            "MPC accel 2.5 h / 1.5 v (≤ safety 3)",
+            Run {
+                params: FormationMpcParams {
+                    max_horizontal_accel_mps2: 2.5,
+                    max_vertical_accel_mps2: 1.5,
+                    ..base
+                },
+                ..run0
+            },
+        ),
+    ];
+    for (name, r) in variants {
+        let rep = run(&r);
+        eprintln!(
+            "{name}: {} plans, holds {:?}, |d−r| median {:.2} max {:.2} m, spacing err max {:.1}°, min sep {:.2} m",
+            rep.plans,
+            rep.holds,
+            rep.median_radius_error_m,
+            rep.max_radius_error_m,
+            rep.max_spacing_error_rad.to_degrees(),
+            rep.min_separation_m
+        );
+    }
+}
