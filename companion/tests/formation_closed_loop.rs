@@ -213,6 +213,13 @@ fn run(r: &Run) -> Report {
         for (v, sp) in vehicles.iter_mut().zip(&targets) {
             v.step(sp, lim.max_acceleration_mps2, sim_dt);
         }
+        if std::env::var("FORMATION_TRACE").is_ok() && step % 500 == 0 {
+            eprintln!(
+                "t {t:.1} person {person_p:?} mavs {:?} targets {:?}",
+                vehicles.iter().map(|v| v.p).collect::<Vec<_>>(),
+                setpoints.iter().map(|s| s.map(|s| s.position_enu_m)).collect::<Vec<_>>()
+            );
+        }
         // Metrics over the last 60 % of the run.
         if t > 0.4 * r.duration_s {
             let mut bearings = vec![];

@@ -84,6 +84,11 @@ pub struct MpcFormationPlanner {
     feedforward_accel_enu_mps2: [f64; 3],
 }
 
+/// A vehicle further than this from its plan's current state has the next plan start from its
+/// measured state (see `MpcFormationPlanner::start_state`).
+pub const REANCHOR_POSITION_M: f64 = 1.0;
+pub const REANCHOR_VELOCITY_MPS: f64 = 1.0;
+
 /// Counts since the planner was made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SolverStats {
@@ -291,6 +296,7 @@ impl MpcFormationPlanner {
             |k: usize| [0, 1, 2].map(|a| inp.person_position_enu_m[a] + inp.person_velocity_enu_mps[a] * k as f64 * dt);
         let person_pred: Vec<[f64; 3]> = (0..=h).map(person_at).collect();
         let own_pred = self.predict_own(inp, elapsed_s);
+        let start = self.start_state(inp, elapsed_s);
         let forces = external_forces(&ForceInputs {
             params: p,
             own_mav: self.own.0,
@@ -321,8 +327,8 @@ impl MpcFormationPlanner {
         });
         let problem = MpcProblem {
             dt_s: dt,
-            position_enu_m: inp.position_enu_m,
-            velocity_enu_mps: inp.velocity_enu_mps,
+            position_enu_m: start.0,
+            velocity_enu_mps: start.1,
             forces_enu_mps2: forces.clone(),
             goal_position_enu_m: goal.position_at(h as f64 * dt),
             goal_velocity_enu_mps: goal.velocity_enu_mps,
@@ -356,6 +362,33 @@ impl MpcFormationPlanner {
             problem,
             solution,
         })
+    }
+
+    /// The state the plan starts from: the previous plan's state now, while the vehicle flies
+    /// it (within [`REANCHOR_POSITION_M`] and [`REANCHOR_VELOCITY_MPS`]), else the measured
+    /// state. Re-planning every step from the measured state while the autopilot's position
+    /// loop tracks a setpoint one step ahead is a positive feedback: the setpoint's lead
+    /// (v·dt) reads as position error, the autopilot adds k_p·v·dt of velocity, the next plan
+    /// starts from that faster state, and the speed grows ~10 % per plan whatever the plan's
+    /// acceleration (measured in closed loop: MAVs 20 m past their slots, oscillating ±40 m).
+    /// Planning along one continuous trajectory removes the loop; a vehicle that drifts off
+    /// it (gust, limits, mode change) re-anchors the plan on its measured state.
+    fn start_state(&self, inp: &PlanInputs, elapsed_s: Option<f64>) -> ([f64; 3], [f64; 3]) {
+        let measured = (inp.position_enu_m, inp.velocity_enu_mps);
+        let (Some(prev), Some(e)) = (&self.last_plan, elapsed_s) else {
+            return measured;
+        };
+        if e > self.params.horizon_steps as f64 * self.params.dt_s {
+            return measured;
+        }
+        let (p, v, _) = sample_plan(&prev.solution, self.params.dt_s, e);
+        let dp = (0..3).map(|a| (p[a] - inp.position_enu_m[a]).powi(2)).sum::<f64>().sqrt();
+        let dv = (0..3).map(|a| (v[a] - inp.velocity_enu_mps[a]).powi(2)).sum::<f64>().sqrt();
+        if dp <= REANCHOR_POSITION_M && dv <= REANCHOR_VELOCITY_MPS && finite3(&p) && finite3(&v) {
+            (p, v)
+        } else {
+            measured
+        }
     }
 
     /// Where this MAV will be over the horizon, for the fields and the keep-out normals: the
