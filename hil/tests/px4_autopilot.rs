@@ -3,6 +3,9 @@
 //! `mavlink::handle_inbound` (custom modes, ACKs, NAV_TAKEOFF's AMSL altitude, HEARTBEAT,
 //! default streams). The same over real UDP: tests/px4_loopback.rs.
 
+// PX4 honours the legacy SET_MODE, and so does the hil: tested as such.
+#![allow(deprecated)]
+
 use std::path::Path;
 
 use aircap_body::BodyModel;
@@ -103,9 +106,13 @@ fn offboard_needs_one_second_of_two_hertz_setpoints_then_fails_safe_when_they_st
     // The stream stops: within COM_OF_LOSS_T (1 s) it stays, after it the failsafe holds.
     w.advance(0.8);
     assert_eq!(mode(&w), Px4Mode::Offboard);
-    w.advance(0.4);
+    let ev = w.advance(0.4);
     assert_eq!(mode(&w), Px4Mode::AutoLoiter, "offboard-loss failsafe: Hold");
-    assert!(texts(&mut w).iter().any(|t| t.contains("offboard signal lost")));
+    assert!(
+        ev.texts.iter().any(|(i, t)| *i == 0 && t.text.contains("offboard signal lost")),
+        "{:?}",
+        ev.texts
+    );
     assert!(w.report(0).armed, "Hold, not disarm");
     let z_hold = w.report(0).estimate.position_enu_m.z;
     w.advance(5.0);
