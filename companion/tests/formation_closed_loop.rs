@@ -267,58 +267,64 @@ fn area() -> FlightArea {
     }
 }
 
-#[test]
-fn closed_loop_table() {
-    let base = FormationMpcParams {
-        flight_area: area(),
-        ..FormationMpcParams::default()
-    };
-    let run0 = Run {
-        mavs: 3,
-        seed: 1,
-        plan_period_s: 0.05,
+fn print(name: &str, r: &Run, rep: &Report) {
+    eprintln!(
+        "{name} | {} MAVs | seed {} | {} plans | holds {:?} | |d−r| median {:.2} max {:.2} m | spacing err max {:.1}° | min sep {:.2} m",
+        r.mavs,
+        r.seed,
+        rep.plans,
+        rep.holds,
+        rep.median_radius_error_m,
+        rep.max_radius_error_m,
+        rep.max_spacing_error_rad.to_degrees(),
+        rep.min_separation_m
+    );
+}
+
+fn base_run(mavs: usize, seed: u64) -> Run {
+    Run {
+        mavs,
+        seed,
+        plan_period_s: 0.1,
         person_noise_m: 0.5,
-        params: base,
+        params: FormationMpcParams {
+            flight_area: area(),
+            ..FormationMpcParams::default()
+        },
         duration_s: 60.0,
-    };
-    let variants: Vec<(&str, Run)> = vec![
-        ("as flown (20 Hz, noise 0.5 m, MPC accel default)", run0),
-        (
-            "no person noise",
-            Run {
-                person_noise_m: 0.0,
-                ..run0
-            },
-        ),
-        (
-            "planner at 1/dt = 10 Hz",
-            Run {
-                plan_period_s: 0.1,
-                ..run0
-            },
-        ),
-        (
-            "MPC accel 2.5 h / 1.5 v (≤ safety 3)",
-            Run {
-                params: FormationMpcParams {
-                    max_horizontal_accel_mps2: 2.5,
-                    max_vertical_accel_mps2: 1.5,
-                    ..base
-                },
-                ..run0
-            },
-        ),
-    ];
-    for (name, r) in variants {
+    }
+}
+
+/// The planner as the daemon runs it (20 Hz control, 0.1 s plans), 3 MAVs, two seeds: never a
+/// hold, on the circle, apart. `FORMATION_SWEEP=N` adds N seeds each of 3, 6 and 8 MAVs and
+/// prints the table (docs/formation.md).
+#[test]
+fn formation_holds_in_closed_loop() {
+    for seed in 1..=2 {
+        let r = base_run(3, seed);
         let rep = run(&r);
-        eprintln!(
-            "{name}: {} plans, holds {:?}, |d−r| median {:.2} max {:.2} m, spacing err max {:.1}°, min sep {:.2} m",
-            rep.plans,
-            rep.holds,
-            rep.median_radius_error_m,
-            rep.max_radius_error_m,
-            rep.max_spacing_error_rad.to_degrees(),
-            rep.min_separation_m
-        );
+        print("daemon rate", &r, &rep);
+        assert!(rep.holds.is_empty(), "seed {seed}: holds {:?}", rep.holds);
+        assert!(rep.median_radius_error_m < 0.5, "seed {seed}: {rep:?}");
+        assert!(rep.max_radius_error_m < 3.0, "seed {seed}: {rep:?}");
+        // The safety layer's separation (3 m) is never needed: the formation keeps them apart.
+        assert!(rep.min_separation_m > 3.0, "seed {seed}: {rep:?}");
+        // 120° ± the transients of the walk's sharp turns.
+        assert!(rep.max_spacing_error_rad.to_degrees() < 45.0, "seed {seed}: {rep:?}");
+    }
+    // Called at the control rate (every 50 ms) it still holds: the shift follows the time.
+    let r = Run {
+        plan_period_s: 0.05,
+        ..base_run(3, 3)
+    };
+    let rep = run(&r);
+    print("20 Hz calls", &r, &rep);
+    assert!(rep.holds.is_empty() && rep.median_radius_error_m < 0.5, "{rep:?}");
+    let seeds: u64 = std::env::var("FORMATION_SWEEP").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
+    for mavs in [3, 6, 8] {
+        for seed in 100..100 + seeds {
+            let r = base_run(mavs, seed);
+            print("sweep", &r, &run(&r));
+        }
     }
 }
