@@ -84,7 +84,10 @@ fn main() {
         p = plan.solution.positions_enu_m[1];
         v = plan.solution.velocities_enu_mps[1];
     }
-    stats("planner step (goal + forces + fast-path QP, warm, H = 16, 3 teammates)", step);
+    stats(
+        "planner step (goal + forces + fast-path QP, warm, H = 16, 3 teammates)",
+        step,
+    );
     iters.sort();
     println!(
         "fast-path iterations: median {}, p99 {}, max {}; clarabel fallbacks {fallbacks} of {n}",
@@ -125,5 +128,8 @@ fn main() {
         black_box(solve_mpc(black_box(&plan.problem)).expect("qp"));
         qp.push(t.elapsed().as_secs_f64());
     }
-    stats("clarabel reference (dense build + solve, 48 accelerations + 112 slacks)", qp);
+    stats(
+        "clarabel reference (dense build + solve, 48 accelerations + 112 slacks)",
+        qp,
+    );
 }

@@ -217,7 +217,10 @@ fn run(r: &Run) -> Report {
             eprintln!(
                 "t {t:.1} person {person_p:?} mavs {:?} targets {:?}",
                 vehicles.iter().map(|v| v.p).collect::<Vec<_>>(),
-                setpoints.iter().map(|s| s.map(|s| s.position_enu_m)).collect::<Vec<_>>()
+                setpoints
+                    .iter()
+                    .map(|s| s.map(|s| s.position_enu_m))
+                    .collect::<Vec<_>>()
             );
         }
         // Metrics over the last 60 % of the run.
@@ -320,7 +323,10 @@ fn formation_holds_in_closed_loop() {
     let rep = run(&r);
     print("20 Hz calls", &r, &rep);
     assert!(rep.holds.is_empty() && rep.median_radius_error_m < 0.5, "{rep:?}");
-    let seeds: u64 = std::env::var("FORMATION_SWEEP").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
+    let seeds: u64 = std::env::var("FORMATION_SWEEP")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
     for mavs in [3, 6, 8] {
         for seed in 100..100 + seeds {
             let r = base_run(mavs, seed);

@@ -720,8 +720,14 @@ fn the_plan_matches_closed_form_dynamics_and_the_reference_is_optimal() {
         let (pos, vel) = closed_form(pr, &s.accelerations_enu_mps2);
         for k in 0..=params.horizon_steps {
             for i in 0..3 {
-                assert!((s.positions_enu_m[k][i] - pos[k][i]).abs() < 1e-9, "case {case} step {k}");
-                assert!((s.velocities_enu_mps[k][i] - vel[k][i]).abs() < 1e-9, "case {case} step {k}");
+                assert!(
+                    (s.positions_enu_m[k][i] - pos[k][i]).abs() < 1e-9,
+                    "case {case} step {k}"
+                );
+                assert!(
+                    (s.velocities_enu_mps[k][i] - vel[k][i]).abs() < 1e-9,
+                    "case {case} step {k}"
+                );
             }
         }
         // The setpoint is the plan's state one step ahead; the feed-forward its first input.
@@ -730,7 +736,11 @@ fn the_plan_matches_closed_form_dynamics_and_the_reference_is_optimal() {
         assert_eq!(plan.feedforward_accel_enu_mps2, s.accelerations_enu_mps2[0]);
         // The reported cost is the true cost.
         let j = cost(pr, &s.accelerations_enu_mps2);
-        assert!((j - s.cost).abs() <= 1e-9 * j.max(1.0), "case {case}: {j} vs {}", s.cost);
+        assert!(
+            (j - s.cost).abs() <= 1e-9 * j.max(1.0),
+            "case {case}: {j} vs {}",
+            s.cost
+        );
         // The reference (clarabel) is optimal: no feasible random perturbation does better.
         let reference = solve_mpc(pr).unwrap();
         let jr = cost(pr, &reference.accelerations_enu_mps2);
@@ -759,7 +769,10 @@ fn the_plan_matches_closed_form_dynamics_and_the_reference_is_optimal() {
             }
         }
         // And the fast path's plan is as good, up to its tolerance.
-        assert!(j <= jr * (1.0 + 1e-3) + 1e-3, "case {case}: fast path cost {j}, reference {jr}");
+        assert!(
+            j <= jr * (1.0 + 1e-3) + 1e-3,
+            "case {case}: fast path cost {j}, reference {jr}"
+        );
     }
     assert!(checked > 200, "only {checked} feasible perturbations checked");
 }
@@ -773,7 +786,10 @@ fn problem(p0: [f64; 3], v0: [f64; 3], person: [f64; 3], goal: [f64; 3], params:
     let dt = params.dt_s;
     let normals = (1..=h)
         .map(|k| {
-            let d = [p0[0] + v0[0] * dt * k as f64 - person[0], p0[1] + v0[1] * dt * k as f64 - person[1]];
+            let d = [
+                p0[0] + v0[0] * dt * k as f64 - person[0],
+                p0[1] + v0[1] * dt * k as f64 - person[1],
+            ];
             let n = d[0].hypot(d[1]).max(1e-9);
             [d[0] / n, d[1] / n]
         })
@@ -817,7 +833,13 @@ fn cases_the_hard_qp_refused_are_planned_with_minimal_violation() {
     // (c) 10 m outside the flight area (blown out, or the box edited): was refused outright.
     let c = problem([40.0, 0.0, 8.0], [0.0; 3], [20.0, 0.0, 0.0], [28.0, 0.0, 8.0], &params);
     // (d) 0.5 m from the box edge at 4 m/s outward: cannot stop inside.
-    let d = problem([29.5, 0.0, 8.0], [4.0, 0.0, 0.0], [20.0, 0.0, 0.0], [28.0, 0.0, 8.0], &params);
+    let d = problem(
+        [29.5, 0.0, 8.0],
+        [4.0, 0.0, 0.0],
+        [20.0, 0.0, 0.0],
+        [28.0, 0.0, 8.0],
+        &params,
+    );
     for (name, pr) in [("a", &a), ("b", &b), ("c", &c), ("d", &d)] {
         for (solver, sol) in [
             ("clarabel", solve_mpc(pr).unwrap()),
@@ -828,7 +850,10 @@ fn cases_the_hard_qp_refused_are_planned_with_minimal_violation() {
         ] {
             let what = format!("case {name} ({solver})");
             hard_limits_hold(pr, &sol.accelerations_enu_mps2, &what);
-            assert!(sol.max_soft_violation_m > 0.0, "{what}: the case must be one that needs slack");
+            assert!(
+                sol.max_soft_violation_m > 0.0,
+                "{what}: the case must be one that needs slack"
+            );
             let last = sol.positions_enu_m.last().unwrap();
             eprintln!(
                 "{what}: max violation {:.3} m, last planned point {last:?}, first acceleration {:?}",
@@ -872,10 +897,16 @@ fn cases_the_hard_qp_refused_are_planned_with_minimal_violation() {
         v: [0.0; 3],
     };
     for _ in 0..100 {
-        let plan = planner.plan(&inputs(&mav, &person)).expect("a MAV outside the box is planned back in");
+        let plan = planner
+            .plan(&inputs(&mav, &person))
+            .expect("a MAV outside the box is planned back in");
         mav.step(&plan.solution.accelerations_enu_mps2[0], params.dt_s);
     }
-    assert!(params.flight_area.contains(&mav.p), "after 10 s still outside: {:?}", mav.p);
+    assert!(
+        params.flight_area.contains(&mav.p),
+        "after 10 s still outside: {:?}",
+        mav.p
+    );
 }
 
 // (8) the fast path against the reference -------------------------------------------------------
@@ -903,7 +934,13 @@ fn fast_path_matches_clarabel() {
         let goal = [person[0] + 8.0 * gb.cos(), person[1] + 8.0 * gb.sin(), 8.0];
         let mut pr = problem(p0, v0, person, goal, &params);
         pr.forces_enu_mps2 = (0..params.horizon_steps)
-            .map(|_| [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-0.5..0.5)])
+            .map(|_| {
+                [
+                    rng.random_range(-2.0..2.0),
+                    rng.random_range(-2.0..2.0),
+                    rng.random_range(-0.5..0.5),
+                ]
+            })
             .collect();
         let reference = solve_mpc(&pr).unwrap();
         let fast = solve_mpc_fast(&pr, &mut AdmmSolver::new(AdmmSettings::default())).unwrap();
@@ -914,7 +951,8 @@ fn fast_path_matches_clarabel() {
         hard_limits_hold(&pr, &fast.accelerations_enu_mps2, &format!("case {case}"));
         for k in 0..params.horizon_steps {
             for i in 0..3 {
-                worst_a = worst_a.max((fast.accelerations_enu_mps2[k][i] - reference.accelerations_enu_mps2[k][i]).abs());
+                worst_a =
+                    worst_a.max((fast.accelerations_enu_mps2[k][i] - reference.accelerations_enu_mps2[k][i]).abs());
             }
         }
         for k in 0..=params.horizon_steps {
@@ -1053,7 +1091,10 @@ fn mpc_limits_beyond_the_safety_layer_are_refused() {
         up_min_m: 1.0,
         ..d.flight_area
     };
-    assert_eq!(field_of(FormationMpcParams { flight_area: low, ..d }), "flight_area.up_min_m");
+    assert_eq!(
+        field_of(FormationMpcParams { flight_area: low, ..d }),
+        "flight_area.up_min_m"
+    );
     let msg = FormationMpcParams {
         max_horizontal_speed_mps: 6.0,
         ..d
@@ -1061,5 +1102,8 @@ fn mpc_limits_beyond_the_safety_layer_are_refused() {
     .check_within_safety(&limits)
     .unwrap_err()
     .to_string();
-    assert!(msg.contains("max_horizontal_speed_mps") && msg.contains("limits.max_horizontal_speed_mps"), "{msg}");
+    assert!(
+        msg.contains("max_horizontal_speed_mps") && msg.contains("limits.max_horizontal_speed_mps"),
+        "{msg}"
+    );
 }

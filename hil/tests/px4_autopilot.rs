@@ -69,11 +69,21 @@ fn offboard_needs_one_second_of_two_hertz_setpoints_then_fails_safe_when_they_st
         w.command(0, Command::SetPx4Mode(Px4Mode::Offboard)),
         CommandResult::TemporarilyRejected
     );
-    assert!(texts(&mut w).iter().any(|t| t.contains("Offboard is currently not available")));
+    assert!(
+        texts(&mut w)
+            .iter()
+            .any(|t| t.contains("Offboard is currently not available"))
+    );
     // Arm in Hold, take off (the MAVSDK order), then stream.
-    assert_eq!(w.command(0, Command::SetPx4Mode(Px4Mode::AutoLoiter)), CommandResult::Accepted);
+    assert_eq!(
+        w.command(0, Command::SetPx4Mode(Px4Mode::AutoLoiter)),
+        CommandResult::Accepted
+    );
     assert_eq!(w.command(0, Command::Arm), CommandResult::Accepted);
-    assert_eq!(w.command(0, Command::Takeoff { altitude_m: 8.0 }), CommandResult::Accepted);
+    assert_eq!(
+        w.command(0, Command::Takeoff { altitude_m: 8.0 }),
+        CommandResult::Accepted
+    );
     assert_eq!(mode(&w), Px4Mode::AutoTakeoff);
     w.advance(15.0);
     assert_eq!(mode(&w), Px4Mode::AutoLoiter, "AUTO_TAKEOFF ends in Hold");
@@ -95,7 +105,10 @@ fn offboard_needs_one_second_of_two_hertz_setpoints_then_fails_safe_when_they_st
     );
     // 1.2 s at 10 Hz: accepted.
     stream(&mut w, 10.0, 0.4, 8.0);
-    assert_eq!(w.command(0, Command::SetPx4Mode(Px4Mode::Offboard)), CommandResult::Accepted);
+    assert_eq!(
+        w.command(0, Command::SetPx4Mode(Px4Mode::Offboard)),
+        CommandResult::Accepted
+    );
     assert_eq!(mode(&w), Px4Mode::Offboard);
     // Flown in OFFBOARD: climb to 12 m.
     let r = stream(&mut w, 10.0, 8.0, 12.0);
@@ -109,14 +122,19 @@ fn offboard_needs_one_second_of_two_hertz_setpoints_then_fails_safe_when_they_st
     let ev = w.advance(0.4);
     assert_eq!(mode(&w), Px4Mode::AutoLoiter, "offboard-loss failsafe: Hold");
     assert!(
-        ev.texts.iter().any(|(i, t)| *i == 0 && t.text.contains("offboard signal lost")),
+        ev.texts
+            .iter()
+            .any(|(i, t)| *i == 0 && t.text.contains("offboard signal lost")),
         "{:?}",
         ev.texts
     );
     assert!(w.report(0).armed, "Hold, not disarm");
     let z_hold = w.report(0).estimate.position_enu_m.z;
     w.advance(5.0);
-    assert!((w.report(0).estimate.position_enu_m.z - z_hold).abs() < 1.0, "holds altitude");
+    assert!(
+        (w.report(0).estimate.position_enu_m.z - z_hold).abs() < 1.0,
+        "holds altitude"
+    );
 }
 
 #[test]
@@ -152,11 +170,18 @@ fn takeoff_land_rtl_and_arming_follow_px4() {
     assert!(!w.report(0).armed, "RTL ends landed and disarmed");
     // LAND on MAV 2 after its own takeoff; auto-disarm after landing (COM_DISARM_LAND).
     assert_eq!(w.command(1, Command::Arm), CommandResult::Accepted);
-    assert_eq!(w.command(1, Command::Takeoff { altitude_m: 4.0 }), CommandResult::Accepted);
+    assert_eq!(
+        w.command(1, Command::Takeoff { altitude_m: 4.0 }),
+        CommandResult::Accepted
+    );
     w.advance(10.0);
     assert_eq!(w.command(1, Command::Land), CommandResult::Accepted);
     assert_eq!(w.report(1).px4_mode, Some(Px4Mode::AutoLand));
-    assert_eq!(w.command(1, Command::Arm), CommandResult::Accepted, "already armed: accepted");
+    assert_eq!(
+        w.command(1, Command::Arm),
+        CommandResult::Accepted,
+        "already armed: accepted"
+    );
     w.advance(20.0);
     assert!(!w.report(1).armed);
     assert!(w.report(1).landed);
@@ -166,7 +191,13 @@ fn takeoff_land_rtl_and_arming_follow_px4() {
         "PX4 does not arm in AUTO_LAND"
     );
     // ArduPilot's mode numbers are not PX4's: SET_MODE via the ArduPilot path maps by behaviour.
-    assert_eq!(w.command(1, Command::SetMode(aircap_hil::world::vehicle::modes::CopterMode::Loiter)), CommandResult::Accepted);
+    assert_eq!(
+        w.command(
+            1,
+            Command::SetMode(aircap_hil::world::vehicle::modes::CopterMode::Loiter)
+        ),
+        CommandResult::Accepted
+    );
     assert_eq!(w.report(1).px4_mode, Some(Px4Mode::AutoLoiter));
 }
 
@@ -240,7 +271,10 @@ fn px4_heartbeat_modes_acks_and_default_streams() {
         .iter()
         .filter(|m| matches!(m, ap::MavMessage::GLOBAL_POSITION_INT(_)))
         .count();
-    assert!(globals >= 50, "GLOBAL_POSITION_INT at ~50 Hz once the fix is there: {globals} in 5 s");
+    assert!(
+        globals >= 50,
+        "GLOBAL_POSITION_INT at ~50 Hz once the fix is there: {globals} in 5 s"
+    );
     let hb = out
         .iter()
         .rev()
@@ -251,7 +285,10 @@ fn px4_heartbeat_modes_acks_and_default_streams() {
         .unwrap();
     assert_eq!(hb.autopilot, ap::MavAutopilot::MAV_AUTOPILOT_PX4);
     assert_eq!(hb.custom_mode, Px4Mode::Manual.custom_mode());
-    assert!(hb.base_mode.contains(ap::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED));
+    assert!(
+        hb.base_mode
+            .contains(ap::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+    );
     assert!(!hb.base_mode.contains(ap::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
 
     let custom = ap::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
@@ -290,7 +327,10 @@ fn px4_heartbeat_modes_acks_and_default_streams() {
     let r = handle_inbound(
         &mut w,
         &mut link,
-        &cmd_long(ap::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        &cmd_long(
+            ap::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
     );
     assert_eq!(ack_of(&r).unwrap().1, ap::MavResult::MAV_RESULT_ACCEPTED);
     let home_amsl = w.home_geodetic(0).unwrap().alt_m;
@@ -308,7 +348,10 @@ fn px4_heartbeat_modes_acks_and_default_streams() {
     );
     let out = run(&mut w, &mut link, 12.0);
     let z = w.report(0).estimate.position_enu_m.z - w.report(0).home_enu_m.unwrap().z;
-    assert!((z - 6.0).abs() < 0.6, "AMSL takeoff altitude honoured: {z} m above home");
+    assert!(
+        (z - 6.0).abs() < 0.6,
+        "AMSL takeoff altitude honoured: {z} m above home"
+    );
     let hb = out
         .iter()
         .rev()

@@ -165,7 +165,9 @@ impl Client {
     }
 
     fn relative_alt_m(&self) -> f64 {
-        self.last_global.as_ref().map_or(f64::NAN, |g| g.relative_alt as f64 / 1000.0)
+        self.last_global
+            .as_ref()
+            .map_or(f64::NAN, |g| g.relative_alt as f64 / 1000.0)
     }
 }
 
@@ -176,7 +178,11 @@ fn px4_over_udp_takeoff_offboard_loss_failsafe_land() {
     let scenario = std::fs::read_to_string(root.join("scenarios/default.toml")).unwrap();
     // Every MAV a PX4 (a key added to each [[mav]] table).
     let px4 = scenario.replace("[[mav]]\n", "[[mav]]\nautopilot = \"px4\"\n");
-    assert_eq!(px4.matches("autopilot = \"px4\"").count(), 3, "three MAVs in the default scenario");
+    assert_eq!(
+        px4.matches("autopilot = \"px4\"").count(),
+        3,
+        "three MAVs in the default scenario"
+    );
     let path = dir.path().join("px4.toml");
     std::fs::write(&path, px4).unwrap();
     let ports = [free_udp_port(), free_udp_port(), free_udp_port()];
@@ -184,7 +190,15 @@ fn px4_over_udp_takeoff_offboard_loss_failsafe_land() {
     cmd.current_dir(root.parent().unwrap())
         .arg("--scenario")
         .arg(&path)
-        .args(["--speed", "2", "--no-zenoh", "--gps-fix-after-s", "2", "--duration", "400"])
+        .args([
+            "--speed",
+            "2",
+            "--no-zenoh",
+            "--gps-fix-after-s",
+            "2",
+            "--duration",
+            "400",
+        ])
         .args(["--mavlink", &format!("1=udpin:127.0.0.1:{}", ports[0])])
         .args(["--mavlink", &format!("2=udpin:127.0.0.1:{}", ports[1])])
         .args(["--mavlink", &format!("3=udpin:127.0.0.1:{}", ports[2])])
@@ -227,7 +241,10 @@ fn px4_over_udp_takeoff_offboard_loss_failsafe_land() {
     );
     assert_eq!(c.set_mode(MAIN_AUTO, SUB_LOITER), ap::MavResult::MAV_RESULT_ACCEPTED);
     assert_eq!(
-        c.command(ap::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        c.command(
+            ap::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        ),
         ap::MavResult::MAV_RESULT_ACCEPTED
     );
     // HOME_POSITION is re-sent (0.5 Hz); its altitude after arming is the takeoff reference.

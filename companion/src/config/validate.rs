@@ -86,7 +86,9 @@ impl CompanionConfig {
             .map_err(|e| {
                 use crate::formation::ParamError as P;
                 let field = match &e {
-                    P::NotPositive { field, .. } | P::EmptyRange { field, .. } | P::ExceedsSafety { field, .. } => *field,
+                    P::NotPositive { field, .. } | P::EmptyRange { field, .. } | P::ExceedsSafety { field, .. } => {
+                        *field
+                    }
                     P::Horizon(_) => "horizon_steps",
                     P::KeepoutInsideSlot { .. } => "person_keepout_m",
                 };

@@ -205,8 +205,18 @@ impl AdmmSolver {
                 .min(reference)
         };
         for k in 1..=h {
-            v_h.push(bound(prob.max_horizontal_speed_mps, v0h, prob.max_horizontal_accel_mps2, k));
-            v_z.push(bound(prob.max_vertical_speed_mps, v0[2].abs(), prob.max_vertical_accel_mps2, k));
+            v_h.push(bound(
+                prob.max_horizontal_speed_mps,
+                v0h,
+                prob.max_horizontal_accel_mps2,
+                k,
+            ));
+            v_z.push(bound(
+                prob.max_vertical_speed_mps,
+                v0[2].abs(),
+                prob.max_vertical_accel_mps2,
+                k,
+            ));
         }
         let keep_out = prob.keep_out.as_ref().map(|ko| {
             let lb = (0..h)
@@ -439,7 +449,8 @@ impl AdmmSolver {
                 let x = xs[k];
                 for i in 0..NU {
                     let g = &self.gain[k][i];
-                    us[k][i] = -(g[0] * x[0] + g[1] * x[1] + g[2] * x[2] + g[3] * x[3] + g[4] * x[4] + g[5] * x[5]) - d[k][i];
+                    us[k][i] =
+                        -(g[0] * x[0] + g[1] * x[1] + g[2] * x[2] + g[3] * x[3] + g[4] * x[4] + g[5] * x[5]) - d[k][i];
                 }
                 let mut nx = [0.0; NX];
                 for i in 0..3 {

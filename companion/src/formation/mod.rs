@@ -24,9 +24,9 @@ pub mod params;
 pub mod planner;
 pub mod qp;
 
+pub use admm::{AdmmSettings, AdmmSolver, solve_mpc_fast};
 pub use forces::{ForceInputs, TeammatePath, external_forces};
 pub use goal::{FormationGoal, bearing_rad, even_spacing_rad, formation_goal, spaced_bearing_rad, wrap_angle_rad};
 pub use params::{FlightArea, FormationMpcParams, ParamError};
-pub use admm::{AdmmSettings, AdmmSolver, solve_mpc_fast};
 pub use planner::{FormationError, FormationPlan, MpcFormationPlanner, PlanInputs, SolverStats, sample_plan};
 pub use qp::{MpcProblem, MpcSolution, QpError, SolverKind, solve_mpc};

@@ -130,7 +130,9 @@ pub enum ParamError {
         "formation MPC parameter `person_keepout_m` = {keepout} must be finite, >= 0 and below `radius_m` = {radius}"
     )]
     KeepoutInsideSlot { keepout: f64, radius: f64 },
-    #[error("formation MPC parameter `{field}` = {value} is beyond the safety layer's `{limit_field}` = {limit}: the vehicle could not fly the plan")]
+    #[error(
+        "formation MPC parameter `{field}` = {value} is beyond the safety layer's `{limit_field}` = {limit}: the vehicle could not fly the plan"
+    )]
     ExceedsSafety {
         field: &'static str,
         value: f64,
@@ -247,14 +249,29 @@ impl FormationMpcParams {
             }
         };
         let a = &self.flight_area;
-        exceeds("flight_area.up_max_m", a.up_max_m, "limits.max_altitude_m", limits.max_altitude_m)?;
-        below("flight_area.up_min_m", a.up_min_m, "limits.min_altitude_m", limits.min_altitude_m)?;
+        exceeds(
+            "flight_area.up_max_m",
+            a.up_max_m,
+            "limits.max_altitude_m",
+            limits.max_altitude_m,
+        )?;
+        below(
+            "flight_area.up_min_m",
+            a.up_min_m,
+            "limits.min_altitude_m",
+            limits.min_altitude_m,
+        )?;
         match limits.fence {
             Fence::Cylinder { radius_m } => {
                 // The box's farthest corner from the origin must lie in the cylinder.
                 let e = a.east_min_m.abs().max(a.east_max_m.abs());
                 let n = a.north_min_m.abs().max(a.north_max_m.abs());
-                exceeds("flight_area (farthest corner)", e.hypot(n), "limits.geofence.radius_m", radius_m)
+                exceeds(
+                    "flight_area (farthest corner)",
+                    e.hypot(n),
+                    "limits.geofence.radius_m",
+                    radius_m,
+                )
             }
             Fence::Box {
                 east_min_m,
@@ -262,10 +279,30 @@ impl FormationMpcParams {
                 north_min_m,
                 north_max_m,
             } => {
-                exceeds("flight_area.east_max_m", a.east_max_m, "limits.geofence.east_max_m", east_max_m)?;
-                exceeds("flight_area.north_max_m", a.north_max_m, "limits.geofence.north_max_m", north_max_m)?;
-                below("flight_area.east_min_m", a.east_min_m, "limits.geofence.east_min_m", east_min_m)?;
-                below("flight_area.north_min_m", a.north_min_m, "limits.geofence.north_min_m", north_min_m)
+                exceeds(
+                    "flight_area.east_max_m",
+                    a.east_max_m,
+                    "limits.geofence.east_max_m",
+                    east_max_m,
+                )?;
+                exceeds(
+                    "flight_area.north_max_m",
+                    a.north_max_m,
+                    "limits.geofence.north_max_m",
+                    north_max_m,
+                )?;
+                below(
+                    "flight_area.east_min_m",
+                    a.east_min_m,
+                    "limits.geofence.east_min_m",
+                    east_min_m,
+                )?;
+                below(
+                    "flight_area.north_min_m",
+                    a.north_min_m,
+                    "limits.geofence.north_min_m",
+                    north_min_m,
+                )
             }
         }
     }

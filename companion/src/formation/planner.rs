@@ -382,8 +382,14 @@ impl MpcFormationPlanner {
             return measured;
         }
         let (p, v, _) = sample_plan(&prev.solution, self.params.dt_s, e);
-        let dp = (0..3).map(|a| (p[a] - inp.position_enu_m[a]).powi(2)).sum::<f64>().sqrt();
-        let dv = (0..3).map(|a| (v[a] - inp.velocity_enu_mps[a]).powi(2)).sum::<f64>().sqrt();
+        let dp = (0..3)
+            .map(|a| (p[a] - inp.position_enu_m[a]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let dv = (0..3)
+            .map(|a| (v[a] - inp.velocity_enu_mps[a]).powi(2))
+            .sum::<f64>()
+            .sqrt();
         if dp <= REANCHOR_POSITION_M && dv <= REANCHOR_VELOCITY_MPS && finite3(&p) && finite3(&v) {
             (p, v)
         } else {
@@ -470,7 +476,10 @@ impl Planner for MpcFormationPlanner {
             let (p, vel, _) = sample_plan(&plan.solution, dt, e + dt);
             let (_, _, acc) = sample_plan(&plan.solution, dt, e);
             self.feedforward_accel_enu_mps2 = acc;
-            let look_at = ctx.person.map(|q| q.position_enu_m).unwrap_or(ctx.person_expected_enu_m);
+            let look_at = ctx
+                .person
+                .map(|q| q.position_enu_m)
+                .unwrap_or(ctx.person_expected_enu_m);
             return Some(Setpoint {
                 position_enu_m: p,
                 velocity_enu_mps: vel,

@@ -67,8 +67,12 @@ pub struct GuidedSetpoint {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Command {
     Arm,
-    Disarm { force: bool },
-    Takeoff { altitude_m: f64 },
+    Disarm {
+        force: bool,
+    },
+    Takeoff {
+        altitude_m: f64,
+    },
     Land,
     ReturnToLaunch,
     SetMode(CopterMode),
@@ -356,7 +360,10 @@ impl Autopilot {
             }
             Command::Takeoff { altitude_m } => {
                 if !self.armed || !self.landed() || inp.vehicle_failed || !has_position {
-                    self.say(TextSeverity::Critical, "Takeoff denied: must be armed, landed, with a position");
+                    self.say(
+                        TextSeverity::Critical,
+                        "Takeoff denied: must be armed, landed, with a position",
+                    );
                     return rejected;
                 }
                 // NAV_TAKEOFF without an altitude (NaN), or one below MIS_TAKEOFF_ALT: the default.
@@ -400,7 +407,10 @@ impl Autopilot {
         let why = if inp.vehicle_failed && m != Px4Mode::AutoLand {
             Some("Mode change denied: vehicle failure".to_string())
         } else if m.needs_position() && !has_position {
-            Some(format!("Switching to {} is currently not available: no position", m.name()))
+            Some(format!(
+                "Switching to {} is currently not available: no position",
+                m.name()
+            ))
         } else if m == Px4Mode::Offboard && !px4.offboard.ready(inp.now_s) {
             // PX4: the offboard control signal must be present first (≥ 2 Hz for ≥ 1 s).
             Some("Switching to Offboard is currently not available".to_string())
