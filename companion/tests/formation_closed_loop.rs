@@ -99,9 +99,9 @@ impl Vehicle {
         if n > max_accel {
             a = a.map(|x| x * max_accel / n);
         }
-        for i in 0..3 {
-            self.p[i] += dt * self.v[i] + 0.5 * dt * dt * a[i];
-            self.v[i] += dt * a[i];
+        for ((p, v), a) in self.p.iter_mut().zip(self.v.iter_mut()).zip(a) {
+            *p += dt * *v + 0.5 * dt * dt * a;
+            *v += dt * a;
         }
     }
 }

@@ -16,6 +16,9 @@
 //! projections (O(H) with 6 states: ~3 k flops). The Riccati gains depend on ρ and the
 //! keep-out normals and are recomputed per solve and when ρ adapts (O(H·6³), ~20 µs).
 
+// Small dense kernels: one index runs over several matrices at once.
+#![allow(clippy::needless_range_loop)]
+
 use super::qp::{MpcProblem, MpcSolution, QpError, SolverKind, check_finite, finish, solve_mpc, speed_bound};
 
 const NX: usize = 6;

@@ -133,6 +133,7 @@ pub fn plan_cost(prob: &MpcProblem, accelerations_enu_mps2: &[[f64; 3]]) -> f64 
 
 /// Per step k = 1..H: the summed position-type violations (m) of the plan `pos` (p_0..p_H):
 /// how far outside the flight area (per axis) plus how far inside the keep-out half-plane.
+#[allow(clippy::needless_range_loop)] // the axis indexes the point and the area's bounds
 pub fn soft_violations(prob: &MpcProblem, pos: &[[f64; 3]]) -> Vec<f64> {
     (1..pos.len())
         .map(|k| {
