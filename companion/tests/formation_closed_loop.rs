@@ -120,10 +120,12 @@ fn run(r: &Run) -> Report {
         .map(|i| MpcFormationPlanner::new(r.params, MavId(i as u16 + 1)).unwrap())
         .collect();
     let mut safety: Vec<SafetyFilter> = (0..n).map(|_| SafetyFilter::new(lim)).collect();
-    // Take-off spots on a 10 m circle round the person's start, 8 m up, random bearings.
+    // Take-off spots on a 10 m circle round the person's start, 8 m up, bearings off even
+    // spacing by up to ±30 % of the gap (never closer than 40 % of it, > 3 m for 8 MAVs).
     let mut vehicles: Vec<Vehicle> = (0..n)
         .map(|i| {
-            let b = TAU * i as f64 / n as f64 + rng.random_range(-0.4..0.4);
+            let gap = TAU / n as f64;
+            let b = gap * i as f64 + rng.random_range(-0.3..0.3) * gap;
             Vehicle {
                 p: [10.0 * b.cos(), 10.0 * b.sin() - 2.0, 8.0],
                 v: [0.0; 3],
