@@ -1,12 +1,12 @@
 //! `aircap-companion`: the daemon on each MAV's onboard computer.
 //!
-//! Pure cores (no I/O, no clocks, no tokio): [`mission`], [`safety`], [`cdt`], and the
-//! geometry in [`perception::projection`]. Thin async shells: [`autopilot`], [`camera`],
-//! [`recording`], [`sharing`], [`daemon`].
+//! Pure cores (no I/O, no clocks, no tokio): [`mission`], [`safety`], and the perception
+//! loop core [`perception::loop_core`]; the CDT filter, the detectors and the box/3D geometry
+//! are the `aircap-perception` crate's (re-exported as [`cdt`] and under [`perception`]).
+//! Thin async shells: [`autopilot`], [`camera`], [`recording`], [`sharing`], [`daemon`].
 
 pub mod autopilot;
 pub mod camera;
-pub mod cdt;
 pub mod config;
 pub mod daemon;
 pub mod formation;
@@ -15,3 +15,7 @@ pub mod perception;
 pub mod recording;
 pub mod safety;
 pub mod sharing;
+
+/// The CDT filter lives in `aircap-perception` (the offline job reuses it); re-exported so
+/// that `crate::cdt::…` paths keep working.
+pub use aircap_perception::cdt;

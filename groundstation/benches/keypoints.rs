@@ -13,7 +13,7 @@ mod scene;
 
 use std::time::Duration;
 
-use aircap_companion::perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_groundstation::keypoints2d::warp::{Normalisation, sample_roi};
 use aircap_groundstation::keypoints2d::{BlazePose, KeypointConfig, ModelFiles, RotatedRoi};
 use criterion::{Criterion, black_box};

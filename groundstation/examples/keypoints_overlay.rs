@@ -18,7 +18,7 @@ mod scene;
 
 use std::path::PathBuf;
 
-use aircap_companion::perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_groundstation::keypoints2d::{BlazePose, KeypointConfig, ModelFiles, PersonKeypoints};
 use anyhow::{Context, anyhow};
 

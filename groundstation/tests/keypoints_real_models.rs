@@ -23,7 +23,7 @@ mod photos;
 #[path = "../examples/support/scene.rs"]
 mod scene;
 
-use aircap_companion::perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_groundstation::keypoints2d::{BlazePose, KeypointConfig, MEDIAPIPE33_LEN, ModelFiles, PersonKeypoints};
 use aircap_protocol::PixelRect;
 

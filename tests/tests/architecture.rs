@@ -1,6 +1,8 @@
 //! The invariants of ARCHITECTURE.md that a machine can check: pure cores import no I/O, no
 //! async runtime and no clock; protocol depends on no other crate of ours; keys are spelled
-//! only in protocol; the companion never depends on the simulator.
+//! only in protocol; the companion never depends on the simulator; the perception crate is a
+//! library without network or async runtime, which the ground station uses instead of the
+//! companion daemon.
 
 use std::path::{Path, PathBuf};
 
@@ -12,11 +14,10 @@ const PURE_CORES: &[&str] = &[
     "body/src",
     "companion/src/mission",
     "companion/src/safety",
-    "companion/src/cdt",
     "companion/src/formation",
-    "companion/src/perception/projection.rs",
-    "companion/src/perception/roi.rs",
     "companion/src/perception/loop_core.rs",
+    // The whole perception crate but its named shells (PERCEPTION_SHELLS) and loader.
+    "perception/src",
     "companion/src/camera/clock.rs",
     "companion/src/camera/yuyv.rs",
     "companion/src/camera/packing.rs",
@@ -34,7 +35,13 @@ const LOADERS: &[&str] = &[
     "groundstation/src/fit/prior/vposer.rs",
     "groundstation/src/fit/prior/gaussian.rs",
     "hil/src/world/person/motion.rs",
+    // The one loader of model descriptions (reads the TOML; parsing is pure).
+    "perception/src/description.rs",
 ];
+
+/// The perception crate's ONNX Runtime shells: the only files there that may use `ort`
+/// (sessions load model files, the runtime library is found on disk).
+const PERCEPTION_SHELLS: &[&str] = &["perception/src/onnx_detector.rs", "perception/src/runtime.rs"];
 
 const FORBIDDEN: &[(&str, &str)] = &[
     ("tokio::", "async runtime"),
@@ -84,7 +91,7 @@ fn pure_cores_do_no_io_and_read_no_clock() {
         rust_files(&p, &mut files);
         for f in files {
             let rel = f.strip_prefix(&root).unwrap().to_string_lossy().to_string();
-            if LOADERS.contains(&rel.as_str()) {
+            if LOADERS.contains(&rel.as_str()) || PERCEPTION_SHELLS.contains(&rel.as_str()) {
                 continue;
             }
             let text = std::fs::read_to_string(&f).unwrap();
@@ -119,6 +126,83 @@ fn companion_never_depends_on_the_simulator() {
     );
 }
 
+/// The `[dependencies]` section of a crate's manifest (without dev-dependencies).
+fn runtime_dependencies(manifest: &str) -> String {
+    let text = std::fs::read_to_string(workspace_root().join(manifest)).unwrap();
+    let after = text
+        .split_once("[dependencies]")
+        .map(|(_, rest)| rest)
+        .unwrap_or_else(|| panic!("{manifest} has no [dependencies]"));
+    after.split("\n[").next().unwrap().to_string()
+}
+
+fn depends_on(deps: &str, name: &str) -> bool {
+    deps.lines()
+        .map(str::trim_start)
+        .any(|l| l.starts_with(&format!("{name}.")) || l.starts_with(&format!("{name} ")) || l.starts_with(&format!("{name}=")))
+}
+
+#[test]
+fn perception_is_a_library_without_network_async_runtime_or_daemon() {
+    let deps = runtime_dependencies("perception/Cargo.toml");
+    for forbidden in [
+        "tokio",
+        "zenoh",
+        "mavlink",
+        "mcap",
+        "aircap-transport",
+        "aircap-companion",
+        "aircap-groundstation",
+        "aircap-hil",
+    ] {
+        assert!(
+            !depends_on(&deps, forbidden),
+            "perception/Cargo.toml depends on {forbidden}: the perception crate is shared by the companion and the ground station and must stay a library"
+        );
+    }
+    // `ort` only in the named shells.
+    let root = workspace_root();
+    let mut files = vec![];
+    rust_files(&root.join("perception/src"), &mut files);
+    assert!(!files.is_empty(), "perception/src has no Rust files");
+    let mut violations = vec![];
+    for f in files {
+        let rel = f.strip_prefix(&root).unwrap().to_string_lossy().to_string();
+        if PERCEPTION_SHELLS.contains(&rel.as_str()) {
+            continue;
+        }
+        let text = std::fs::read_to_string(&f).unwrap();
+        for (n, line) in code_lines(&text) {
+            if line.contains("ort::") {
+                violations.push(format!("{rel}:{n}"));
+            }
+        }
+    }
+    assert!(
+        violations.is_empty(),
+        "ONNX Runtime used outside the perception shells {PERCEPTION_SHELLS:?}:\n{}",
+        violations.join("\n")
+    );
+}
+
+#[test]
+fn groundstation_uses_perception_not_the_companion_daemon() {
+    let deps = runtime_dependencies("groundstation/Cargo.toml");
+    assert!(
+        !depends_on(&deps, "aircap-companion"),
+        "groundstation/Cargo.toml depends on aircap-companion: use aircap-perception"
+    );
+    assert!(
+        depends_on(&deps, "aircap-perception"),
+        "groundstation/Cargo.toml should depend on aircap-perception for its keypoint detectors"
+    );
+    let companion = runtime_dependencies("companion/Cargo.toml");
+    assert!(
+        depends_on(&companion, "aircap-perception"),
+        "companion/Cargo.toml should depend on aircap-perception"
+    );
+}
+
 #[test]
 fn zenoh_keys_are_spelled_only_in_protocol() {
     let root = workspace_root();
@@ -126,6 +210,7 @@ fn zenoh_keys_are_spelled_only_in_protocol() {
     for dir in [
         "transport/src",
         "body/src",
+        "perception/src",
         "companion/src",
         "groundstation/src",
         "hil/src",

@@ -14,13 +14,15 @@ use aircap_protocol::frames::{CameraMount, CameraPose};
 use aircap_protocol::{CameraCalibration, CameraFrame, MavId, PersonDetections, PersonEstimate, VehicleState};
 use nalgebra::{Matrix3, Vector3};
 
-use super::projection::{PersonModel, PoseUncertainty, box_to_point, point_to_roi};
-use super::roi::RoiFeedback;
+pub use aircap_perception::projection::pose_uncertainty;
+use aircap_perception::cdt::{CdtFilter, InvalidCdtParams, MeasurementOutcome, Observer, PersonMeasurement};
+use aircap_perception::projection::{PersonModel, PoseUncertainty, box_to_point, point_to_roi};
+use aircap_perception::roi::RoiFeedback;
+
 use super::task_config::PerceptionConfig;
 use super::worker::DetectionJob;
 use crate::camera::CapturedFrame;
 use crate::camera::pose_history::{PoseHistory, PoseLookupError, PoseSample};
-use crate::cdt::{CdtFilter, InvalidCdtParams, MeasurementOutcome, Observer, PersonMeasurement};
 
 /// Counters for health reporting.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -57,22 +59,6 @@ pub struct PerceptionCore {
 fn finite_cov(c: &[[f64; 3]; 3]) -> Option<Matrix3<f64>> {
     let m = Matrix3::from_fn(|r, k| c[r][k]);
     (m.iter().all(|v| v.is_finite()) && (0..3).all(|i| m[(i, i)] >= 0.0)).then_some(m)
-}
-
-/// Pose uncertainty of a camera whose antenna covariance is `antenna_cov_m2` (typical GNSS
-/// figures when unknown); the lever arm follows from the camera pose and the mount.
-pub fn pose_uncertainty(
-    pose: &CameraPose,
-    mount: &CameraMount,
-    antenna_cov_m2: Option<Matrix3<f64>>,
-) -> PoseUncertainty {
-    let mut u = PoseUncertainty::typical();
-    if let Some(c) = antenna_cov_m2 {
-        u.antenna_position_cov_m2 = c;
-    }
-    let enu_from_frd = pose.enu_from_optical * mount.frd_from_optical().inverse();
-    u.lever_arm_enu_m = enu_from_frd * Vector3::from(mount.translation_frd_m);
-    u
 }
 
 impl PerceptionCore {

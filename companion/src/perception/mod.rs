@@ -1,34 +1,27 @@
-//! Person perception: the ONNX detector (model description, preprocessing, decoding, NMS,
-//! covariance), the ROI feedback, the simulated detector for hil runs, and the pure
-//! projection between boxes and 3D points.
+//! Person perception on the MAV: the shells around the [`aircap_perception`] crate — the
+//! detector [`worker`] (its own thread with a drop-stale queue of one), the async [`task`]
+//! the daemon spawns, its pure [`loop_core`] (pose history + CDT + projections, one per MAV)
+//! and the `[perception]` configuration ([`task_config`]).
 //!
-//! Pure: [`anchors`], [`covariance`], [`decode`], [`model_description`], [`nms`],
-//! [`preprocess`], [`projection`], [`roi`], [`sim_detector`]. Shells: [`onnx_detector`]
-//! (ONNX Runtime), [`worker`] (its own thread with a drop-stale queue of one), [`task`] (the
-//! async loop the daemon spawns, around the pure [`loop_core`]).
+//! The shared pieces (image types, preprocessing, models, decode, NMS, covariance, the ONNX
+//! and sim detectors, projection, ROI) are re-exported under their old paths
+//! (`aircap_companion::perception::projection`, …) so that the companion's code reads as
+//! before; new code outside the companion should use `aircap_perception` directly.
 
-pub mod anchors;
-pub mod covariance;
-pub mod decode;
-pub mod detector;
-pub mod model_description;
-pub mod nms;
-pub mod onnx_detector;
-pub mod preprocess;
-pub mod projection;
-pub mod roi;
-pub mod runtime;
+pub use aircap_perception::{
+    anchors, covariance, decode, description, detector, landmark_description, model_description, nms, onnx_detector,
+    preprocess, projection, roi, runtime, sim_detector, tiny_onnx,
+};
 
-pub use detector::{DetectorError, PersonDetector};
-pub use onnx_detector::{DetectorConfig, OnnxDetector};
-pub use preprocess::{CropRect, RgbImage};
-pub use roi::{RoiFeedback, RoiPolicy};
+pub use aircap_perception::detector::{DetectorError, PersonDetector};
+pub use aircap_perception::onnx_detector::{DetectorConfig, OnnxDetector};
+pub use aircap_perception::preprocess::{CropRect, RgbImage};
+pub use aircap_perception::roi::{RoiFeedback, RoiPolicy};
+pub use aircap_perception::sim_detector::{SimDetector, SimDetectorParams};
+
 pub mod loop_core;
-pub mod sim_detector;
 pub mod task;
 pub mod task_config;
-pub mod tiny_onnx;
 pub mod worker;
-pub use sim_detector::{SimDetector, SimDetectorParams};
 pub use task::{PerceptionConfig, PerceptionError, PerceptionInputs, RecordItem, run_perception};
 pub use worker::{DetectionJob, DetectorWorker, WorkerStats};

@@ -10,9 +10,9 @@ use aircap_protocol::frames::CameraPose;
 use aircap_protocol::{CameraFrame, MavId, PersonDetections};
 use tokio::sync::mpsc;
 
-use super::detector::PersonDetector;
-use super::preprocess::CropRect;
-use super::roi::{RoiFeedback, RoiPolicy};
+use aircap_perception::detector::PersonDetector;
+use aircap_perception::preprocess::CropRect;
+use aircap_perception::roi::{RoiFeedback, RoiPolicy};
 
 /// One frame to look at, with this MAV's (believed) camera pose at its capture time and the
 /// tracker's ROI predicted for that same time (`None`: look at the full frame).

@@ -1,4 +1,5 @@
-//! Comparing detected MediaPipe-33 keypoints with hil ground truth (included with `#[path]`).
+//! Comparing detected keypoints (MediaPipe-33, COCO-17, …) with hil ground truth (included
+//! with `#[path]`).
 
 #![allow(dead_code)]
 
@@ -8,7 +9,12 @@ use aircap_groundstation::keypoints2d::PersonKeypoints;
 /// (MediaPipe-33 index, SMPL-24 joint) for the keypoints that *are* SMPL joints in
 /// `aircap_body`'s layout: shoulders, elbows, wrists, hips, knees, ankles.
 pub fn joint_pairs() -> Vec<(usize, usize)> {
-    KeypointLayout::MediaPipe33
+    joint_pairs_for(KeypointLayout::MediaPipe33)
+}
+
+/// (layout index, SMPL-24 joint) for the keypoints of `layout` that are SMPL joints.
+pub fn joint_pairs_for(layout: KeypointLayout) -> Vec<(usize, usize)> {
+    layout
         .sources()
         .iter()
         .enumerate()
@@ -22,7 +28,16 @@ pub fn joint_pairs() -> Vec<(usize, usize)> {
 /// Pixel error of each joint keypoint against the projected truth joints (None = joint behind
 /// the camera).
 pub fn joint_errors_px(person: &PersonKeypoints, truth_joints_px: &[Option<[f64; 2]>]) -> Vec<f64> {
-    joint_pairs()
+    joint_errors_px_for(KeypointLayout::MediaPipe33, person, truth_joints_px)
+}
+
+/// [`joint_errors_px`] for keypoints in `layout`.
+pub fn joint_errors_px_for(
+    layout: KeypointLayout,
+    person: &PersonKeypoints,
+    truth_joints_px: &[Option<[f64; 2]>],
+) -> Vec<f64> {
+    joint_pairs_for(layout)
         .into_iter()
         .filter_map(|(m, j)| {
             let t = truth_joints_px.get(j).copied().flatten()?;

@@ -21,7 +21,7 @@ use nalgebra::{Matrix3, Rotation3, Vector3};
 
 /// The prepared models directory (`AIRCAP_MODELS_DIR`, else the workspace's `models/cache`).
 pub fn models_dir() -> PathBuf {
-    aircap_companion::perception::runtime::default_models_dir()
+    aircap_perception::runtime::default_models_dir()
 }
 
 /// The anny body (full or low resolution) with its mesh data for the renderer.

@@ -2,12 +2,12 @@
 
 use std::path::PathBuf;
 
-use aircap_companion::perception::model_description::DescriptionError;
-use aircap_companion::perception::preprocess::ImageError;
-use aircap_companion::perception::runtime::RuntimeError;
+use aircap_perception::description::DescriptionError;
+use aircap_perception::preprocess::ImageError;
+use aircap_perception::runtime::RuntimeError;
 
-use super::landmark_description::LandmarkDescriptionError;
 use super::landmarks::LandmarkDecodeError;
+use super::movenet_decode::MovenetDecodeError;
 use super::pose_detection::PoseDecodeError;
 
 #[derive(Debug, thiserror::Error)]
@@ -16,12 +16,11 @@ pub enum KeypointError {
     ModelsNotPrepared { path: PathBuf },
     #[error(transparent)]
     Runtime(#[from] RuntimeError),
+    /// A detector or landmark model description (the one loader's error).
     #[error(transparent)]
-    DetectorDescription(#[from] DescriptionError),
+    Description(#[from] DescriptionError),
     #[error("detector description {path}: {reason}")]
     DetectorLayout { path: PathBuf, reason: String },
-    #[error(transparent)]
-    LandmarkDescription(#[from] LandmarkDescriptionError),
     #[error("cannot load model {path}: {reason} (run scripts/prepare-models.sh)")]
     Model { path: PathBuf, reason: String },
     #[error("inference failed in {model}: {reason}")]
@@ -32,6 +31,8 @@ pub enum KeypointError {
     PoseDecode(#[from] PoseDecodeError),
     #[error(transparent)]
     LandmarkDecode(#[from] LandmarkDecodeError),
+    #[error(transparent)]
+    MovenetDecode(#[from] MovenetDecodeError),
     #[error(transparent)]
     Image(#[from] ImageError),
     #[error("person box {0:?} is empty or not finite")]

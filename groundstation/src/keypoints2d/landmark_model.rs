@@ -2,11 +2,13 @@
 
 use std::path::Path;
 
-use aircap_companion::perception::RgbImage;
+use aircap_perception::RgbImage;
 use ort::session::Session;
 
 use super::error::KeypointError;
-use super::landmark_description::LandmarkDescription;
+use aircap_perception::landmark_description::{LandmarkDescription, LandmarkKind};
+
+use super::types::mediapipe33_names;
 use super::landmarks::{DecodedLandmarks, decode_landmarks};
 use super::roi::RotatedRoi;
 use super::session::{open_session, run_nhwc};
@@ -27,12 +29,19 @@ impl std::fmt::Debug for LandmarkModel {
 impl LandmarkModel {
     pub fn load(description_path: &Path, ort_library: &Path, intra_threads: usize) -> Result<Self, KeypointError> {
         let desc = LandmarkDescription::load(description_path)?;
+        if desc.kind != LandmarkKind::BlazeposeLandmarks {
+            return Err(KeypointError::Model {
+                path: description_path.to_path_buf(),
+                reason: format!("{:?} is not a BlazePose landmark model", desc.kind),
+            });
+        }
+        desc.require_keypoint_names(mediapipe33_names())?;
         let session = open_session(
             ort_library,
             &desc.model_path(description_path),
             intra_threads,
             &desc.input_name,
-            &[&desc.landmarks_output, &desc.presence_output],
+            &[&desc.landmarks_output, desc.presence_output_name()],
         )?;
         Ok(LandmarkModel {
             session,
@@ -56,13 +65,13 @@ impl LandmarkModel {
             &d.input_name,
             input,
             [side, side],
-            &[&d.landmarks_output, &d.presence_output],
+            &[&d.landmarks_output, d.presence_output_name()],
         )?;
         let presence_raw = out.pop().unwrap_or_default();
         let rows = out.pop().unwrap_or_default();
         let raw = *presence_raw.first().ok_or_else(|| KeypointError::MissingOutput {
             model: d.name.clone(),
-            output: d.presence_output.clone(),
+            output: d.presence_output_name().to_string(),
         })? as f64;
         let presence = if d.presence_is_logit() {
             1.0 / (1.0 + (-raw).exp())

@@ -4,7 +4,7 @@
 
 use aircap_protocol::PixelRect;
 
-use super::landmark_description::{AUX_LANDMARKS, LandmarkDescription};
+use aircap_perception::landmark_description::{AUX_LANDMARKS, LandmarkDescription};
 use super::roi::{POSE_ROI_SCALE, RotatedRoi};
 use super::types::{Keypoint2d, MEDIAPIPE33_LEN};
 
@@ -123,11 +123,36 @@ impl DecodedLandmarks {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::keypoints2d::landmark_description::tests::toml_text;
+    use crate::keypoints2d::types::mediapipe33_names;
     use std::path::Path;
 
     fn desc() -> LandmarkDescription {
-        LandmarkDescription::from_toml_str(&toml_text(), Path::new("x.toml")).unwrap()
+        let names: Vec<String> = mediapipe33_names().iter().map(|n| format!("{n:?}")).collect();
+        let toml = format!(
+            r#"
+name = "blazepose_landmark_full"
+file = "blazepose_landmark_full.onnx"
+kind = "blazepose_landmarks"
+input_name = "input_1"
+input_width = 256
+input_height = 256
+layout = "nhwc"
+channel_order = "rgb"
+normalize_mean = [0.0, 0.0, 0.0]
+normalize_std = [255.0, 255.0, 255.0]
+landmarks_output = "Identity"
+num_landmarks = 39
+num_body_landmarks = 33
+values_per_landmark = 5
+landmark_values = ["x_px", "y_px", "z", "visibility_logit", "presence_logit"]
+presence_output = "Identity_1"
+keypoint_names = [{}]
+"#,
+            names.join(", ")
+        );
+        let d = LandmarkDescription::from_toml_str(&toml, Path::new("x.toml")).unwrap();
+        d.require_keypoint_names(mediapipe33_names()).unwrap();
+        d
     }
 
     #[test]

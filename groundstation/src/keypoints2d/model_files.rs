@@ -3,15 +3,20 @@
 
 use std::path::{Path, PathBuf};
 
-use aircap_companion::perception::runtime::{default_models_dir, ort_library_path};
+use aircap_perception::runtime::{default_models_dir, ort_library_path};
 
 use super::error::KeypointError;
 
 pub const SSD_DESCRIPTION: &str = "detectors/ssd_mobilenetv2_oidv4.toml";
 pub const POSE_DETECTOR_DESCRIPTION: &str = "detectors/blazepose_detector.toml";
 pub const LANDMARK_DESCRIPTION: &str = "detectors/blazepose_landmark_full.toml";
+pub const LANDMARK_LITE_DESCRIPTION: &str = "detectors/blazepose_landmark_lite.toml";
+pub const LANDMARK_HEAVY_DESCRIPTION: &str = "detectors/blazepose_landmark_heavy.toml";
+pub const MOVENET_DESCRIPTION: &str = "detectors/movenet_thunder.toml";
 
-/// The files the keypoint pipeline needs.
+/// The files the keypoint pipeline needs. The BlazePose lite/heavy and MoveNet descriptions
+/// are named here but only checked when loaded (a cache prepared before they were added still
+/// serves BlazePose full).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ModelFiles {
     pub models_dir: PathBuf,
@@ -19,6 +24,9 @@ pub struct ModelFiles {
     pub pose_detector: PathBuf,
     pub landmarks: PathBuf,
     pub ssd: PathBuf,
+    pub landmarks_lite: PathBuf,
+    pub landmarks_heavy: PathBuf,
+    pub movenet: PathBuf,
 }
 
 impl ModelFiles {
@@ -35,6 +43,9 @@ impl ModelFiles {
             pose_detector: models_dir.join(POSE_DETECTOR_DESCRIPTION),
             landmarks: models_dir.join(LANDMARK_DESCRIPTION),
             ssd: models_dir.join(SSD_DESCRIPTION),
+            landmarks_lite: models_dir.join(LANDMARK_LITE_DESCRIPTION),
+            landmarks_heavy: models_dir.join(LANDMARK_HEAVY_DESCRIPTION),
+            movenet: models_dir.join(MOVENET_DESCRIPTION),
         };
         for p in [&files.pose_detector, &files.landmarks, &files.ssd, &files.ort_library] {
             if !p.is_file() {

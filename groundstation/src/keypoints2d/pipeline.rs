@@ -1,9 +1,10 @@
 //! The two-stage BlazePose pipeline: person detector → rotated ROI → landmark model, or an
 //! externally given person box (online SSD detector, tracker ROI) → landmark model.
 
-use aircap_companion::perception::{CropRect, RgbImage};
+use aircap_perception::{CropRect, RgbImage};
 use aircap_protocol::PixelRect;
 
+use super::detector::KeypointDetector;
 use super::error::KeypointError;
 use super::landmark_model::LandmarkModel;
 use super::model_files::ModelFiles;
@@ -150,6 +151,28 @@ impl BlazePose {
             presence: best_presence,
             detection,
         })
+    }
+}
+
+impl KeypointDetector for BlazePose {
+    fn model_name(&self) -> &str {
+        &self.landmarks.description().name
+    }
+
+    fn layout(&self) -> aircap_body::keypoints::KeypointLayout {
+        aircap_body::keypoints::KeypointLayout::MediaPipe33
+    }
+
+    fn keypoints_in_roi(&mut self, image: &RgbImage<'_>, roi: &RotatedRoi) -> Result<PersonKeypoints, KeypointError> {
+        BlazePose::keypoints_in_roi(self, image, roi, None)
+    }
+
+    fn keypoints_in_box(
+        &mut self,
+        image: &RgbImage<'_>,
+        person_box: &PixelRect,
+    ) -> Result<PersonKeypoints, KeypointError> {
+        BlazePose::keypoints_in_box(self, image, person_box)
     }
 }
 

@@ -2,22 +2,12 @@
 //! (MediaPipe `TensorsToDetectionsCalculator`), then MediaPipe's weighted non-maximum
 //! suppression, which also averages the keypoints.
 //!
-//! Anchors and the box part of the description come from the companion's perception module;
-//! the keypoint layout of the rows is read here (the companion's detector has no keypoints).
+//! Anchors and the description (with its keypoint layout of the rows) come from
+//! `aircap_perception`; what BlazePose needs of that layout is checked here.
 
-use aircap_companion::perception::anchors::Anchor;
-use aircap_companion::perception::model_description::ModelDescription;
-use serde::Deserialize;
-
-/// The keypoint part of a `blazepose_detector` description.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-pub struct DetectorKeypointLayout {
-    /// Values per row (4 box + 2 × keypoints).
-    pub num_coords: usize,
-    pub keypoint_coord_offset: usize,
-    pub num_keypoints: usize,
-    pub num_values_per_keypoint: usize,
-}
+use aircap_perception::anchors::Anchor;
+pub use aircap_perception::model_description::DetectorKeypointLayout;
+use aircap_perception::model_description::ModelDescription;
 
 /// Stage 1 needs at least the hip centre and the full-body circle point.
 pub const ALIGNMENT_KEYPOINTS: usize = 4;
@@ -57,21 +47,18 @@ pub enum PoseDecodeError {
     Layout(String),
 }
 
-impl DetectorKeypointLayout {
-    pub fn validate(&self) -> Result<(), PoseDecodeError> {
-        let end = self.keypoint_coord_offset + self.num_keypoints * self.num_values_per_keypoint;
-        if self.num_keypoints < ALIGNMENT_KEYPOINTS
-            || self.num_values_per_keypoint < 2
-            || end > self.num_coords
-            || self.num_coords < 4
-        {
-            return Err(PoseDecodeError::Layout(format!(
-                "{} keypoints × {} values from {} do not fit {} coords (need ≥ {ALIGNMENT_KEYPOINTS} keypoints)",
-                self.num_keypoints, self.num_values_per_keypoint, self.keypoint_coord_offset, self.num_coords
-            )));
-        }
-        Ok(())
+/// Checks that `layout` holds the alignment keypoints stage 1 needs and fits a row.
+pub fn check_alignment_layout(layout: &DetectorKeypointLayout) -> Result<(), PoseDecodeError> {
+    let l = layout;
+    let end = l.keypoint_coord_offset + l.num_keypoints * l.num_values_per_keypoint;
+    if l.num_keypoints < ALIGNMENT_KEYPOINTS || l.num_values_per_keypoint < 2 || end > l.num_coords || l.num_coords < 4
+    {
+        return Err(PoseDecodeError::Layout(format!(
+            "{} keypoints × {} values from {} do not fit {} coords (need ≥ {ALIGNMENT_KEYPOINTS} keypoints)",
+            l.num_keypoints, l.num_values_per_keypoint, l.keypoint_coord_offset, l.num_coords
+        )));
     }
+    Ok(())
 }
 
 fn sigmoid(x: f32) -> f32 {
@@ -88,7 +75,7 @@ pub fn decode_rows(
     scores: &[f32],
     min_score: f64,
 ) -> Result<Vec<RawDetection>, PoseDecodeError> {
-    layout.validate()?;
+    check_alignment_layout(layout)?;
     let (rows, nc) = (anchors.len(), layout.num_coords);
     if boxes.len() != rows * nc {
         return Err(PoseDecodeError::Boxes {
@@ -182,7 +169,7 @@ pub fn suppress(mut dets: Vec<RawDetection>, iou_threshold: f64, weighted: bool)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use aircap_companion::perception::model_description::ModelDescription;
+    use aircap_perception::model_description::ModelDescription;
     use std::path::Path;
 
     fn desc() -> ModelDescription {

@@ -3,14 +3,14 @@
 
 use std::path::Path;
 
-use aircap_companion::perception::anchors::{Anchor, ssd_anchors};
-use aircap_companion::perception::model_description::{Layout, ModelDescription, ModelKind};
-use aircap_companion::perception::preprocess::{CropRect, RgbImage, prepare_input};
+use aircap_perception::anchors::{Anchor, ssd_anchors};
+use aircap_perception::model_description::{Layout, ModelDescription, ModelKind};
+use aircap_perception::preprocess::{CropRect, RgbImage, prepare_input};
 use aircap_protocol::PixelRect;
 use ort::session::Session;
 
 use super::error::KeypointError;
-use super::pose_detection::{DetectorKeypointLayout, decode_rows, suppress};
+use super::pose_detection::{DetectorKeypointLayout, check_alignment_layout, decode_rows, suppress};
 use super::session::{open_session, run_nhwc};
 use super::types::PoseDetection;
 
@@ -44,10 +44,10 @@ impl PoseDetectorModel {
                 desc.kind, desc.layout
             )));
         }
-        // The same file once more for the keypoint keys the companion's description ignores.
-        let text = std::fs::read_to_string(description_path).map_err(|e| layout_err(e.to_string()))?;
-        let layout: DetectorKeypointLayout = toml::from_str(&text).map_err(|e| layout_err(e.to_string()))?;
-        layout.validate().map_err(|e| layout_err(e.to_string()))?;
+        let layout = desc.keypoint_layout().ok_or_else(|| {
+            layout_err("no keypoint layout (num_coords, keypoint_coord_offset, num_keypoints, num_values_per_keypoint)".into())
+        })?;
+        check_alignment_layout(&layout).map_err(|e| layout_err(e.to_string()))?;
         let anchors = desc.anchors.as_ref().map(ssd_anchors).unwrap_or_default();
         if desc.num_boxes.is_some_and(|n| n != anchors.len()) {
             return Err(layout_err(format!(

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use aircap_companion::perception::runtime::environment;
+use aircap_perception::runtime::environment;
 use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
 use ort::value::TensorRef;

@@ -6,8 +6,7 @@ use aircap_protocol::PixelRect;
 
 use super::roi::RotatedRoi;
 
-/// Number of body keypoints in the MediaPipe BlazePose layout.
-pub const MEDIAPIPE33_LEN: usize = 33;
+pub use aircap_perception::landmark_description::MEDIAPIPE33_LEN;
 
 /// The MediaPipe-33 keypoint names in output order (as `aircap_body` spells them).
 pub fn mediapipe33_names() -> &'static [&'static str] {

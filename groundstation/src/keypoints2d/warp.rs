@@ -1,7 +1,7 @@
 //! Rotated crop → landmark-model input: bilinear sampling of a [`RotatedRoi`] into a square
 //! NHWC float tensor, pixels outside the image black (MediaPipe's `BORDER_ZERO`).
 
-use aircap_companion::perception::RgbImage;
+use aircap_perception::RgbImage;
 
 use super::roi::RotatedRoi;
 

@@ -1,11 +1,11 @@
 //! Detector latency and rate on this machine, at the default model (SSD-MobileNetV2 OIDv4,
-//! 300×300): `cargo bench -p aircap-companion --bench perception_detector`.
+//! 300×300): `cargo bench -p aircap-perception --bench detector`.
 //! Needs the prepared models (scripts/prepare-models.sh).
 
 use std::time::Instant;
 
-use aircap_companion::perception::runtime::{default_models_dir, ort_library_path, require_prepared};
-use aircap_companion::perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
+use aircap_perception::runtime::{default_models_dir, ort_library_path, require_prepared};
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]

@@ -1,13 +1,13 @@
-//! The real ONNX Runtime session on a tiny generated SSD (see `perception::tiny_onnx`):
+//! The real ONNX Runtime session on a tiny generated SSD (see `aircap_perception::tiny_onnx`):
 //! preprocessing (crop, resize, normalise), inference, anchor decoding, NMS and the mapping
 //! back to full-image pixels, end to end, with a box whose position is known exactly.
 
 use std::path::PathBuf;
 
-use aircap_companion::perception::detector::PersonDetector;
-use aircap_companion::perception::runtime::{default_models_dir, ort_library_path, require_prepared};
-use aircap_companion::perception::tiny_onnx::{tiny_ssd_description_toml, tiny_ssd_model};
-use aircap_companion::perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
+use aircap_perception::detector::PersonDetector;
+use aircap_perception::runtime::{default_models_dir, ort_library_path, require_prepared};
+use aircap_perception::tiny_onnx::{tiny_ssd_description_toml, tiny_ssd_model};
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_protocol::{CameraFrame, ImageEncoding, MavId, Timestamp};
 
 fn ort_library() -> Option<PathBuf> {

@@ -2,7 +2,7 @@
 //! GPS off by 1 m. Measurements are the person's body centre plus the observer's bias plus
 //! noise that is long along the viewing ray (as box projection gives).
 
-use aircap_companion::cdt::{CdtFilter, CdtParams, MeasurementOutcome, PersonMeasurement};
+use aircap_perception::cdt::{CdtFilter, CdtParams, MeasurementOutcome, PersonMeasurement};
 use aircap_protocol::{MavId, Timestamp, TrackStatus};
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
@@ -270,7 +270,7 @@ fn bad_input_is_refused_not_fatal() {
     };
     assert_eq!(f.add_own(m), MeasurementOutcome::Invalid);
     assert_eq!(
-        f.add_candidates(aircap_companion::cdt::Observer::Own, vec![]),
+        f.add_candidates(aircap_perception::cdt::Observer::Own, vec![]),
         MeasurementOutcome::Invalid
     );
     let bad = CdtParams {

@@ -3,10 +3,10 @@
 
 use std::path::PathBuf;
 
-use aircap_companion::perception::anchors::ssd_anchors;
-use aircap_companion::perception::model_description::ModelDescription;
-use aircap_companion::perception::runtime::{default_models_dir, ort_library_path, require_prepared};
-use aircap_companion::perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
+use aircap_perception::anchors::ssd_anchors;
+use aircap_perception::model_description::ModelDescription;
+use aircap_perception::runtime::{default_models_dir, ort_library_path, require_prepared};
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_protocol::PixelRect;
 
 const SSD: &str = "detectors/ssd_mobilenetv2_oidv4.toml";

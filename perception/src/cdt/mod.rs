@@ -1,7 +1,7 @@
 //! Cooperative detection and tracking (CDT): the per-MAV Kalman filter over the person's
 //! position and velocity and this MAV's self-localisation offset. Pure: no I/O, no clock.
 //!
-//! Wiring: feed own detections (projected with [`crate::perception::projection`]) to
+//! Wiring: feed own detections (projected with [`crate::projection`]) to
 //! [`CdtFilter::add_own`], teammates' to [`CdtFilter::add_teammate`], call
 //! [`CdtFilter::predict_to`] at every self-pose message and publish [`CdtFilter::estimate`].
 

@@ -230,6 +230,10 @@ pub fn tiny_ssd_model() -> (ModelDescription, Vec<u8>) {
             feature_map_width: vec![],
             feature_map_height: vec![],
         }),
+        num_coords: None,
+        keypoint_coord_offset: None,
+        num_keypoints: None,
+        num_values_per_keypoint: None,
     };
     (desc, g.to_model_bytes("tiny_ssd"))
 }
@@ -298,7 +302,7 @@ mod tests {
         let from_toml =
             ModelDescription::from_toml_str(&tiny_ssd_description_toml(), std::path::Path::new("tiny.toml")).unwrap();
         assert_eq!(from_toml, desc);
-        let anchors = crate::perception::anchors::ssd_anchors(desc.anchors.as_ref().unwrap());
+        let anchors = crate::anchors::ssd_anchors(desc.anchors.as_ref().unwrap());
         assert_eq!(anchors.len(), 16);
         assert!((anchors[5].x_center - 0.375).abs() < 1e-6 && (anchors[5].w - 0.25).abs() < 1e-6);
         assert!(bytes.len() > 16 * 32 * 32 * 3 * 4);

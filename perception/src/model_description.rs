@@ -1,10 +1,13 @@
 //! The detector model description (`<model>.toml` next to the `.onnx`, written by
-//! `models/prepare/detectors.py`; format documented in docs/models.md). Unknown keys are
-//! ignored so that the preparation can add fields without breaking us.
+//! `models/prepare/detectors.py`; format documented in docs/models.md), read through the one
+//! loader in [`crate::description`]. Pure: parsing and validation only.
 
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+
+pub use crate::description::DescriptionError;
+use crate::description::{self, Description};
 
 /// How the network's raw outputs are turned into boxes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -141,58 +144,78 @@ pub struct ModelDescription {
     pub nms_algorithm: Option<String>,
     #[serde(default)]
     pub anchors: Option<AnchorOptions>,
+    /// Rows that carry keypoints after the box (BlazePose's detector): values per row, where
+    /// the keypoints start, how many, values each. All four or none; see
+    /// [`ModelDescription::keypoint_layout`].
+    #[serde(default)]
+    pub num_coords: Option<usize>,
+    #[serde(default)]
+    pub keypoint_coord_offset: Option<usize>,
+    #[serde(default)]
+    pub num_keypoints: Option<usize>,
+    #[serde(default)]
+    pub num_values_per_keypoint: Option<usize>,
+}
+
+/// Where a detector's rows carry keypoints (BlazePose's detector: 4 alignment points after
+/// the 4 box values).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DetectorKeypointLayout {
+    /// Values per row (4 box + keypoints × values).
+    pub num_coords: usize,
+    pub keypoint_coord_offset: usize,
+    pub num_keypoints: usize,
+    pub num_values_per_keypoint: usize,
 }
 
 fn unit_scale() -> [f32; 4] {
     [1.0; 4]
 }
 
-/// Why a description could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum DescriptionError {
-    #[error("cannot read model description {path}: {source} (run scripts/prepare-models.sh)")]
-    Read { path: PathBuf, source: std::io::Error },
-    #[error("model description {path} is not valid TOML for a detector: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("model description {name}: {field}: {reason}")]
-    Invalid {
-        name: String,
-        field: &'static str,
-        reason: String,
-    },
-}
-
 impl ModelDescription {
     pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self, DescriptionError> {
-        let d: ModelDescription = toml::from_str(text).map_err(|e| DescriptionError::Parse {
-            path: origin.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        d.validate()?;
-        Ok(d)
+        description::parse(text, origin)
     }
 
     pub fn load(path: &Path) -> Result<Self, DescriptionError> {
-        let text = std::fs::read_to_string(path).map_err(|source| DescriptionError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_toml_str(&text, path)
+        description::load(path)
+    }
+
+    /// The checks [`Self::load`] runs (for descriptions built in code).
+    pub fn validate(&self) -> Result<(), DescriptionError> {
+        <Self as Description>::validate(self)
     }
 
     /// The model file next to a description at `description_path`.
     pub fn model_path(&self, description_path: &Path) -> PathBuf {
-        description_path.parent().unwrap_or(Path::new(".")).join(&self.file)
+        description::model_path(description_path, &self.file)
     }
 
-    pub fn validate(&self) -> Result<(), DescriptionError> {
-        let bad = |field: &'static str, reason: String| {
-            Err(DescriptionError::Invalid {
-                name: self.name.clone(),
-                field,
-                reason,
-            })
-        };
+    /// The keypoint layout of the rows, when the description has one (validated: all four
+    /// keys or none, and the keypoints fit in a row).
+    pub fn keypoint_layout(&self) -> Option<DetectorKeypointLayout> {
+        Some(DetectorKeypointLayout {
+            num_coords: self.num_coords?,
+            keypoint_coord_offset: self.keypoint_coord_offset?,
+            num_keypoints: self.num_keypoints?,
+            num_values_per_keypoint: self.num_values_per_keypoint?,
+        })
+    }
+}
+
+impl Description for ModelDescription {
+    const WHAT: &'static str = "detector";
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn file(&self) -> &str {
+        &self.file
+    }
+
+    fn validate(&self) -> Result<(), DescriptionError> {
+        let bad = |field: &'static str, reason: String| Err(self.invalid(field, reason));
         if self.input_width == 0 || self.input_height == 0 || self.input_width > 4096 || self.input_height > 4096 {
             return bad(
                 "input_width/input_height",
@@ -218,6 +241,30 @@ impl ModelDescription {
                 "nms_iou_threshold",
                 format!("{} is outside 0..1", self.nms_iou_threshold),
             );
+        }
+        let keypoint_keys = [
+            self.num_coords,
+            self.keypoint_coord_offset,
+            self.num_keypoints,
+            self.num_values_per_keypoint,
+        ];
+        if keypoint_keys.iter().any(Option::is_some) {
+            let Some(k) = self.keypoint_layout() else {
+                return bad(
+                    "num_coords/keypoint_coord_offset/num_keypoints/num_values_per_keypoint",
+                    "give all four or none".into(),
+                );
+            };
+            let end = k.keypoint_coord_offset + k.num_keypoints * k.num_values_per_keypoint;
+            if k.num_coords < 4 || end > k.num_coords {
+                return bad(
+                    "num_coords",
+                    format!(
+                        "{} keypoints × {} values from {} do not fit {} coords",
+                        k.num_keypoints, k.num_values_per_keypoint, k.keypoint_coord_offset, k.num_coords
+                    ),
+                );
+            }
         }
         match self.kind {
             ModelKind::SsdAnchors | ModelKind::BlazeposeDetector => {
@@ -322,5 +369,26 @@ fixed_anchor_size = false
         assert!(e.to_string().contains("anchors"), "{e}");
         let e = ModelDescription::from_toml_str("name = 3", Path::new("bad.toml")).unwrap_err();
         assert!(matches!(e, DescriptionError::Parse { .. }));
+    }
+
+    #[test]
+    fn keypoint_rows_need_all_four_keys_and_must_fit() {
+        assert_eq!(ModelDescription::from_toml_str(SSD, Path::new("x")).unwrap().keypoint_layout(), None);
+        let with = |keys: &str| SSD.replace("[anchors]", &format!("{keys}\n[anchors]"));
+        let full = "num_coords = 12\nkeypoint_coord_offset = 4\nnum_keypoints = 4\nnum_values_per_keypoint = 2";
+        let d = ModelDescription::from_toml_str(&with(full), Path::new("x")).unwrap();
+        assert_eq!(
+            d.keypoint_layout(),
+            Some(DetectorKeypointLayout {
+                num_coords: 12,
+                keypoint_coord_offset: 4,
+                num_keypoints: 4,
+                num_values_per_keypoint: 2,
+            })
+        );
+        let e = ModelDescription::from_toml_str(&with("num_coords = 12"), Path::new("x")).unwrap_err();
+        assert!(e.to_string().contains("all four"), "{e}");
+        let e = ModelDescription::from_toml_str(&with(&full.replace("= 12", "= 10")), Path::new("x")).unwrap_err();
+        assert!(e.to_string().contains("do not fit"), "{e}");
     }
 }

@@ -202,10 +202,10 @@ pub fn decode_yolo(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::perception::model_description::{Layout, ModelKind};
+    use crate::model_description::{Layout, ModelKind};
 
     fn ssd_desc() -> ModelDescription {
-        let mut d = crate::perception::preprocess::tests::desc(4, 4, Layout::Nhwc, false);
+        let mut d = crate::preprocess::tests::desc(4, 4, Layout::Nhwc, false);
         d.kind = ModelKind::SsdAnchors;
         d.box_coder = BoxCoder::SsdYxhw;
         d.box_scale = [10.0, 10.0, 5.0, 5.0];
@@ -304,7 +304,7 @@ mod tests {
 
     #[test]
     fn yolo_v5_and_v8_layouts() {
-        let mut d = crate::perception::preprocess::tests::desc(100, 100, Layout::Nchw, false);
+        let mut d = crate::preprocess::tests::desc(100, 100, Layout::Nchw, false);
         d.num_classes = 2;
         d.person_class = 0;
         let rows = [

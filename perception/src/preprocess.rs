@@ -225,7 +225,7 @@ pub fn prepare_input(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::perception::model_description::{BoxCoder, ModelKind, ScoreActivation};
+    use crate::model_description::{BoxCoder, ModelKind, ScoreActivation};
 
     pub(crate) fn desc(w: u32, h: u32, layout: Layout, letterbox: bool) -> ModelDescription {
         ModelDescription {
@@ -255,6 +255,10 @@ pub(crate) mod tests {
             nms_iou_threshold: 0.45,
             nms_algorithm: None,
             anchors: None,
+            num_coords: None,
+            keypoint_coord_offset: None,
+            num_keypoints: None,
+            num_values_per_keypoint: None,
         }
     }
 

@@ -1,11 +1,11 @@
-//! CDT filter cost: `cargo bench -p aircap-companion --bench cdt_update`.
+//! CDT filter cost: `cargo bench -p aircap-perception --bench cdt_update`.
 //! In-order updates, an out-of-order insertion 0.5 s back (replays ~6 steps), and the 30 Hz
 //! estimate.
 
 use std::hint::black_box;
 use std::time::Instant;
 
-use aircap_companion::cdt::{CdtFilter, CdtParams, PersonMeasurement};
+use aircap_perception::cdt::{CdtFilter, CdtParams, PersonMeasurement};
 use aircap_protocol::{MavId, Timestamp};
 use nalgebra::{Matrix3, Vector3};
 

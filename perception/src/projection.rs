@@ -14,7 +14,7 @@
 //! each widened by `scale`·σ, giving the region the detector should look at next.
 
 use aircap_protocol::camera::Intrinsics;
-use aircap_protocol::frames::{CameraPose, Rot};
+use aircap_protocol::frames::{CameraMount, CameraPose, Rot};
 use aircap_protocol::{BoxDetection, PixelRect};
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -261,10 +261,27 @@ pub fn point_to_roi(
     })
 }
 
+/// Pose uncertainty of a camera whose antenna covariance is `antenna_cov_m2` (typical GNSS
+/// figures when unknown); the lever arm follows from the camera pose and the mount.
+pub fn pose_uncertainty(
+    pose: &CameraPose,
+    mount: &CameraMount,
+    antenna_cov_m2: Option<Matrix3<f64>>,
+) -> PoseUncertainty {
+    let mut u = PoseUncertainty::typical();
+    if let Some(c) = antenna_cov_m2 {
+        u.antenna_position_cov_m2 = c;
+    }
+    let enu_from_frd = pose.enu_from_optical * mount.frd_from_optical().inverse();
+    u.lever_arm_enu_m = enu_from_frd * Vector3::from(mount.translation_frd_m);
+    u
+}
+
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use aircap_protocol::frames::{CameraMount, enu_from_frd_euler};
+    use aircap_protocol::frames::enu_from_frd_euler;
 
     fn setup() -> (Intrinsics, CameraPose) {
         let intr = Intrinsics::from_hfov(640, 480, 70f64.to_radians());

@@ -30,7 +30,7 @@ pub enum DetectorError {
 }
 
 /// Something that finds person boxes in a camera frame (full-image pixels, with corner
-/// variances). Implementations are synchronous; [`super::worker::DetectorWorker`] runs them off
+/// variances). Implementations are synchronous; the companion's detector worker runs them off
 /// the control path.
 pub trait PersonDetector: Send {
     /// Provenance for [`aircap_protocol::PersonDetections::detector`].
