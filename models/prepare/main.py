@@ -21,6 +21,8 @@ import anny_body  # noqa: E402
 import deepmimic_motion  # noqa: E402
 import detectors  # noqa: E402
 import manifest  # noqa: E402
+import movenet  # noqa: E402
+import pose_variants  # noqa: E402
 import verify  # noqa: E402
 
 
@@ -80,6 +82,17 @@ def main() -> int:
         s.run("blazepose", _code_hash("detectors.py", "tflite_to_onnx.py", "mediapipe_graphs.py"),
               ["detectors/blazepose_detector.onnx", "detectors/blazepose_landmark_full.onnx"],
               lambda: detectors.prepare_blazepose(cache, s.tmp))
+        # Second keypoint family (TF.js graph -> ONNX) and the other BlazePose landmark sizes;
+        # steps of their own so that adding them rebuilds none of the models above.
+        s.run("movenet", _code_hash("movenet.py", "tfjs_to_onnx.py", "mediapipe_graphs.py"),
+              ["detectors/movenet_thunder.onnx", "detectors/movenet_thunder.toml",
+               "sources/human-models/models/movenet-thunder.json", "sources/human-models/models/movenet-thunder.bin"],
+              lambda: movenet.prepare(cache, s.tmp))
+        s.run("blazepose_variants", _code_hash("pose_variants.py", "detectors.py", "tflite_to_onnx.py", "mediapipe_graphs.py"),
+              ["detectors/blazepose_landmark_lite.onnx", "detectors/blazepose_landmark_heavy.onnx",
+               "detectors/blazepose_landmark_lite.toml", "detectors/blazepose_landmark_heavy.toml",
+               "sources/mediapipe-pose/pose_landmark_lite.tflite", "sources/mediapipe-pose/pose_landmark_heavy.tflite"],
+              lambda: pose_variants.prepare(cache, s.tmp))
         s.run("photo", _code_hash("manifest.py"), ["photos/astronaut.png"], lambda: manifest.copy_photo(cache, s.tmp))
         body_key = _code_hash("anny_body.py")
         s.run("body", body_key, ["body/anny_smpl_layout.npz", "body/anny_smpl_layout_lowres.npz"],
@@ -106,13 +119,15 @@ def main() -> int:
 
 
 def _cleanup(cache: Path) -> None:
-    """Keep only what verify.py and users need: the original .tflite models and licence texts."""
+    """Keep only what verify.py and users need: the original .tflite and TF.js graph models
+    (model.json + weight shards) and licence texts."""
     shutil.rmtree(cache / "tmp", ignore_errors=True)
     src = cache / "sources"
     if not src.exists():
         return
     for p in sorted(src.rglob("*"), reverse=True):
-        if p.is_file() and not (p.suffix == ".tflite" or "LICENSE" in p.name or p.name == "package.json"):
+        tfjs = p.suffix in (".json", ".bin") and p.parent.name == "models" and "human-models" in p.parts
+        if p.is_file() and not (p.suffix == ".tflite" or tfjs or "LICENSE" in p.name or p.name == "package.json"):
             p.unlink()
         elif p.is_dir() and not any(p.iterdir()):
             p.rmdir()

@@ -10,6 +10,11 @@
 3. The body model npz: keys, shapes, row sums, a sane rest pose.
 4. The retargeted motion clips: forward kinematics gives feet on the ground and the head at
    a standing height for upright clips; the walk advances along the body's facing direction.
+5. Every model converted from a TF.js graph model (MoveNet) against its original run by TF.js
+   itself (the pinned @tensorflow/tfjs-* CPU backend in node, models/prepare/tfjs_reference),
+   on random images and on the real photographs (whole, and the person box as a square crop):
+   the final output and every head (the sigmoid heatmaps and the tensors the in-graph decoding
+   gathers from) within the same tolerances as 1.
 """
 from __future__ import annotations
 
@@ -42,16 +47,23 @@ def _worst(a: dict[str, float], b: dict[str, float]) -> dict[str, float]:
     return {k: max(a.get(k, 0.0), b[k]) for k in b}
 
 
+def _is_tfjs(toml_path: Path) -> bool:
+    return tomllib.loads(toml_path.read_text()).get("source_format") == "tfjs_graph_model"
+
+
 def verify_onnx(cache: Path, tomls: list[Path], seeds: int = 3) -> dict[str, object]:
     import onnxruntime as ort
     from ai_edge_litert.interpreter import Interpreter, OpResolverType
 
     sys.path.insert(0, str(HERE))
+    import pose_variants
     from detectors import input_range, tflite_sources
 
-    sources = tflite_sources(cache)
+    sources = {**tflite_sources(cache), **pose_variants.tflite_sources(cache)}
     report: dict[str, object] = {}
     for toml_path in tomls:
+        if _is_tfjs(toml_path):
+            continue
         desc = tomllib.loads(toml_path.read_text())
         onnx_path = toml_path.parent / desc["file"]
         tfl = sources.get(desc["file"])
@@ -298,12 +310,149 @@ def verify_motion(cache: Path) -> dict[str, object]:
     return report
 
 
+TFJS_REFERENCE = HERE / "tfjs_reference"
+
+
+def tfjs_runtime(cache: Path) -> Path:
+    """The pinned TF.js reference runtime (`npm ci` from tfjs_reference/package-lock.json, no
+    install scripts) in CACHE/tools/tfjs_reference, reinstalled when the lock file changes."""
+    import hashlib
+    import shutil
+    import subprocess
+
+    lock = TFJS_REFERENCE / "package-lock.json"
+    key = hashlib.sha256(lock.read_bytes() + (TFJS_REFERENCE / "package.json").read_bytes()).hexdigest()[:16]
+    dst = cache / "tools" / "tfjs_reference"
+    stamp = dst / ".lock.sha256"
+    if not (stamp.exists() and stamp.read_text().strip() == key and (dst / "node_modules").is_dir()):
+        shutil.rmtree(dst, ignore_errors=True)
+        dst.mkdir(parents=True)
+        for f in ("package.json", "package-lock.json"):
+            shutil.copy2(TFJS_REFERENCE / f, dst / f)
+        for attempt in range(1, 4):
+            res = subprocess.run(["npm", "ci", "--ignore-scripts", "--no-audit", "--no-fund", "--silent"], cwd=dst,
+                                 capture_output=True, text=True)
+            if res.returncode == 0:
+                break
+            if attempt == 3:
+                raise VerificationError(f"npm ci of the TF.js reference runtime failed:\n{res.stdout}\n{res.stderr}")
+        stamp.write_text(key + "\n")
+    shutil.copy2(TFJS_REFERENCE / "run_graph_model.js", dst / "run_graph_model.js")
+    return dst
+
+
+def _tfjs_run(runtime: Path, model_json: Path, inputs: list[np.ndarray], outputs: list[str],
+              work: Path) -> list[dict[str, np.ndarray]]:
+    """Run the TF.js graph model once per input (int32 NHWC), returning the named outputs."""
+    import subprocess
+
+    work.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for i, x in enumerate(inputs):
+        x.astype(np.int32).tofile(work / f"in{i}.bin")
+        runs.append({"input": {"file": f"in{i}.bin", "dtype": "int32", "shape": list(x.shape)}})
+    (work / "request.json").write_text(json.dumps({"outputs": outputs, "runs": runs}))
+    res = subprocess.run(["node", str(runtime / "run_graph_model.js"), str(model_json), str(work / "request.json"),
+                          str(work / "out")], capture_output=True, text=True)
+    if res.returncode != 0:
+        raise VerificationError(f"TF.js reference run of {model_json.name} failed:\n{res.stderr[-3000:]}")
+    index = json.loads((work / "out" / "index.json").read_text())
+    result = []
+    for entries in index:
+        r = {}
+        for e in entries:
+            dt = np.int32 if e["dtype"] == "int32" else np.float32
+            r[e["name"]] = np.fromfile(work / "out" / e["file"], dt).reshape(e["shape"])
+        result.append(r)
+    return result
+
+
+def _square_crop(img: np.ndarray, box: list[float]) -> np.ndarray:
+    """The box's square hull (centre kept, side = the longer edge), zero-padded outside the image."""
+    x0, y0, x1, y1 = box
+    side = int(round(max(x1 - x0, y1 - y0)))
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    left, top = int(round(cx - side / 2)), int(round(cy - side / 2))
+    out = np.zeros((side, side, 3), np.uint8)
+    H, W = img.shape[:2]
+    sx0, sy0, sx1, sy1 = max(left, 0), max(top, 0), min(left + side, W), min(top + side, H)
+    out[sy0 - top:sy1 - top, sx0 - left:sx1 - left] = img[sy0:sy1, sx0:sx1]
+    return out
+
+
+def verify_tfjs(cache: Path, tomls: list[Path], seeds: int = 1) -> dict[str, object]:
+    import tempfile
+
+    import onnx
+    import onnxruntime as ort
+
+    sys.path.insert(0, str(HERE))
+    import movenet
+    from tfjs_to_onnx import add_outputs
+
+    tfjs_tomls = [t for t in tomls if _is_tfjs(t)]
+    if not tfjs_tomls:
+        return {}
+    runtime = tfjs_runtime(cache)
+    photos = tomllib.loads((REPO_MODELS / "photos.toml").read_text())["photo"]
+    sources = movenet.tfjs_sources(cache)
+    report: dict[str, object] = {}
+    for toml_path in tfjs_tomls:
+        desc = tomllib.loads(toml_path.read_text())
+        onnx_path = toml_path.parent / desc["file"]
+        src = sources.get(desc["file"])
+        if src is None or not src.exists():
+            raise VerificationError(f"{onnx_path.name}: original TF.js model missing ({src}); re-run prepare --force")
+        graph = json.loads(src.read_text())["modelTopology"]["node"]
+        by_name = {n["name"]: n for n in graph}
+        # The heads: every sigmoid (heatmaps) and every tensor the in-graph decoding gathers from.
+        heads = sorted({n["name"] for n in graph if n["op"] == "Sigmoid"}
+                       | {n["input"][0] for n in graph if n["op"] == "GatherNd" and n["input"][0] in by_name
+                          and by_name[n["input"][0]]["op"] != "GatherNd"})
+        final = desc["landmarks_output"]
+        w, h = desc["input_width"], desc["input_height"]
+        cases: list[tuple[str, np.ndarray]] = [
+            (f"random_seed{s}", np.random.default_rng(s).integers(0, 256, (1, h, w, 3)).astype(np.int32))
+            for s in range(seeds)]
+        for ph in photos:
+            img = _load_png_rgb(cache / ph["file"])
+            cases.append((f"{ph['name']}_whole", np.rint(_resize_bilinear(img, w, h))[None].astype(np.int32)))
+            crop = _square_crop(img, ph["person"][0]["box"])
+            cases.append((f"{ph['name']}_person_crop", np.rint(_resize_bilinear(crop, w, h))[None].astype(np.int32)))
+        model = add_outputs(onnx.load(str(onnx_path)), heads)
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = 1
+        sess = ort.InferenceSession(model.SerializeToString(), so, providers=["CPUExecutionProvider"])
+        with tempfile.TemporaryDirectory(dir=cache) as d:
+            refs = _tfjs_run(runtime, src, [x for _, x in cases], [final, *heads], Path(d))
+        per_out: dict[str, dict[str, float]] = {}
+        per_case: dict[str, object] = {}
+        for (case, x), ref in zip(cases, refs):
+            got = dict(zip([o.name for o in sess.get_outputs()], sess.run(None, {desc["input_name"]: x})))
+            for name in [final, *heads]:
+                if got[name].shape != ref[name].shape:
+                    raise VerificationError(f"{onnx_path.name}: {name} shape {got[name].shape} != TF.js {ref[name].shape}")
+                e = _errors(got[name], ref[name])
+                per_out[name] = _worst(per_out.get(name, {}), e)
+                if name == final:
+                    per_case[case] = {**e, "keypoints_yx_score_tfjs": np.round(ref[name].reshape(-1, 3), 4).tolist()}
+        bad = [n for n, e in per_out.items() if e["rel_l2"] > REL_L2_TOL or e["rel_max"] > REL_MAX_TOL]
+        report[onnx_path.name] = {"reference": "TF.js CPU backend (@tensorflow/tfjs-core/-converter/-backend-cpu 4.22.0, node)",
+                                  "outputs": per_out, "cases": per_case, "input_range": [0, 255]}
+        if bad:
+            raise VerificationError(
+                f"{onnx_path.name} does NOT match its TF.js original on outputs {bad}: "
+                f"{json.dumps({n: per_out[n] for n in bad})} (tolerance rel_l2 <= {REL_L2_TOL}, rel_max <= {REL_MAX_TOL}). "
+                "The converted model is refused.")
+    return report
+
+
 def run_all(cache: Path) -> dict[str, object]:
     tomls = sorted((cache / "detectors").glob("*.toml"))
     if not tomls:
         raise VerificationError(f"no model descriptions in {cache / 'detectors'}: run scripts/prepare-models.sh")
-    return {"onnx_vs_litert": verify_onnx(cache, tomls), "photo_detection": verify_photo(cache),
-            "body": verify_body(cache), "motion": verify_motion(cache)}
+    return {"onnx_vs_litert": verify_onnx(cache, tomls), "onnx_vs_tfjs": verify_tfjs(cache, tomls),
+            "photo_detection": verify_photo(cache), "body": verify_body(cache), "motion": verify_motion(cache)}
 
 
 def main() -> int:
@@ -325,6 +474,9 @@ def main_with(cache: Path, out: Path | None = None) -> int:
     for model, r in report["onnx_vs_litert"].items():  # type: ignore[union-attr]
         worst = max(e["rel_l2"] for e in r["outputs"].values())
         print(f"  {model}: worst rel_l2 {worst:.2e} (max abs {max(e['max_abs'] for e in r['outputs'].values()):.2e})")
+    for model, r in report["onnx_vs_tfjs"].items():  # type: ignore[union-attr]
+        worst = max(e["rel_l2"] for e in r["outputs"].values())
+        print(f"  {model} vs TF.js: worst rel_l2 {worst:.2e} (max abs {max(e['max_abs'] for e in r['outputs'].values()):.2e})")
     for ph, r in report["photo_detection"].items():  # type: ignore[union-attr]
         print(f"  SSD on {ph}: person {r['person_score']:.2f}, IoU {r['iou']:.2f}")
     print(f"  body: {json.dumps(report['body'])}")
