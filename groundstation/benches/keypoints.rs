@@ -13,9 +13,9 @@ mod scene;
 
 use std::time::Duration;
 
-use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_groundstation::keypoints2d::warp::{Normalisation, sample_roi};
 use aircap_groundstation::keypoints2d::{BlazePose, KeypointConfig, ModelFiles, RotatedRoi};
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use criterion::{Criterion, black_box};
 
 fn main() {

@@ -18,8 +18,8 @@ mod scene;
 
 use std::path::PathBuf;
 
-use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_groundstation::keypoints2d::{BlazePose, KeypointConfig, ModelFiles, PersonKeypoints};
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use anyhow::{Context, anyhow};
 
 fn draw_person(c: &mut draw::Canvas, p: &PersonKeypoints) {

@@ -63,7 +63,11 @@ fn coco(name: &str) -> usize {
 }
 
 fn mediapipe(name: &str) -> usize {
-    KeypointLayout::MediaPipe33.names().iter().position(|n| *n == name).unwrap()
+    KeypointLayout::MediaPipe33
+        .names()
+        .iter()
+        .position(|n| *n == name)
+        .unwrap()
 }
 
 #[test]
@@ -72,7 +76,10 @@ fn movenet_finds_the_upright_person_in_the_real_photograph_and_agrees_with_blaze
     let photos = photos::load_photos(&photos::photos_toml(), &files.models_dir).unwrap_or_else(|e| panic!("{e}"));
     assert!(!photos.is_empty());
     let mut mn = movenet(&files);
-    assert_eq!((mn.model_name(), mn.layout()), ("movenet_thunder", KeypointLayout::Coco17));
+    assert_eq!(
+        (mn.model_name(), mn.layout()),
+        ("movenet_thunder", KeypointLayout::Coco17)
+    );
     let mut bp = BlazePose::load(&files, KeypointConfig::default()).unwrap_or_else(|e| panic!("{e}"));
     for photo in &photos {
         let img = RgbImage::new(photo.width_px, photo.height_px, &photo.rgb).unwrap();
@@ -81,18 +88,34 @@ fn movenet_finds_the_upright_person_in_the_real_photograph_and_agrees_with_blaze
             check_shape(&p);
             let k = |n: &str| p.keypoints[coco(n)];
             let (nose, ls, rs) = (k("nose"), k("left_shoulder"), k("right_shoulder"));
-            println!("{}: nose {nose:?} shoulders {ls:?} {rs:?}, score {:.2}", photo.name, p.presence);
+            println!(
+                "{}: nose {nose:?} shoulders {ls:?} {rs:?}, score {:.2}",
+                photo.name, p.presence
+            );
             for (n, kp) in [("nose", nose), ("left_shoulder", ls), ("right_shoulder", rs)] {
-                assert!(kp.confidence >= 0.5, "{}: {n} confidence {:.2}", photo.name, kp.confidence);
+                assert!(
+                    kp.confidence >= 0.5,
+                    "{}: {n} confidence {:.2}",
+                    photo.name,
+                    kp.confidence
+                );
                 let inside = kp.x_px >= reference.x_min_px
                     && kp.x_px <= reference.x_max_px
                     && kp.y_px >= reference.y_min_px
                     && kp.y_px <= reference.y_max_px;
-                assert!(inside, "{}: {n} {kp:?} outside the person box {reference:?}", photo.name);
+                assert!(
+                    inside,
+                    "{}: {n} {kp:?} outside the person box {reference:?}",
+                    photo.name
+                );
             }
             // Upright, facing the camera: nose above the shoulders, the person's left on the
             // image's right.
-            assert!(nose.y_px < ls.y_px && nose.y_px < rs.y_px, "{}: nose below a shoulder", photo.name);
+            assert!(
+                nose.y_px < ls.y_px && nose.y_px < rs.y_px,
+                "{}: nose below a shoulder",
+                photo.name
+            );
             assert!(ls.x_px > rs.x_px, "{}: shoulders swapped", photo.name);
             // The other family on the same box: the shared head/shoulder points agree within
             // 5 % of the box height (different training data, same anatomy).
@@ -102,7 +125,11 @@ fn movenet_finds_the_upright_person_in_the_real_photograph_and_agrees_with_blaze
                 let (a, b) = (p.keypoints[coco(n)], q.keypoints[mediapipe(n)]);
                 let d = (a.x_px - b.x_px).hypot(a.y_px - b.y_px);
                 println!("{}: {n} MoveNet vs BlazePose {d:.1} px ({:.3} h)", photo.name, d / h);
-                assert!(d < 0.05 * h, "{}: {n} MoveNet {a:?} vs BlazePose {b:?}: {d:.1} px", photo.name);
+                assert!(
+                    d < 0.05 * h,
+                    "{}: {n} MoveNet {a:?} vs BlazePose {b:?}: {d:.1} px",
+                    photo.name
+                );
             }
         }
     }

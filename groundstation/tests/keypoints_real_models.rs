@@ -23,8 +23,8 @@ mod photos;
 #[path = "../examples/support/scene.rs"]
 mod scene;
 
-use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_groundstation::keypoints2d::{BlazePose, KeypointConfig, MEDIAPIPE33_LEN, ModelFiles, PersonKeypoints};
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_protocol::PixelRect;
 
 /// Figures at least this tall (pixels) are "large".

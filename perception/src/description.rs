@@ -119,12 +119,18 @@ mod tests {
         let e = parse::<Toy>("name = 't'\nfile = 't.onnx'\nside = 0", Path::new("t.toml")).unwrap_err();
         assert_eq!(e.to_string(), "toy description t: side: zero");
         let e = parse::<Toy>("name = 't'", Path::new("dir/t.toml")).unwrap_err();
-        assert!(matches!(e, DescriptionError::Parse { .. }) && e.to_string().contains("dir/t.toml"), "{e}");
+        assert!(
+            matches!(e, DescriptionError::Parse { .. }) && e.to_string().contains("dir/t.toml"),
+            "{e}"
+        );
         let e = load::<Toy>(Path::new("/nonexistent/t.toml")).unwrap_err();
         assert!(
             matches!(e, DescriptionError::Read { .. }) && e.to_string().contains("prepare-models.sh"),
             "{e}"
         );
-        assert_eq!(model_path(Path::new("/m/d/t.toml"), "t.onnx"), PathBuf::from("/m/d/t.onnx"));
+        assert_eq!(
+            model_path(Path::new("/m/d/t.toml"), "t.onnx"),
+            PathBuf::from("/m/d/t.onnx")
+        );
     }
 }

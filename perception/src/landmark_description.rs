@@ -164,7 +164,8 @@ impl LandmarkDescription {
                 format!("{:?} (expected {MOVENET_VALUES:?})", self.landmark_values),
             ));
         }
-        if self.input_dtype == InputDtype::Int32 && (self.normalize_mean != [0.0; 3] || self.normalize_std != [1.0; 3]) {
+        if self.input_dtype == InputDtype::Int32 && (self.normalize_mean != [0.0; 3] || self.normalize_std != [1.0; 3])
+        {
             return Err(self.invalid(
                 "normalize_mean/normalize_std",
                 "an int32 input takes the raw 0..255 values (mean 0, std 1)",
@@ -181,7 +182,12 @@ impl LandmarkDescription {
     /// Checks that the model's keypoints are `expected`, in that order (the layout the caller
     /// decodes with, e.g. `aircap_body::keypoints::KeypointLayout::MediaPipe33.names()`).
     pub fn require_keypoint_names(&self, expected: &[&str]) -> Result<(), DescriptionError> {
-        if self.keypoint_names.iter().map(String::as_str).ne(expected.iter().copied()) {
+        if self
+            .keypoint_names
+            .iter()
+            .map(String::as_str)
+            .ne(expected.iter().copied())
+        {
             let first_difference = self
                 .keypoint_names
                 .iter()
@@ -302,8 +308,7 @@ keypoint_names = [{}]
         )
         .unwrap_err();
         assert!(e.to_string().contains("square"), "{e}");
-        let e = LandmarkDescription::from_toml_str(&toml_text().replace(", \"k32\"", ""), Path::new("x"))
-            .unwrap_err();
+        let e = LandmarkDescription::from_toml_str(&toml_text().replace(", \"k32\"", ""), Path::new("x")).unwrap_err();
         assert!(e.to_string().contains("keypoint_names"), "{e}");
         let e = LandmarkDescription::from_toml_str(
             &toml_text().replace("num_landmarks = 39", "num_landmarks = 33"),
@@ -347,7 +352,10 @@ keypoint_names = [{}]
     #[test]
     fn the_movenet_family_has_its_own_layout_and_int32_input() {
         let d = LandmarkDescription::from_toml_str(&movenet_toml(), Path::new("m.toml")).unwrap();
-        assert_eq!((d.kind, d.input_dtype), (LandmarkKind::MovenetSinglepose, InputDtype::Int32));
+        assert_eq!(
+            (d.kind, d.input_dtype),
+            (LandmarkKind::MovenetSinglepose, InputDtype::Int32)
+        );
         assert_eq!(d.presence_output_name(), "");
         let e = LandmarkDescription::from_toml_str(
             &movenet_toml().replace(r#"["y_norm", "x_norm", "score"]"#, r#"["x_norm", "y_norm", "score"]"#),
@@ -356,7 +364,10 @@ keypoint_names = [{}]
         .unwrap_err();
         assert!(e.to_string().contains("landmark_values"), "{e}");
         let e = LandmarkDescription::from_toml_str(
-            &movenet_toml().replace("normalize_std = [1.0, 1.0, 1.0]", "normalize_std = [255.0, 255.0, 255.0]"),
+            &movenet_toml().replace(
+                "normalize_std = [1.0, 1.0, 1.0]",
+                "normalize_std = [255.0, 255.0, 255.0]",
+            ),
             Path::new("m"),
         )
         .unwrap_err();
@@ -384,7 +395,10 @@ keypoint_names = [{}]
         d.require_keypoint_names(&expected).unwrap();
         expected[5] = "snout";
         let e = d.require_keypoint_names(&expected).unwrap_err();
-        assert!(e.to_string().contains("keypoint_names") && e.to_string().contains("index 5"), "{e}");
+        assert!(
+            e.to_string().contains("keypoint_names") && e.to_string().contains("index 5"),
+            "{e}"
+        );
         let e = d.require_keypoint_names(&expected[..17]).unwrap_err();
         assert!(e.to_string().contains("17 names"), "{e}");
     }

@@ -373,7 +373,12 @@ fixed_anchor_size = false
 
     #[test]
     fn keypoint_rows_need_all_four_keys_and_must_fit() {
-        assert_eq!(ModelDescription::from_toml_str(SSD, Path::new("x")).unwrap().keypoint_layout(), None);
+        assert_eq!(
+            ModelDescription::from_toml_str(SSD, Path::new("x"))
+                .unwrap()
+                .keypoint_layout(),
+            None
+        );
         let with = |keys: &str| SSD.replace("[anchors]", &format!("{keys}\n[anchors]"));
         let full = "num_coords = 12\nkeypoint_coord_offset = 4\nnum_keypoints = 4\nnum_values_per_keypoint = 2";
         let d = ModelDescription::from_toml_str(&with(full), Path::new("x")).unwrap();

@@ -277,7 +277,6 @@ pub fn pose_uncertainty(
     u
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

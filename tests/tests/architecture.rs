@@ -137,9 +137,9 @@ fn runtime_dependencies(manifest: &str) -> String {
 }
 
 fn depends_on(deps: &str, name: &str) -> bool {
-    deps.lines()
-        .map(str::trim_start)
-        .any(|l| l.starts_with(&format!("{name}.")) || l.starts_with(&format!("{name} ")) || l.starts_with(&format!("{name}=")))
+    deps.lines().map(str::trim_start).any(|l| {
+        l.starts_with(&format!("{name}.")) || l.starts_with(&format!("{name} ")) || l.starts_with(&format!("{name}="))
+    })
 }
 
 #[test]

@@ -14,8 +14,8 @@ use aircap_protocol::frames::{CameraMount, CameraPose};
 use aircap_protocol::{CameraCalibration, CameraFrame, MavId, PersonDetections, PersonEstimate, VehicleState};
 use nalgebra::{Matrix3, Vector3};
 
-pub use aircap_perception::projection::pose_uncertainty;
 use aircap_perception::cdt::{CdtFilter, InvalidCdtParams, MeasurementOutcome, Observer, PersonMeasurement};
+pub use aircap_perception::projection::pose_uncertainty;
 use aircap_perception::projection::{PersonModel, PoseUncertainty, box_to_point, point_to_roi};
 use aircap_perception::roi::RoiFeedback;
 

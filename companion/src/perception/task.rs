@@ -12,15 +12,15 @@ use tokio::sync::{broadcast, mpsc};
 pub use super::loop_core::{LoopCounters, PerceptionCore, StateOutput};
 pub use super::task_config::{DEFAULT_MODEL_DESCRIPTION, DetectorChoice, PerceptionConfig};
 
+use super::worker::DetectorWorker;
+use crate::camera::CapturedFrame;
+use crate::recording::topics;
+use crate::sharing::{TeamLink, TeamLinkOptions, TeamMessage, TeamUpdate};
+use aircap_perception::cdt::InvalidCdtParams;
 use aircap_perception::detector::{DetectorError, PersonDetector};
 use aircap_perception::onnx_detector::{DetectorConfig, OnnxDetector};
 use aircap_perception::runtime::{default_models_dir, ort_library_path};
 use aircap_perception::sim_detector::SimDetector;
-use super::worker::DetectorWorker;
-use crate::camera::CapturedFrame;
-use aircap_perception::cdt::InvalidCdtParams;
-use crate::recording::topics;
-use crate::sharing::{TeamLink, TeamLinkOptions, TeamMessage, TeamUpdate};
 
 /// Something to record: the recorder side maps it to `Recorder::record_json(topic,
 /// schemas::aircap(type_name), stamp, &value)`.

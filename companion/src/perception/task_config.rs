@@ -4,11 +4,11 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
+use aircap_perception::cdt::CdtParams;
 use aircap_perception::projection::PersonModel;
 use aircap_perception::roi::RoiPolicy;
 use aircap_perception::runtime::default_models_dir;
 use aircap_perception::sim_detector::SimDetectorParams;
-use aircap_perception::cdt::CdtParams;
 
 /// The default model description, relative to the model cache.
 pub const DEFAULT_MODEL_DESCRIPTION: &str = "detectors/ssd_mobilenetv2_oidv4.toml";

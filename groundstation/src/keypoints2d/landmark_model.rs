@@ -8,10 +8,10 @@ use ort::session::Session;
 use super::error::KeypointError;
 use aircap_perception::landmark_description::{LandmarkDescription, LandmarkKind};
 
-use super::types::mediapipe33_names;
 use super::landmarks::{DecodedLandmarks, decode_landmarks};
 use super::roi::RotatedRoi;
 use super::session::{open_session, run_nhwc};
+use super::types::mediapipe33_names;
 use super::warp::{Normalisation, sample_roi};
 
 pub struct LandmarkModel {

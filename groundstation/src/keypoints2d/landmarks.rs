@@ -4,9 +4,9 @@
 
 use aircap_protocol::PixelRect;
 
-use aircap_perception::landmark_description::{AUX_LANDMARKS, LandmarkDescription};
 use super::roi::{POSE_ROI_SCALE, RotatedRoi};
 use super::types::{Keypoint2d, MEDIAPIPE33_LEN};
+use aircap_perception::landmark_description::{AUX_LANDMARKS, LandmarkDescription};
 
 /// A keypoint counts as present for the person box at this presence probability.
 pub const PRESENT_THRESHOLD: f64 = 0.5;

@@ -119,7 +119,10 @@ mod tests {
         assert_eq!(d.keypoints[2].confidence, 1.0, "scores are clamped");
         // Box of the three confident points; the rest (score 0) are ignored.
         let b = d.person_box(1000, 1000, &roi().bounds());
-        assert_eq!((b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px), (90.0, 30.0, 120.0, 70.0));
+        assert_eq!(
+            (b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px),
+            (90.0, 30.0, 120.0, 70.0)
+        );
         assert!((d.person_score() - (0.9 + 0.8 + 1.0) / 17.0).abs() < 1e-6);
     }
 
@@ -138,6 +141,9 @@ mod tests {
         // No confident keypoint: the fallback box, clipped to the image.
         let d = decode_movenet(&roi(), &[0.0; 51]).unwrap();
         let b = d.person_box(110, 60, &roi().bounds());
-        assert_eq!((b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px), (80.0, 30.0, 109.5, 59.5));
+        assert_eq!(
+            (b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px),
+            (80.0, 30.0, 109.5, 59.5)
+        );
     }
 }

@@ -45,7 +45,9 @@ impl PoseDetectorModel {
             )));
         }
         let layout = desc.keypoint_layout().ok_or_else(|| {
-            layout_err("no keypoint layout (num_coords, keypoint_coord_offset, num_keypoints, num_values_per_keypoint)".into())
+            layout_err(
+                "no keypoint layout (num_coords, keypoint_coord_offset, num_keypoints, num_values_per_keypoint)".into(),
+            )
         })?;
         check_alignment_layout(&layout).map_err(|e| layout_err(e.to_string()))?;
         let anchors = desc.anchors.as_ref().map(ssd_anchors).unwrap_or_default();
