@@ -5,7 +5,15 @@
 //! without the models they FAIL, unless `AIRCAP_ALLOW_MISSING_MODELS=1`.
 //!
 //! Bounds (the 12 COCO keypoints that are SMPL joints, relative to the true box height h):
-//! BOUNDS_NOTE
+//! figures ≥ 100 px: per view median < 8 %, every joint < 20 %, pooled median < 5 %; ~60 px
+//! figures: per view median < 15 %, every joint < 35 %, pooled median < 10 %. BlazePose's
+//! measured 1.8 % / 4.6 % pooled (keypoints_real_models.rs) with 6/15/4 % bounds; MoveNet's are
+//! looser by 2 points because COCO annotates hips and shoulders further from the SMPL joint
+//! centres than MediaPipe does, and these bounds were set before a measurement on this machine
+//! (the run prints every view's numbers: tighten them from that). A swapped side or a limb on the
+//! wrong bone still fails them (≥ 10 % on large figures, ~20 % on any).
+//! On the photograph (measured in Python with the same crop, ONNX Runtime): nose 0.81, shoulders
+//! 0.65 / 0.82 confidence.
 
 #[path = "../examples/support/eval.rs"]
 mod eval;
@@ -26,9 +34,9 @@ const LARGE_PX: f64 = 100.0;
 /// (per-view median, per-view max, pooled median) error bounds as fractions of h.
 fn bounds(box_height_px: f64) -> (f64, f64, f64) {
     if box_height_px >= LARGE_PX {
-        (0.06, 0.15, 0.04)
+        (0.08, 0.20, 0.05)
     } else {
-        (0.15, 0.35, 0.08)
+        (0.15, 0.35, 0.10)
     }
 }
 const MIN_IOU: f64 = 0.5;
@@ -118,7 +126,8 @@ fn movenet_finds_the_upright_person_in_the_real_photograph_and_agrees_with_blaze
             );
             assert!(ls.x_px > rs.x_px, "{}: shoulders swapped", photo.name);
             // The other family on the same box: the shared head/shoulder points agree within
-            // 5 % of the box height (different training data, same anatomy).
+            // 8 % of the box height (different training data and annotation conventions, same
+            // anatomy; a left/right swap costs ~45 % here, the shoulders being ~230 px apart).
             let q = bp.keypoints_in_box(&img, reference).unwrap();
             let h = reference.height_px();
             for n in ["nose", "left_shoulder", "right_shoulder", "left_eye", "right_eye"] {
