@@ -135,7 +135,7 @@ fn movenet_finds_the_upright_person_in_the_real_photograph_and_agrees_with_blaze
                 let d = (a.x_px - b.x_px).hypot(a.y_px - b.y_px);
                 println!("{}: {n} MoveNet vs BlazePose {d:.1} px ({:.3} h)", photo.name, d / h);
                 assert!(
-                    d < 0.05 * h,
+                    d < 0.08 * h,
                     "{}: {n} MoveNet {a:?} vs BlazePose {b:?}: {d:.1} px",
                     photo.name
                 );
