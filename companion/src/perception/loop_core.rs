@@ -10,7 +10,7 @@
 
 use std::collections::BTreeMap;
 
-use aircap_protocol::frames::{CameraMount, CameraPose};
+use aircap_protocol::frames::CameraPose;
 use aircap_protocol::{CameraCalibration, CameraFrame, MavId, PersonDetections, PersonEstimate, VehicleState};
 use nalgebra::{Matrix3, Vector3};
 
