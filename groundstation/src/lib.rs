@@ -5,5 +5,6 @@
 
 pub mod fit;
 pub mod keypoints2d;
+pub mod offline;
 pub mod operator;
 pub mod tracking_eval;

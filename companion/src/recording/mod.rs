@@ -31,6 +31,9 @@ pub use schemas::Schema;
 pub mod topics {
     pub const IMAGE: &str = "/camera/image";
     pub const CALIBRATION: &str = "/camera/calibration";
+    /// The full `aircap.CameraCalibration` (intrinsics and the camera's mount on the MAV),
+    /// which the Foxglove calibration cannot hold; the offline job needs the mount.
+    pub const CAMERA_MOUNT: &str = "/camera/aircap_calibration";
     pub const POSE: &str = "/vehicle/pose";
     pub const STATE: &str = "/vehicle/state";
     pub const DETECTIONS: &str = "/perception/detections";
@@ -276,6 +279,7 @@ impl Recorder {
     pub fn record_calibration(&self, stamp: Timestamp, c: &CameraCalibration) {
         let fox = schemas::camera_calibration(stamp, &c.camera, &c.intrinsics);
         self.record_json(topics::CALIBRATION, schemas::CAMERA_CALIBRATION, stamp, &fox);
+        self.record_json(topics::CAMERA_MOUNT, schemas::aircap("CameraCalibration"), stamp, c);
     }
 
     /// Finish the file (summary, footer). Returns the counts.

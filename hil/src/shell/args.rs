@@ -67,6 +67,10 @@ pub struct Args {
     /// Render sample frames of the scenario into this directory and exit.
     #[arg(long, value_name = "DIR")]
     pub render_samples: Option<PathBuf>,
+    /// Record the ground truth (person, vehicles, calibrations, camera shutters) into this MCAP
+    /// file, e.g. `recordings/<session>/truth.mcap` for `aircap-gs fit --reference`.
+    #[arg(long, value_name = "FILE")]
+    pub truth_record: Option<PathBuf>,
     /// Print the endpoints and exit.
     #[arg(long)]
     pub print_endpoints: bool,

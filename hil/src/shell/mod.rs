@@ -5,6 +5,7 @@ pub mod args;
 mod links;
 mod publish;
 mod samples;
+mod truth_record;
 
 use std::time::{Duration, Instant};
 
@@ -24,6 +25,7 @@ use tokio::sync::mpsc;
 use args::Args;
 use links::{Inbound, open_link};
 use publish::{Outgoing, Publishers};
+use truth_record::{CaptureRecord, TruthRecorder};
 
 /// Simulated time between truth messages.
 const TRUTH_PERIOD_S: f64 = 1.0 / 30.0;
@@ -183,6 +185,13 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         }
     }
 
+    let mut truth_rec = match &args.truth_record {
+        Some(p) => {
+            println!("  truth recorded to {}", p.display());
+            Some(TruthRecorder::create(p)?)
+        }
+        None => None,
+    };
     println!("aircap-hil: running");
     let wall0 = Instant::now();
     let wall_anchored = args.speed > 0.0 && !args.keep_scenario_clock;
@@ -229,25 +238,45 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             if render_on {
                 for c in ev.captures {
                     frames_queued += 1;
-                    if job_txs[c.mav_index % n_workers].try_send(c).is_err() {
+                    let (mav, seq, stamp) = (c.mav, c.seq, c.stamp);
+                    let rendered = job_txs[c.mav_index % n_workers].try_send(c).is_ok();
+                    if !rendered {
                         // Rendering cannot keep up: drop rather than slow the physics.
                         frames_dropped += 1;
+                    }
+                    if let Some(r) = truth_rec.as_mut() {
+                        r.capture(&CaptureRecord { mav, seq, stamp, rendered });
                     }
                 }
             }
             let t = world.elapsed_s();
+            if let Some(r) = truth_rec.as_mut().filter(|_| t >= next_truth_s) {
+                for i in 0..world.num_mavs() {
+                    r.vehicle(&world.vehicle_truth(i));
+                }
+                r.person(&world.person_truth());
+                if t >= next_calibration_s {
+                    for i in 0..world.num_mavs() {
+                        r.calibration(world.now(), &world.camera_calibration(i));
+                    }
+                }
+            }
             if zenoh_eps.is_some() && t >= next_truth_s {
-                next_truth_s = t + TRUTH_PERIOD_S;
                 for i in 0..world.num_mavs() {
                     let _ = out_tx.try_send(Outgoing::Vehicle(i, world.vehicle_truth(i)));
                 }
                 let _ = out_tx.try_send(Outgoing::Person(world.person_truth()));
             }
+            if t >= next_truth_s {
+                next_truth_s = t + TRUTH_PERIOD_S;
+            }
             if zenoh_eps.is_some() && t >= next_calibration_s {
-                next_calibration_s = t + 1.0;
                 for i in 0..world.num_mavs() {
                     let _ = out_tx.try_send(Outgoing::Calibration(i, world.camera_calibration(i)));
                 }
+            }
+            if t >= next_calibration_s {
+                next_calibration_s = t + 1.0;
             }
         }
         if args.duration.is_some_and(|d| world.elapsed_s() >= d) {
@@ -265,6 +294,12 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     drop(job_txs);
     for w in workers {
         let _ = w.join();
+    }
+    if let Some(r) = truth_rec.take() {
+        if r.dropped > 0 {
+            tracing::warn!(dropped = r.dropped, "truth records dropped (writer queue full)");
+        }
+        r.finish()?;
     }
     let wall = wall0.elapsed().as_secs_f64();
     println!(

@@ -1,0 +1,445 @@
+//! `aircap-gs fit`: the whole offline job, stage by stage, with a progress bar per stage and
+//! the time of each (throughput in the report). The stages are the pure cores in the sibling
+//! modules; this file only moves data between them, the files and the models.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use aircap_body::{BodyModel, Shape};
+use aircap_companion::cdt::CdtParams;
+use aircap_companion::perception::projection::PersonModel;
+use aircap_companion::perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
+use aircap_protocol::{CameraCalibration, PixelRect, Timestamp};
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::Vector2;
+
+use crate::fit::observation::{Detection, Keypoint2d};
+use crate::fit::prior::GaussianPosePrior;
+use crate::fit::{FitConfig, FrameObservation};
+use crate::keypoints2d::{BlazePose, KeypointConfig, ModelFiles};
+use aircap_body::keypoints::KeypointLayout;
+
+use super::bvh::{TimedPose, resample, write_bvh};
+use super::error::OfflineError;
+use super::evaluate;
+use super::images::for_each_image;
+use super::keypoint_cache::{CachedKeypoints, KeypointCache};
+use super::mcap_stream::for_each_message;
+use super::outputs::{frames_out, write_json, write_npz};
+use super::poses::camera_pose_at;
+use super::range::{RelativeRange, TimeRange};
+use super::reference::Reference;
+use super::report::{Report, StageTime, write_report};
+use super::session::{index_session, session_files};
+use super::step2::{DetectedImage, refine};
+use super::step3::{Extrinsics, ImageKeypoints, camera_streams, fit_variants, frames};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct FitJob {
+    pub session: PathBuf,
+    pub out: PathBuf,
+    pub range: RelativeRange,
+    /// The reference (hil `truth.mcap`); default: a `truth*.mcap` in the session folder.
+    pub reference: Option<PathBuf>,
+    pub body_model: Option<PathBuf>,
+    pub models_dir: PathBuf,
+    /// Keypoint cache; default `<session>/cache`.
+    pub cache_dir: Option<PathBuf>,
+    /// Other cameras join a reference-camera frame within this many seconds.
+    pub max_offset_s: f64,
+    /// Ground height (ENU up); default: the mean take-off height of the MAVs.
+    pub ground_height_m: Option<f64>,
+    pub progress: bool,
+    /// BVH frame rate.
+    pub bvh_fps: f64,
+}
+
+/// Key numbers of a finished run (the one-screen summary).
+#[derive(Debug, Clone)]
+pub struct JobSummary {
+    pub out: PathBuf,
+    pub report: PathBuf,
+    pub bvh: PathBuf,
+    pub npz: PathBuf,
+    pub frames_fitted: usize,
+    pub text: String,
+    pub report_data: Report,
+}
+
+fn bar(progress: bool, len: u64, stage: &str) -> ProgressBar {
+    if !progress {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(len);
+    b.set_style(
+        ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} {per_sec} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    b.set_prefix(stage.to_string());
+    b
+}
+
+fn session_start(files: &[PathBuf]) -> Option<Timestamp> {
+    files
+        .iter()
+        .filter_map(|f| {
+            let mut first = None;
+            for_each_message(f, |m| {
+                first = Some(m.log_time);
+                std::ops::ControlFlow::Break(())
+            })
+            .ok()?;
+            first
+        })
+        .min()
+}
+
+pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
+    let t_job = Instant::now();
+    let mut stages: Vec<StageTime> = Vec::new();
+    std::fs::create_dir_all(&job.out).map_err(|e| OfflineError::output(&job.out, e))?;
+
+    // --- index
+    let t = Instant::now();
+    let (files, refs) = session_files(&job.session)?;
+    let start = session_start(&files).ok_or_else(|| OfflineError::Session {
+        path: job.session.clone(),
+        reason: "no MAV recording holds a readable message".into(),
+    })?;
+    let range = job.range.resolve(start);
+    let index = index_session(&job.session, &range)?;
+    let n_images: usize = index.mavs.iter().map(|m| m.image_stamps.len()).sum();
+    if n_images == 0 {
+        let (a, b) = index.span().unwrap_or((start, start));
+        return Err(OfflineError::Range {
+            range: job.range.to_string(),
+            reason: format!(
+                "no images in it; the session's recordings span 0..{:.1} s",
+                b.seconds_since(a).max(0.0)
+            ),
+        });
+    }
+    let mut skipped = index.skipped.clone();
+    let mut calibrations: Vec<CameraCalibration> = Vec::new();
+    let mut mavs = Vec::new();
+    for m in &index.mavs {
+        match m.calibration() {
+            Ok(c) => {
+                calibrations.push(c);
+                mavs.push(m.clone());
+            }
+            Err(e) => skipped.push(super::mcap_stream::Skipped {
+                file: m.file.clone(),
+                channel: None,
+                time: None,
+                reason: e.to_string(),
+            }),
+        }
+    }
+    if mavs.is_empty() {
+        return Err(OfflineError::NothingToFit("no MAV recorded a camera calibration with its mount".into()));
+    }
+    let reference_path = job.reference.clone().or_else(|| refs.first().cloned());
+    let reference = reference_path.as_deref().map(Reference::load).transpose()?;
+    if let Some(r) = &reference {
+        skipped.extend(r.skipped.iter().cloned());
+    }
+    stages.push(StageTime::new("index", files.len(), "files", t.elapsed().as_secs_f64()));
+
+    // --- Step 2a: the person detector on every frame
+    let t = Instant::now();
+    let files_m = ModelFiles::in_dir(&job.models_dir).map_err(|e| OfflineError::Models(e.to_string()))?;
+    let mut detector = OnnxDetector::load(
+        &files_m.ssd,
+        &files_m.ort_library,
+        DetectorConfig {
+            intra_threads: 2,
+            ..DetectorConfig::default()
+        },
+    )
+    .map_err(|e| OfflineError::Models(e.to_string()))?;
+    let detector_name = detector.description().name.clone();
+    let pb = bar(job.progress, n_images as u64, "detect");
+    let mut detected: Vec<DetectedImage> = Vec::new();
+    let mut no_pose = 0usize;
+    for (mi, m) in mavs.iter().enumerate() {
+        let mount = calibrations[mi].mount;
+        let s = for_each_image(
+            &m.file,
+            &range,
+            |_| true,
+            |img| {
+                pb.inc(1);
+                let Some((pose, cov)) = camera_pose_at(&m.states, &mount, img.stamp) else {
+                    no_pose += 1;
+                    return;
+                };
+                let boxes = RgbImage::new(img.width_px, img.height_px, &img.rgb)
+                    .ok()
+                    .and_then(|rgb| detector.detect_rgb(&rgb, CropRect::full(img.width_px, img.height_px)).ok())
+                    .unwrap_or_default();
+                detected.push(DetectedImage {
+                    mav_index: mi,
+                    stamp: img.stamp,
+                    believed_pose: pose,
+                    antenna_cov_m2: cov,
+                    boxes,
+                });
+            },
+        )?;
+        skipped.extend(s);
+    }
+    pb.finish_and_clear();
+    stages.push(StageTime::new("detect", detected.len(), "frames", t.elapsed().as_secs_f64()));
+
+    // --- Step 2b: fleet filter + RTS smoother, ROIs, corrected extrinsics
+    let t = Instant::now();
+    let person = PersonModel::default();
+    let step2 = refine(&calibrations, &detected, &CdtParams::default(), &person, 2.0);
+    stages.push(StageTime::new("smooth", step2.images.len(), "frames", t.elapsed().as_secs_f64()));
+
+    // --- 2D keypoints on the ROI crops (cached)
+    let t = Instant::now();
+    let cache_dir = job.cache_dir.clone().unwrap_or_else(|| job.session.join("cache"));
+    let mut blaze: Option<BlazePose> = None;
+    let detector_id = "blazepose_full";
+    let layout = KeypointLayout::MediaPipe33;
+    let mut keypoints: ImageKeypoints = BTreeMap::new();
+    let with_box: usize = step2.images.iter().filter(|i| i.person_box.is_some()).count();
+    let pb = bar(job.progress, with_box as u64, "keypoints");
+    let (mut hits, mut misses) = (0, 0);
+    for (mi, m) in mavs.iter().enumerate() {
+        let mut cache = KeypointCache::open(&cache_dir, m.mav, detector_id, layout.id());
+        let boxes: BTreeMap<Timestamp, PixelRect> = step2
+            .images
+            .iter()
+            .filter(|i| i.mav_index == mi)
+            .filter_map(|i| i.person_box.filter(|b| b.area_px2() >= 16.0).map(|b| (i.stamp, b)))
+            .collect();
+        let mut results: BTreeMap<Timestamp, CachedKeypoints> = BTreeMap::new();
+        let mut todo = Vec::new();
+        for (stamp, b) in &boxes {
+            match cache.get(*stamp, b) {
+                Some(k) => {
+                    results.insert(*stamp, k);
+                    pb.inc(1);
+                }
+                None => todo.push(*stamp),
+            }
+        }
+        if !todo.is_empty() {
+            if blaze.is_none() {
+                blaze = Some(
+                    BlazePose::load(
+                        &files_m,
+                        KeypointConfig {
+                            intra_threads: 2,
+                            ..KeypointConfig::default()
+                        },
+                    )
+                    .map_err(|e| OfflineError::Models(e.to_string()))?,
+                );
+            }
+            let model = blaze.as_mut().expect("loaded above");
+            let want: std::collections::BTreeSet<Timestamp> = todo.iter().copied().collect();
+            let s = for_each_image(
+                &m.file,
+                &range,
+                |t| want.contains(&t),
+                |img| {
+                    pb.inc(1);
+                    let Some(b) = boxes.get(&img.stamp) else { return };
+                    let Ok(rgb) = RgbImage::new(img.width_px, img.height_px, &img.rgb) else {
+                        return;
+                    };
+                    let entry = match model.keypoints_in_box(&rgb, b) {
+                        Ok(p) => CachedKeypoints {
+                            person_box: [b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px],
+                            keypoints: p.keypoints.iter().map(|k| [k.x_px, k.y_px, k.confidence]).collect(),
+                            presence: p.presence,
+                        },
+                        Err(_) => CachedKeypoints {
+                            person_box: [b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px],
+                            keypoints: Vec::new(),
+                            presence: 0.0,
+                        },
+                    };
+                    cache.put(img.stamp, b, entry.clone());
+                    results.insert(img.stamp, entry);
+                },
+            )?;
+            skipped.extend(s);
+        }
+        hits += cache.hits;
+        misses += cache.misses;
+        cache.save()?;
+        for (stamp, k) in results {
+            if k.presence < 0.5 || k.keypoints.len() != layout.len() {
+                continue;
+            }
+            let det = Detection {
+                layout,
+                keypoints: k
+                    .keypoints
+                    .iter()
+                    .map(|p| {
+                        Some(Keypoint2d {
+                            pixel_px: Vector2::new(p[0], p[1]),
+                            confidence: p[2],
+                        })
+                    })
+                    .collect(),
+            };
+            keypoints.entry((mi, stamp)).or_default().push(det);
+        }
+    }
+    pb.finish_and_clear();
+    stages.push(StageTime::new("keypoints", with_box, "frames", t.elapsed().as_secs_f64()));
+
+    // --- Step 3: fits
+    let t = Instant::now();
+    let model = match &job.body_model {
+        Some(p) => BodyModel::load_smpl_npz(p).map_err(|e| OfflineError::Models(format!("{}: {e}", p.display())))?,
+        None => BodyModel::embedded_default(),
+    };
+    let (prior, _training) = GaussianPosePrior::default_for_model(&model, &job.models_dir);
+    let takeoff: Vec<f64> = mavs.iter().filter_map(|m| m.takeoff_point_enu_m()).map(|p| p.z).collect();
+    let ground = job
+        .ground_height_m
+        .or_else(|| (!takeoff.is_empty()).then(|| evaluate::mean(&takeoff)));
+    let base = FitConfig {
+        ground_height_enu_m: ground,
+        ..FitConfig::default()
+    };
+    let intrinsics: Vec<_> = calibrations.iter().map(|c| c.intrinsics).collect();
+    let frames_of = |e: Extrinsics| -> Vec<FrameObservation> {
+        let streams = camera_streams(&intrinsics, &step2.images, &keypoints, e);
+        frames(&streams, job.max_offset_s)
+    };
+    let n_frames = frames_of(Extrinsics::Step2Corrected).len();
+    if n_frames == 0 {
+        return Err(OfflineError::NothingToFit(format!(
+            "no image has 2D keypoints ({} images, {} with a person box)",
+            step2.images.len(),
+            with_box
+        )));
+    }
+    let pb = bar(job.progress, 1, "fit");
+    pb.set_message(format!("{n_frames} frames × {} variants", super::step3::VARIANTS.len()));
+    pb.enable_steady_tick(std::time::Duration::from_millis(200));
+    let fitted = fit_variants(&model, &prior, &base, calibrations.len(), &frames_of);
+    pb.finish_and_clear();
+    let fit_s = t.elapsed().as_secs_f64();
+    stages.push(StageTime::new(
+        "fit",
+        n_frames * fitted.len(),
+        "frame fits",
+        fit_s,
+    ));
+
+    // --- outputs
+    let t = Instant::now();
+    let (main_variant, main_frames, main_fits) = &fitted[0];
+    let mav_ids: Vec<u16> = mavs.iter().map(|m| m.mav.0).collect();
+    let out_frames = frames_out(&model, start, main_frames, main_fits, &mav_ids);
+    let npz = job.out.join("fit.npz");
+    let json = job.out.join("fit.json");
+    let bvh_path = job.out.join("motion.bvh");
+    let good: Vec<TimedPose> = main_frames
+        .iter()
+        .zip(main_fits)
+        .filter(|(_, f)| f.cost.is_finite())
+        .map(|(o, f)| TimedPose {
+            time_s: o.timestamp.seconds_since(start),
+            pose: f.state.pose.clone(),
+        })
+        .collect();
+    let shape = main_fits
+        .iter()
+        .rev()
+        .find(|f| f.cost.is_finite())
+        .map(|f| f.state.shape.clone())
+        .unwrap_or_else(|| Shape::zeros(model.num_shape()));
+    let bvh_frames = resample(&good, job.bvh_fps);
+    std::fs::write(&bvh_path, write_bvh(&model, &shape, &bvh_frames, job.bvh_fps))
+        .map_err(|e| OfflineError::output(&bvh_path, e))?;
+    write_npz(&npz, &out_frames, calibrations.len(), &model, &bvh_frames, &shape)?;
+    write_json(
+        &json,
+        &serde_json::json!({
+            "session": job.session.display().to_string(),
+            "variant": main_variant.name,
+            "session_start_ns": start.as_nanos(),
+            "body_model": model.name(),
+            "joint_names": model.joint_names(),
+            "mavs": mav_ids,
+            "frames": out_frames,
+            // The BVH's own frames as joint positions (body-model frame, metres), to check any
+            // BVH reader's forward kinematics against.
+            "bvh": {
+                "fps": job.bvh_fps,
+                "time_s": bvh_frames.iter().map(|p| p.time_s).collect::<Vec<_>>(),
+                "joints_m": bvh_frames
+                    .iter()
+                    .map(|p| model.joints(&p.pose, &shape).iter().map(|q| [q.x, q.y, q.z]).collect::<Vec<_>>())
+                    .collect::<Vec<_>>(),
+            },
+        }),
+    )?;
+    stages.push(StageTime::new("write", out_frames.len(), "frames", t.elapsed().as_secs_f64()));
+
+    // --- Step 4: evaluation and the report
+    let t = Instant::now();
+    let mut report = Report::build(
+        job,
+        &index,
+        &mavs,
+        start,
+        &range,
+        &detector_name,
+        &step2,
+        &fitted,
+        &model,
+        reference.as_ref(),
+        reference_path.as_deref(),
+        &skipped,
+        ground,
+        &prior.source,
+        (hits, misses),
+        no_pose,
+    );
+    let report_path = job.out.join("report.md");
+    stages.push(StageTime::new("evaluate", n_frames, "frames", t.elapsed().as_secs_f64()));
+    report.stages = stages;
+    report.total_s = t_job.elapsed().as_secs_f64();
+    write_report(&report_path, &job.out, &report, &model)?;
+    write_json(&job.out.join("summary.json"), &report.summary_json())?;
+    let text = report.summary_text(&job.out);
+    Ok(JobSummary {
+        out: job.out.clone(),
+        report: report_path,
+        bvh: bvh_path,
+        npz,
+        frames_fitted: n_frames,
+        text,
+        report_data: report,
+    })
+}
+
+/// The models directory the binaries use by default.
+pub fn default_models_dir() -> PathBuf {
+    aircap_companion::perception::runtime::default_models_dir()
+}
+
+/// Whether `p` looks like a session folder (for CLI messages).
+pub fn is_session_dir(p: &Path) -> bool {
+    session_files(p).is_ok()
+}
+
+/// Range helper for callers that already have absolute times.
+pub fn whole_session() -> TimeRange {
+    TimeRange::ALL
+}

@@ -1,0 +1,30 @@
+//! The offline job (`aircap-gs fit`): a session's recordings → fitted 3D motion (paper
+//! Steps 2–4). See docs/offline.md.
+//!
+//! Input: [`session`] (one MCAP per MAV, read by [`mcap_stream`] one chunk at a time;
+//! [`channels`] decodes them), [`reference`] (hil truth). Pure cores: [`fleet_smoother`]
+//! (fleet CDT filter + RTS), [`step2`] (projection, ROIs, corrected extrinsics), [`step3`]
+//! (fit variants over `fit::sync` frames), [`evaluate`], [`bvh`], [`range`], [`poses`].
+//! Shells: [`images`] (the image pass), [`keypoint_cache`], [`outputs`], [`report`], [`job`].
+
+pub mod bvh;
+pub mod channels;
+pub mod error;
+pub mod evaluate;
+pub mod fleet_smoother;
+pub mod images;
+pub mod job;
+pub mod keypoint_cache;
+pub mod mcap_stream;
+pub mod outputs;
+pub mod poses;
+pub mod range;
+pub mod reference;
+pub mod report;
+pub mod session;
+pub mod step2;
+pub mod step3;
+
+pub use error::OfflineError;
+pub use job::{FitJob, JobSummary, run};
+pub use range::{RelativeRange, TimeRange};

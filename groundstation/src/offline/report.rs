@@ -1,0 +1,454 @@
+//! `report.md` (tables and PNG plots of the run) and the one-screen summary.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use aircap_body::BodyModel;
+use aircap_protocol::Timestamp;
+
+use crate::fit::eval::plots::{plot_error_over_time, plot_root_boxplots};
+use crate::fit::eval::table::text_table;
+use crate::fit::eval::{FrameErrors, SequenceSummary, summarize};
+use crate::fit::{FrameFit, FrameObservation};
+
+use super::error::OfflineError;
+use super::evaluate::{self, TrackErrors};
+use super::job::FitJob;
+use super::mcap_stream::Skipped;
+use super::range::TimeRange;
+use super::reference::Reference;
+use super::session::{MavRecording, SessionIndex};
+use super::step2::Step2Result;
+use super::step3::Variant;
+
+#[derive(Debug, Clone)]
+pub struct StageTime {
+    pub stage: &'static str,
+    pub items: usize,
+    pub unit: &'static str,
+    pub seconds: f64,
+}
+
+impl StageTime {
+    pub fn new(stage: &'static str, items: usize, unit: &'static str, seconds: f64) -> Self {
+        StageTime {
+            stage,
+            items,
+            unit,
+            seconds,
+        }
+    }
+    pub fn per_s(&self) -> f64 {
+        self.items as f64 / self.seconds.max(1e-9)
+    }
+}
+
+/// Per MAV: what was recorded, what the job could use, and (hil) what was rendered.
+#[derive(Debug, Clone)]
+pub struct MavRow {
+    pub mav: u16,
+    pub file: String,
+    pub span_s: f64,
+    pub images: usize,
+    pub images_per_s: f64,
+    pub with_box: usize,
+    pub with_keypoints: usize,
+    /// Shutters simulated and frames rendered over the recording's span (reference only).
+    pub shutters: Option<u64>,
+    pub rendered: Option<u64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct VariantRow {
+    pub name: &'static str,
+    pub frames: usize,
+    pub summary: Option<SequenceSummary>,
+    pub errors: Vec<FrameErrors>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub session: PathBuf,
+    pub range: String,
+    pub detector: String,
+    pub prior: String,
+    pub ground_height_m: Option<f64>,
+    pub mavs: Vec<MavRow>,
+    pub reference: Option<String>,
+    pub reference_mismatch_m: Option<f64>,
+    pub step1: Option<TrackErrors>,
+    pub step2_forward: Option<TrackErrors>,
+    pub step2_smoothed: Option<TrackErrors>,
+    pub step2_counts: (usize, usize, usize),
+    pub variants: Vec<VariantRow>,
+    pub skipped: Vec<String>,
+    pub cache: (usize, usize),
+    pub images_without_pose: usize,
+    pub stages: Vec<StageTime>,
+    pub total_s: f64,
+}
+
+fn rel(p: &Path) -> String {
+    p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default()
+}
+
+impl Report {
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        job: &FitJob,
+        _index: &SessionIndex,
+        mavs: &[MavRecording],
+        start: Timestamp,
+        range: &TimeRange,
+        detector: &str,
+        step2: &Step2Result,
+        fitted: &[(Variant, Vec<FrameObservation>, Vec<FrameFit>)],
+        model: &BodyModel,
+        reference: Option<&Reference>,
+        reference_path: Option<&Path>,
+        skipped: &[Skipped],
+        ground_height_m: Option<f64>,
+        prior: &str,
+        cache: (usize, usize),
+        images_without_pose: usize,
+    ) -> Report {
+        let _ = start;
+        let mav_rows = mavs
+            .iter()
+            .enumerate()
+            .map(|(mi, m)| {
+                let (a, b) = (
+                    range.start.map_or(m.first, |s| m.first.map(|f| f.max(s))),
+                    range.end.map_or(m.last, |e| m.last.map(|l| l.min(e))),
+                );
+                let span_s = match (a, b) {
+                    (Some(a), Some(b)) => b.seconds_since(a).max(0.0),
+                    _ => 0.0,
+                };
+                let counts = match (reference, a, b) {
+                    (Some(r), Some(a), Some(b)) => Some(r.captures_between(m.mav, a, b)),
+                    _ => None,
+                };
+                let with_box = step2.images.iter().filter(|i| i.mav_index == mi && i.person_box.is_some()).count();
+                let with_keypoints = fitted
+                    .first()
+                    .map(|(_, frames, _)| {
+                        let mut s: Vec<i64> = frames
+                            .iter()
+                            .flat_map(|f| &f.views)
+                            .filter(|v| v.camera == mi)
+                            .map(|v| v.timestamp.as_nanos())
+                            .collect();
+                        s.sort();
+                        s.dedup();
+                        s.len()
+                    })
+                    .unwrap_or(0);
+                MavRow {
+                    mav: m.mav.0,
+                    file: rel(&m.file),
+                    span_s,
+                    images: m.image_stamps.len(),
+                    images_per_s: m.image_stamps.len() as f64 / span_s.max(1e-9),
+                    with_box,
+                    with_keypoints,
+                    shutters: counts.map(|c| c.shutters).filter(|&s| s > 0),
+                    rendered: counts.map(|c| c.rendered).filter(|_| counts.is_some_and(|c| c.shutters > 0)),
+                }
+            })
+            .collect();
+        let online: Vec<_> = mavs.iter().flat_map(|m| m.online_estimates.iter().cloned()).collect();
+        let (step1, f2, s2) = match reference {
+            Some(r) => {
+                let (f, s) = evaluate::step2_errors(&step2.images, r);
+                (Some(evaluate::online_errors(&online, r)), Some(f), Some(s))
+            }
+            None => (None, None, None),
+        };
+        let variants = fitted
+            .iter()
+            .map(|(v, frames, fits)| {
+                let errors: Vec<FrameErrors> = match reference {
+                    Some(r) => {
+                        let times: Vec<Timestamp> = frames.iter().map(|f| f.timestamp).collect();
+                        evaluate::fit_errors(model, &times, fits, r).into_iter().map(|e| e.1).collect()
+                    }
+                    None => Vec::new(),
+                };
+                VariantRow {
+                    name: v.name,
+                    frames: frames.len(),
+                    summary: (!errors.is_empty()).then(|| summarize(&errors)),
+                    errors,
+                }
+            })
+            .collect();
+        Report {
+            session: job.session.clone(),
+            range: job.range.to_string(),
+            detector: detector.to_string(),
+            prior: prior.to_string(),
+            ground_height_m,
+            mavs: mav_rows,
+            reference: reference_path.map(|p| p.display().to_string()),
+            reference_mismatch_m: reference.and_then(|r| evaluate::reference_model_mismatch_m(model, r)),
+            step1,
+            step2_forward: f2,
+            step2_smoothed: s2,
+            step2_counts: (step2.measurements, step2.accepted, step2.gated),
+            variants,
+            skipped: skipped.iter().map(|s| s.to_string()).collect(),
+            cache,
+            images_without_pose,
+            stages: Vec::new(),
+            total_s: 0.0,
+        }
+    }
+
+    /// The accuracy table (markdown).
+    pub fn accuracy_table(&self) -> String {
+        let mut s = String::from("| method | frames | evaluated | MPJPE m | PA-MPJPE m | root mean m | root median m | root vert m |\n|---|---|---|---|---|---|---|---|\n");
+        for v in &self.variants {
+            match &v.summary {
+                Some(m) => {
+                    let _ = writeln!(
+                        s,
+                        "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                        v.name,
+                        v.frames,
+                        m.frames,
+                        m.mpjpe_mean_m,
+                        m.pa_mpjpe_mean_m,
+                        m.root_error_mean_m,
+                        m.root_error_median_m,
+                        m.root_error_vertical_mean_m
+                    );
+                }
+                None => {
+                    let _ = writeln!(s, "| {} | {} | 0 | – | – | – | – | – |", v.name, v.frames);
+                }
+            }
+        }
+        s
+    }
+
+    pub fn track_table(&self) -> String {
+        let mut s = String::from("| track | points | mean root error m | median m | horizontal mean m |\n|---|---|---|---|---|\n");
+        for (name, t) in [
+            ("Step 1: online estimates (as recorded)", &self.step1),
+            ("Step 2: offline forward filter", &self.step2_forward),
+            ("Step 2: offline RTS-smoothed", &self.step2_smoothed),
+        ] {
+            if let Some(t) = t {
+                let _ = writeln!(
+                    s,
+                    "| {name} | {} | {:.3} | {:.3} | {:.3} |",
+                    t.errors_m.len(),
+                    t.mean_m(),
+                    t.median_m(),
+                    evaluate::mean(&t.horizontal_m)
+                );
+            }
+        }
+        s
+    }
+
+    pub fn frames_table(&self) -> String {
+        let mut s = String::from("| MAV | file | span s | images recorded | images/s | shutters (hil) | rendered (hil) | recorded / rendered | with person box | in fitted frames |\n|---|---|---|---|---|---|---|---|---|---|\n");
+        for m in &self.mavs {
+            let pct = m
+                .rendered
+                .filter(|&r| r > 0)
+                .map(|r| format!("{:.0} %", 100.0 * m.images as f64 / r as f64))
+                .unwrap_or_else(|| "–".into());
+            let opt = |v: Option<u64>| v.map(|v| v.to_string()).unwrap_or_else(|| "–".into());
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.1} | {} | {:.1} | {} | {} | {} | {} | {} |",
+                m.mav,
+                m.file,
+                m.span_s,
+                m.images,
+                m.images_per_s,
+                opt(m.shutters),
+                opt(m.rendered),
+                pct,
+                m.with_box,
+                m.with_keypoints
+            );
+        }
+        s
+    }
+
+    pub fn stages_table(&self) -> String {
+        let mut s = String::from("| stage | items | seconds | items/s |\n|---|---|---|---|\n");
+        for st in &self.stages {
+            let _ = writeln!(
+                s,
+                "| {} | {} {} | {:.2} | {:.1} |",
+                st.stage,
+                st.items,
+                st.unit,
+                st.seconds,
+                st.per_s()
+            );
+        }
+        let _ = writeln!(s, "| total | | {:.2} | |", self.total_s);
+        s
+    }
+
+    /// The key numbers as JSON (`summary.json`), for scripts and tests.
+    pub fn summary_json(&self) -> serde_json::Value {
+        let track = |t: &Option<TrackErrors>| {
+            t.as_ref().map(|t| serde_json::json!({"points": t.errors_m.len(), "mean_m": t.mean_m(), "median_m": t.median_m()}))
+        };
+        serde_json::json!({
+            "mavs": self.mavs.iter().map(|m| serde_json::json!({
+                "mav": m.mav, "images": m.images, "span_s": m.span_s, "images_per_s": m.images_per_s,
+                "shutters": m.shutters, "rendered": m.rendered, "with_box": m.with_box,
+                "in_fitted_frames": m.with_keypoints,
+            })).collect::<Vec<_>>(),
+            "step1_online": track(&self.step1),
+            "step2_forward": track(&self.step2_forward),
+            "step2_smoothed": track(&self.step2_smoothed),
+            "variants": self.variants.iter().map(|v| serde_json::json!({
+                "name": v.name, "frames": v.frames,
+                "evaluated": v.summary.as_ref().map(|m| m.frames),
+                "mpjpe_m": v.summary.as_ref().map(|m| m.mpjpe_mean_m),
+                "pa_mpjpe_m": v.summary.as_ref().map(|m| m.pa_mpjpe_mean_m),
+                "root_mean_m": v.summary.as_ref().map(|m| m.root_error_mean_m),
+                "root_vertical_m": v.summary.as_ref().map(|m| m.root_error_vertical_mean_m),
+            })).collect::<Vec<_>>(),
+            "stages": self.stages.iter().map(|s| serde_json::json!({
+                "stage": s.stage, "items": s.items, "unit": s.unit, "seconds": s.seconds, "per_s": s.per_s(),
+            })).collect::<Vec<_>>(),
+            "total_s": self.total_s,
+            "skipped": self.skipped,
+            "keypoint_cache": {"hits": self.cache.0, "computed": self.cache.1},
+            "ground_height_m": self.ground_height_m,
+        })
+    }
+
+    /// The one-screen summary printed at the end of a run.
+    pub fn summary_text(&self, out: &Path) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "aircap-gs fit: {} ({} MAVs), range {}", self.session.display(), self.mavs.len(), self.range);
+        for m in &self.mavs {
+            let r = m
+                .rendered
+                .map(|r| format!(", rendered {r} ({:.0} % recorded)", 100.0 * m.images as f64 / r.max(1) as f64))
+                .unwrap_or_default();
+            let _ = writeln!(
+                s,
+                "  mav{}: {} images in {:.1} s ({:.1}/s){r}, {} with a person box",
+                m.mav, m.images, m.span_s, m.images_per_s, m.with_box
+            );
+        }
+        if let (Some(a), Some(b)) = (&self.step1, &self.step2_smoothed) {
+            let _ = writeln!(
+                s,
+                "  root error: Step 1 (online) {:.3} m, Step 2 (offline, smoothed) {:.3} m",
+                a.mean_m(),
+                b.mean_m()
+            );
+        }
+        for v in &self.variants {
+            if let Some(m) = &v.summary {
+                let _ = writeln!(
+                    s,
+                    "  {:<16} {:>4} frames: MPJPE {:.3} m, PA-MPJPE {:.3} m, root {:.3} m",
+                    v.name, m.frames, m.mpjpe_mean_m, m.pa_mpjpe_mean_m, m.root_error_mean_m
+                );
+            } else {
+                let _ = writeln!(s, "  {:<16} {:>4} frames (no reference)", v.name, v.frames);
+            }
+        }
+        if !self.skipped.is_empty() {
+            let _ = writeln!(s, "  skipped: {} item(s), see the report", self.skipped.len());
+        }
+        let _ = writeln!(s, "  {:.1} s; report {}", self.total_s, out.join("report.md").display());
+        let _ = writeln!(s, "  BVH {}, data {}", out.join("motion.bvh").display(), out.join("fit.npz").display());
+        s
+    }
+}
+
+/// Writes `report.md` and its plots into `out`.
+pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> Result<(), OfflineError> {
+    let mut s = String::new();
+    let _ = writeln!(s, "# aircap-gs fit report\n");
+    let _ = writeln!(s, "- session: `{}`, range `{}`", r.session.display(), r.range);
+    let _ = writeln!(s, "- person detector: {}; 2D keypoints: BlazePose full (MediaPipe-33)", r.detector);
+    let _ = writeln!(s, "- pose prior: {}", r.prior);
+    let _ = writeln!(
+        s,
+        "- ground height (ENU up): {}",
+        r.ground_height_m
+            .map(|g| format!("{g:.3} m (take-off points)"))
+            .unwrap_or_else(|| "unknown (no take-off in the recordings; no ground term)".into())
+    );
+    let _ = writeln!(
+        s,
+        "- reference: {}",
+        r.reference.clone().unwrap_or_else(|| "none (no evaluation)".into())
+    );
+    if let Some(m) = r.reference_mismatch_m {
+        let _ = writeln!(s, "- reference vs fitted body model at the reference pose: max joint distance {m:.4} m");
+    }
+    let _ = writeln!(s, "- keypoint cache: {} hits, {} computed", r.cache.0, r.cache.1);
+    let _ = writeln!(s, "- images without a self-pose (not used): {}\n", r.images_without_pose);
+    let _ = writeln!(s, "## Frames per MAV\n\n{}", r.frames_table());
+    let (m, a, g) = r.step2_counts;
+    let _ = writeln!(
+        s,
+        "## Person track: Step 1 vs Step 2\n\n{m} box measurements, {a} accepted, {g} gated.\n\n{}",
+        r.track_table()
+    );
+    let _ = writeln!(s, "## Body fit (Step 3) against the reference (Step 4)\n\n{}", r.accuracy_table());
+    let with: Vec<(&str, &SequenceSummary)> = r
+        .variants
+        .iter()
+        .filter_map(|v| v.summary.as_ref().map(|m| (v.name, m)))
+        .collect();
+    if !with.is_empty() {
+        let _ = writeln!(s, "Per joint (e_jp: position error with global position and rotation zeroed; e_ja: joint angle error):\n\n```\n{}```\n", text_table(&with));
+        let methods: Vec<(&str, &[FrameErrors])> = r
+            .variants
+            .iter()
+            .filter(|v| !v.errors.is_empty())
+            .map(|v| (v.name, v.errors.as_slice()))
+            .collect();
+        let p1 = out.join("error-over-time.png");
+        let p2 = out.join("root-error.png");
+        match plot_error_over_time(&p1, &methods) {
+            Ok(()) => {
+                let _ = writeln!(s, "![MPJPE over time](error-over-time.png)\n");
+            }
+            Err(e) => {
+                let _ = writeln!(s, "(plot not drawn: {e})\n");
+            }
+        }
+        match plot_root_boxplots(&p2, &methods) {
+            Ok(()) => {
+                let _ = writeln!(s, "![Root error](root-error.png)\n");
+            }
+            Err(e) => {
+                let _ = writeln!(s, "(plot not drawn: {e})\n");
+            }
+        }
+    }
+    let _ = writeln!(s, "## Throughput\n\n{}", r.stages_table());
+    let _ = writeln!(s, "## Outputs\n");
+    for f in ["fit.npz", "fit.json", "motion.bvh", "error-over-time.png", "root-error.png"] {
+        if let Ok(md) = std::fs::metadata(out.join(f)) {
+            let _ = writeln!(s, "- `{f}`: {} bytes", md.len());
+        }
+    }
+    let _ = writeln!(s, "\n## Skipped input\n");
+    if r.skipped.is_empty() {
+        let _ = writeln!(s, "Nothing.");
+    }
+    for k in &r.skipped {
+        let _ = writeln!(s, "- {k}");
+    }
+    std::fs::write(path, s).map_err(|e| OfflineError::output(path, e))
+}

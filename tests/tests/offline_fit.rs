@@ -1,0 +1,188 @@
+//! The main job end to end, as real processes: `aircap-hil` (3 MAVs, 640×480 rendered cameras,
+//! the walking person, `--truth-record`), three `aircap-companion`s from the example hil
+//! configs with the real ONNX detector, recording from the ground up; `aircap-gcs` for record,
+//! takeoff, follow, stop; then `aircap-gs fit` over the session folder. Asserted from its
+//! `summary.json`: the fitted motion against the simulator's truth (MPJPE, PA-MPJPE, root
+//! error under bounds, see docs/offline.md for the measurements behind them), Step 2's root
+//! error below Step 1's, Step 3 with camera refinement not worse than without, the BVH and
+//! the data files written; a re-run hits the keypoint cache.
+
+mod companion_support;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use aircap_tests::{ChildGuard, bin_path, workspace_root};
+use aircap_transport::free_loopback_port;
+use companion_support::free_mavlink_base;
+
+/// Bounds (metres) on the main fit (sequence mode, Step 2 cameras refined); measured values
+/// and their spread are in docs/offline.md.
+const MPJPE_BOUND_M: f64 = 0.20;
+const PA_MPJPE_BOUND_M: f64 = 0.15;
+const ROOT_BOUND_M: f64 = 1.0;
+const CAPTURE_S: u64 = 20;
+
+fn companion_config(dir: &Path, i: u16, mav_port: u16, listen: u16, hub: u16) -> PathBuf {
+    let name = format!("companion/config/hil-mav{i}.toml");
+    let mut text = std::fs::read_to_string(workspace_root().join(&name)).unwrap();
+    let replace = [
+        (
+            format!("udpout:127.0.0.1:{}", 14550 + 10 * (i - 1)),
+            format!("udpout:127.0.0.1:{mav_port}"),
+        ),
+        (format!("tcp/127.0.0.1:745{i}"), format!("tcp/127.0.0.1:{listen}")),
+        ("tcp/127.0.0.1:7447".to_string(), format!("tcp/127.0.0.1:{hub}")),
+        (
+            "dir = \"recordings\"".to_string(),
+            format!("dir = {:?}", dir.join("session").display().to_string()),
+        ),
+        ("network_hold_s = 5.0".to_string(), "network_hold_s = 600.0".to_string()),
+        ("network_land_s = 20.0".to_string(), "network_land_s = 1200.0".to_string()),
+    ];
+    for (a, b) in &replace {
+        assert!(text.contains(a.as_str()), "{name} has no {a:?}");
+        text = text.replace(a.as_str(), b);
+    }
+    let p = dir.join(format!("mav{i}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn f(v: &serde_json::Value, path: &[&str]) -> f64 {
+    let mut x = v;
+    for k in path {
+        x = &x[*k];
+    }
+    x.as_f64().unwrap_or_else(|| panic!("summary.json has no number at {path:?}: {v:#}"))
+}
+
+#[test]
+fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
+    let models = workspace_root().join("models/cache/manifest.json");
+    assert!(models.is_file(), "models not prepared: run scripts/prepare-models.sh ({} missing)", models.display());
+    let dir = tempfile::tempdir().unwrap();
+    let session = dir.path().join("session");
+    std::fs::create_dir_all(&session).unwrap();
+    let base = free_mavlink_base();
+    let hub = free_loopback_port();
+    let mut hil_cmd = Command::new(bin_path("aircap-hil").unwrap());
+    hil_cmd
+        .current_dir(workspace_root())
+        .args(["--mavlink-base-port", &base.to_string()])
+        .args(["--zenoh-listen", &hub.to_string()])
+        .args(["--gps-fix-after-s", "1"])
+        .arg("--truth-record")
+        .arg(session.join("truth.mcap"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    let mut hil = ChildGuard::spawn("aircap-hil", &mut hil_cmd).unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut companions = Vec::new();
+    for i in 1..=3u16 {
+        let cfg = companion_config(dir.path(), i, base + 10 * (i - 1), free_loopback_port(), hub);
+        companions.push(
+            ChildGuard::spawn(
+                "aircap-companion",
+                Command::new(bin_path("aircap-companion").unwrap())
+                    .current_dir(workspace_root())
+                    .arg("--config")
+                    .arg(&cfg)
+                    .env("RUST_LOG", "warn,zenoh=error")
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::inherit()),
+            )
+            .unwrap(),
+        );
+    }
+    let connect = format!("tcp/127.0.0.1:{hub}");
+    let gcs = |args: &[&str]| {
+        let out = Command::new(bin_path("aircap-gcs").unwrap())
+            .args(["--fleet", "aircap", "--connect", &connect])
+            .args(args)
+            .stderr(Stdio::inherit())
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        eprintln!("aircap-gcs {}: {}", args.join(" "), text.trim());
+        (out.status.success(), text)
+    };
+    let t0 = Instant::now();
+    while gcs(&["status", "--duration-s", "1"]).1.lines().filter(|l| l.starts_with("mav")).count() < 3 {
+        assert!(t0.elapsed() < Duration::from_secs(90), "the companions never all reported");
+    }
+    let (ok, text) = gcs(&["cmd", "record-start", "e2e"]);
+    assert!(ok && text.matches("Completed").count() == 3, "record-start: {text}");
+    let (ok, text) = gcs(&["cmd", "takeoff", "8", "--timeout-s", "90", "--wait", "completed"]);
+    assert!(ok && text.matches("Completed").count() == 3, "takeoff: {text}");
+    let (ok, text) = gcs(&["cmd", "follow"]);
+    assert!(ok, "follow: {text}");
+    std::thread::sleep(Duration::from_secs(CAPTURE_S));
+    let (ok, text) = gcs(&["cmd", "record-stop"]);
+    assert!(ok, "record-stop: {text}");
+    drop(companions);
+    // SIGINT: the simulator finishes its truth file.
+    let _ = Command::new("kill").args(["-INT", &hil.pid().to_string()]).status();
+    let t_stop = Instant::now();
+    while hil.is_running() && t_stop.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let names: Vec<String> = std::fs::read_dir(&session)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    assert!(names.iter().filter(|n| n.starts_with("e2e_mav")).count() == 3, "{names:?}");
+
+    let run = |out: &Path| {
+        let o = Command::new(bin_path("aircap-gs").unwrap())
+            .current_dir(workspace_root())
+            .args(["fit", "--quiet", "--session"])
+            .arg(&session)
+            .arg("--out")
+            .arg(out)
+            .stderr(Stdio::inherit())
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout).to_string();
+        eprintln!("{text}");
+        assert!(o.status.success(), "aircap-gs fit failed:\n{text}");
+        let s: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        s
+    };
+    let out = dir.path().join("fit");
+    let s = run(&out);
+    eprintln!("{}", std::fs::read_to_string(out.join("report.md")).unwrap());
+    for file in ["report.md", "motion.bvh", "fit.npz", "fit.json", "summary.json"] {
+        let md = std::fs::metadata(out.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert!(md.len() > 100, "{file} is {} bytes", md.len());
+    }
+    // Every MAV's images made it into the recordings and the fit.
+    for m in s["mavs"].as_array().unwrap() {
+        assert!(f(m, &["images"]) >= 20.0, "{m}");
+        assert!(f(m, &["in_fitted_frames"]) >= 5.0, "{m}");
+    }
+    let v = s["variants"].as_array().unwrap();
+    let main = &v[0];
+    assert_eq!(main["name"], "step3 sequence");
+    assert!(f(main, &["evaluated"]) >= 10.0, "{main}");
+    assert!(f(main, &["mpjpe_m"]) < MPJPE_BOUND_M, "{main}");
+    assert!(f(main, &["pa_mpjpe_m"]) < PA_MPJPE_BOUND_M, "{main}");
+    assert!(f(main, &["root_mean_m"]) < ROOT_BOUND_M, "{main}");
+    // Step 2 (offline, smoothed) beats Step 1 (online, as recorded).
+    let (s1, s2) = (f(&s, &["step1_online", "mean_m"]), f(&s, &["step2_smoothed", "mean_m"]));
+    assert!(s2 < s1, "Step 2 root error {s2} m is not below Step 1's {s1} m");
+    // Camera refinement is not worse than the fit without it.
+    let refined = v.iter().find(|x| x["name"] == "step3 per-frame").unwrap();
+    let fixed = v.iter().find(|x| x["name"] == "no refinement").unwrap();
+    assert!(
+        f(refined, &["mpjpe_m"]) <= f(fixed, &["mpjpe_m"]) + 0.005,
+        "refined {refined} vs logged {fixed}"
+    );
+    // A re-run into another folder takes every keypoint from the cache, with the same result.
+    let out2 = dir.path().join("fit2");
+    let s2 = run(&out2);
+    assert_eq!(f(&s2, &["keypoint_cache", "computed"]), 0.0, "{s2}");
+    assert_eq!(s2["variants"][0]["mpjpe_m"], main["mpjpe_m"], "not deterministic");
+}
