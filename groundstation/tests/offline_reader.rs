@@ -8,10 +8,10 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
+use aircap_groundstation::offline::OfflineError;
 use aircap_groundstation::offline::channels::topics;
 use aircap_groundstation::offline::range::TimeRange;
 use aircap_groundstation::offline::session::{index_recording, index_session};
-use aircap_groundstation::offline::OfflineError;
 use aircap_protocol::camera::Intrinsics;
 use aircap_protocol::fixtures::vehicle_state;
 use aircap_protocol::frames::{CameraMount, Quat};
@@ -99,7 +99,12 @@ fn write_recording(path: &Path, mav: u16, seconds: usize, with_mount: bool, bad_
     let img = base64::engine::general_purpose::STANDARD.encode(jpeg());
     for k in 0..seconds * 50 {
         let t = T0 + k as i64 * 20_000_000;
-        let s = vehicle_state(MavId(mav), Timestamp::from_nanos(t), [k as f64 * 0.01, 0.0, 8.0], Quat::IDENTITY);
+        let s = vehicle_state(
+            MavId(mav),
+            Timestamp::from_nanos(t),
+            [k as f64 * 0.01, 0.0, 8.0],
+            Quat::IDENTITY,
+        );
         if bad_state_at == Some(k) {
             put(&mut w, topics::STATE, t, b"{\"mav\": 1, \"stamp\": \"not a time\"}");
         } else {
@@ -142,7 +147,12 @@ fn a_truncated_recording_reads_to_its_last_good_chunk_and_reports_the_rest() {
     let (rec, skipped) = index_recording(&cut, &TimeRange::ALL).unwrap();
     let (whole, _) = index_recording(&full, &TimeRange::ALL).unwrap();
     // Most of the file survives, not all of it.
-    assert!(rec.states.len() > whole.states.len() / 3, "{} of {}", rec.states.len(), whole.states.len());
+    assert!(
+        rec.states.len() > whole.states.len() / 3,
+        "{} of {}",
+        rec.states.len(),
+        whole.states.len()
+    );
     assert!(rec.states.len() < whole.states.len());
     assert_eq!(skipped.len(), 1, "{skipped:?}");
     let s = &skipped[0];
@@ -151,7 +161,10 @@ fn a_truncated_recording_reads_to_its_last_good_chunk_and_reports_the_rest() {
     // The report says after which time data is missing: the last good message's.
     assert_eq!(s.time, rec.last);
     let text = s.to_string();
-    assert!(text.contains("cut_mav1.mcap") && text.contains("after the last good message"), "{text}");
+    assert!(
+        text.contains("cut_mav1.mcap") && text.contains("after the last good message"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -183,7 +196,10 @@ fn a_recording_without_the_mount_is_a_typed_error_naming_file_and_channel() {
     let e = rec.calibration().unwrap_err();
     assert!(matches!(e, OfflineError::MissingCalibration { mav: 1, .. }), "{e}");
     let text = e.to_string();
-    assert!(text.contains("s_mav1.mcap") && text.contains(topics::CAMERA_MOUNT), "{text}");
+    assert!(
+        text.contains("s_mav1.mcap") && text.contains(topics::CAMERA_MOUNT),
+        "{text}"
+    );
 }
 
 #[test]

@@ -39,7 +39,10 @@ fn companion_config(dir: &Path, i: u16, mav_port: u16, listen: u16, hub: u16) ->
             format!("dir = {:?}", dir.join("session").display().to_string()),
         ),
         ("network_hold_s = 5.0".to_string(), "network_hold_s = 600.0".to_string()),
-        ("network_land_s = 20.0".to_string(), "network_land_s = 1200.0".to_string()),
+        (
+            "network_land_s = 20.0".to_string(),
+            "network_land_s = 1200.0".to_string(),
+        ),
     ];
     for (a, b) in &replace {
         assert!(text.contains(a.as_str()), "{name} has no {a:?}");
@@ -55,13 +58,18 @@ fn f(v: &serde_json::Value, path: &[&str]) -> f64 {
     for k in path {
         x = &x[*k];
     }
-    x.as_f64().unwrap_or_else(|| panic!("summary.json has no number at {path:?}: {v:#}"))
+    x.as_f64()
+        .unwrap_or_else(|| panic!("summary.json has no number at {path:?}: {v:#}"))
 }
 
 #[test]
 fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
     let models = workspace_root().join("models/cache/manifest.json");
-    assert!(models.is_file(), "models not prepared: run scripts/prepare-models.sh ({} missing)", models.display());
+    assert!(
+        models.is_file(),
+        "models not prepared: run scripts/prepare-models.sh ({} missing)",
+        models.display()
+    );
     let dir = tempfile::tempdir().unwrap();
     let session = dir.path().join("session");
     std::fs::create_dir_all(&session).unwrap();
@@ -109,8 +117,17 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
         (out.status.success(), text)
     };
     let t0 = Instant::now();
-    while gcs(&["status", "--duration-s", "1"]).1.lines().filter(|l| l.starts_with("mav")).count() < 3 {
-        assert!(t0.elapsed() < Duration::from_secs(90), "the companions never all reported");
+    while gcs(&["status", "--duration-s", "1"])
+        .1
+        .lines()
+        .filter(|l| l.starts_with("mav"))
+        .count()
+        < 3
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(90),
+            "the companions never all reported"
+        );
     }
     let (ok, text) = gcs(&["cmd", "record-start", "e2e"]);
     assert!(ok && text.matches("Completed").count() == 3, "record-start: {text}");
@@ -132,7 +149,10 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
         .collect();
-    assert!(names.iter().filter(|n| n.starts_with("e2e_mav")).count() == 3, "{names:?}");
+    assert!(
+        names.iter().filter(|n| n.starts_with("e2e_mav")).count() == 3,
+        "{names:?}"
+    );
 
     let run = |out: &Path| {
         let o = Command::new(bin_path("aircap-gs").unwrap())
@@ -147,8 +167,7 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
         let text = String::from_utf8_lossy(&o.stdout).to_string();
         eprintln!("{text}");
         assert!(o.status.success(), "aircap-gs fit failed:\n{text}");
-        let s: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
         s
     };
     let out = dir.path().join("fit");

@@ -28,14 +28,20 @@ pub fn resample(poses: &[TimedPose], fps: f64) -> Vec<TimedPose> {
             let a = &poses[i - 1];
             let b = poses.get(i).unwrap_or(a);
             let span = b.time_s - a.time_s;
-            let w = if span > 0.0 { ((t - a.time_s) / span).clamp(0.0, 1.0) } else { 0.0 };
+            let w = if span > 0.0 {
+                ((t - a.time_s) / span).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let nj = a.pose.joint_axis_angle.len().max(b.pose.joint_axis_angle.len());
             let get = |p: &BodyPose, j: usize| p.joint_axis_angle.get(j).copied().unwrap_or_default();
             TimedPose {
                 time_s: t,
                 pose: BodyPose {
                     root_translation_m: a.pose.root_translation_m.lerp(&b.pose.root_translation_m, w),
-                    joint_axis_angle: (0..nj).map(|j| slerp_axis_angle(&get(&a.pose, j), &get(&b.pose, j), w)).collect(),
+                    joint_axis_angle: (0..nj)
+                        .map(|j| slerp_axis_angle(&get(&a.pose, j), &get(&b.pose, j), w))
+                        .collect(),
                 },
             }
         })
@@ -82,7 +88,10 @@ pub fn write_bvh(model: &BodyModel, shape: &Shape, poses: &[TimedPose], fps: f64
             None => Vector3::zeros(),
         };
         let kind = if parents[j].is_none() { "ROOT" } else { "JOINT" };
-        let name: String = names[j].chars().map(|c| if c.is_whitespace() { '_' } else { c }).collect();
+        let name: String = names[j]
+            .chars()
+            .map(|c| if c.is_whitespace() { '_' } else { c })
+            .collect();
         *s += &format!("{pad}{kind} {name}\n{pad}{{\n");
         *s += &format!("{pad}  OFFSET {:.6} {:.6} {:.6}\n", off.x, off.y, off.z);
         if parents[j].is_none() {
@@ -94,7 +103,11 @@ pub fn write_bvh(model: &BodyModel, shape: &Shape, poses: &[TimedPose], fps: f64
         let kids = &children[j];
         if kids.is_empty() {
             // An end site continuing the bone by a third of its length (10 cm for the root).
-            let tip = if off.norm() > 1e-9 { off / 3.0 } else { Vector3::new(0.0, 0.1, 0.0) };
+            let tip = if off.norm() > 1e-9 {
+                off / 3.0
+            } else {
+                Vector3::new(0.0, 0.1, 0.0)
+            };
             *s += &format!(
                 "{pad}  End Site\n{pad}  {{\n{pad}    OFFSET {:.6} {:.6} {:.6}\n{pad}  }}\n",
                 tip.x, tip.y, tip.z
@@ -133,7 +146,11 @@ mod tests {
 
     #[test]
     fn euler_zxy_round_trips() {
-        for w in [Vector3::new(0.3, -0.2, 0.7), Vector3::new(-1.0, 0.4, 0.1), Vector3::zeros()] {
+        for w in [
+            Vector3::new(0.3, -0.2, 0.7),
+            Vector3::new(-1.0, 0.4, 0.1),
+            Vector3::zeros(),
+        ] {
             let r = Rotation3::from_scaled_axis(w);
             let (z, x, y) = euler_zxy(&r);
             let back = Rotation3::from_axis_angle(&Vector3::z_axis(), z)

@@ -24,7 +24,10 @@ pub mod topics {
 #[derive(Debug, Clone)]
 pub enum Record {
     /// A JPEG image (the bytes, still compressed) at its capture time.
-    Image { stamp: Timestamp, jpeg: Vec<u8> },
+    Image {
+        stamp: Timestamp,
+        jpeg: Vec<u8>,
+    },
     /// Intrinsics from the Foxglove calibration (no mount).
     Intrinsics(Intrinsics),
     /// The full calibration with the camera mount.

@@ -9,7 +9,11 @@ pub enum OfflineError {
     #[error("{path}: cannot open: {reason}")]
     Open { path: PathBuf, reason: String },
     #[error("{path}: MAV {mav} recorded no usable camera calibration ({channel}); its images cannot be used")]
-    MissingCalibration { path: PathBuf, mav: u16, channel: &'static str },
+    MissingCalibration {
+        path: PathBuf,
+        mav: u16,
+        channel: &'static str,
+    },
     #[error("--range {range}: {reason}")]
     Range { range: String, reason: String },
     #[error("reference {path}: {reason}")]

@@ -2,8 +2,8 @@
 //! Step 2 (the offline track) by root-position error; Step 3 by root error, MPJPE, PA-MPJPE and
 //! the per-joint e_jp / e_ja of `fit::eval`.
 
-use aircap_body::{BodyModel, Shape};
 use aircap_body::frames::enu_from_body_model;
+use aircap_body::{BodyModel, Shape};
 use aircap_protocol::{PersonEstimate, Timestamp, TrackStatus};
 
 use crate::fit::FrameFit;
@@ -77,7 +77,12 @@ pub fn step2_errors(images: &[RefinedImage], reference: &Reference) -> (TrackErr
 }
 
 /// Step 3: per fitted frame with a finite cost and a reference sample.
-pub fn fit_errors(model: &BodyModel, times: &[Timestamp], fits: &[FrameFit], reference: &Reference) -> Vec<(Timestamp, FrameErrors)> {
+pub fn fit_errors(
+    model: &BodyModel,
+    times: &[Timestamp],
+    fits: &[FrameFit],
+    reference: &Reference,
+) -> Vec<(Timestamp, FrameErrors)> {
     times
         .iter()
         .zip(fits)
@@ -85,8 +90,12 @@ pub fn fit_errors(model: &BodyModel, times: &[Timestamp], fits: &[FrameFit], ref
         .filter_map(|(t, f)| {
             let truth = reference.at(*t, MAX_REFERENCE_GAP_S)?;
             let shape = Shape(truth.shape.clone());
-            (shape.0.len() == model.num_shape())
-                .then(|| (*t, frame_errors(model, &f.state, &truth.pose, &shape, f.keypoints, f.low_confidence)))
+            (shape.0.len() == model.num_shape()).then(|| {
+                (
+                    *t,
+                    frame_errors(model, &f.state, &truth.pose, &shape, f.keypoints, f.low_confidence),
+                )
+            })
         })
         .collect()
 }

@@ -256,7 +256,11 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let params = CdtParams::default();
-        let offsets = [Vector3::new(0.3, -0.2, 0.1), Vector3::new(-0.2, 0.1, 0.0), Vector3::zeros()];
+        let offsets = [
+            Vector3::new(0.3, -0.2, 0.1),
+            Vector3::new(-0.2, 0.1, 0.0),
+            Vector3::zeros(),
+        ];
         let truth = |t: f64| Vector3::new(t, 0.5 * t, 0.9);
         let mut groups = Vec::new();
         let mut queries = Vec::new();

@@ -140,7 +140,9 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         }
     }
     if mavs.is_empty() {
-        return Err(OfflineError::NothingToFit("no MAV recorded a camera calibration with its mount".into()));
+        return Err(OfflineError::NothingToFit(
+            "no MAV recorded a camera calibration with its mount".into(),
+        ));
     }
     let reference_path = job.reference.clone().or_else(|| refs.first().cloned());
     let reference = reference_path.as_deref().map(Reference::load).transpose()?;
@@ -179,7 +181,11 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
                 };
                 let boxes = RgbImage::new(img.width_px, img.height_px, &img.rgb)
                     .ok()
-                    .and_then(|rgb| detector.detect_rgb(&rgb, CropRect::full(img.width_px, img.height_px)).ok())
+                    .and_then(|rgb| {
+                        detector
+                            .detect_rgb(&rgb, CropRect::full(img.width_px, img.height_px))
+                            .ok()
+                    })
                     .unwrap_or_default();
                 detected.push(DetectedImage {
                     mav_index: mi,
@@ -193,13 +199,23 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         skipped.extend(s);
     }
     pb.finish_and_clear();
-    stages.push(StageTime::new("detect", detected.len(), "frames", t.elapsed().as_secs_f64()));
+    stages.push(StageTime::new(
+        "detect",
+        detected.len(),
+        "frames",
+        t.elapsed().as_secs_f64(),
+    ));
 
     // --- Step 2b: fleet filter + RTS smoother, ROIs, corrected extrinsics
     let t = Instant::now();
     let person = PersonModel::default();
     let step2 = refine(&calibrations, &detected, &CdtParams::default(), &person, 2.0);
-    stages.push(StageTime::new("smooth", step2.images.len(), "frames", t.elapsed().as_secs_f64()));
+    stages.push(StageTime::new(
+        "smooth",
+        step2.images.len(),
+        "frames",
+        t.elapsed().as_secs_f64(),
+    ));
 
     // --- 2D keypoints on the ROI crops (cached)
     let t = Instant::now();
@@ -297,7 +313,12 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         }
     }
     pb.finish_and_clear();
-    stages.push(StageTime::new("keypoints", with_box, "frames", t.elapsed().as_secs_f64()));
+    stages.push(StageTime::new(
+        "keypoints",
+        with_box,
+        "frames",
+        t.elapsed().as_secs_f64(),
+    ));
 
     // --- Step 3: fits
     let t = Instant::now();
@@ -306,7 +327,11 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         None => BodyModel::embedded_default(),
     };
     let (prior, _training) = GaussianPosePrior::default_for_model(&model, &job.models_dir);
-    let takeoff: Vec<f64> = mavs.iter().filter_map(|m| m.takeoff_point_enu_m()).map(|p| p.z).collect();
+    let takeoff: Vec<f64> = mavs
+        .iter()
+        .filter_map(|m| m.takeoff_point_enu_m())
+        .map(|p| p.z)
+        .collect();
     let ground = job
         .ground_height_m
         .or_else(|| (!takeoff.is_empty()).then(|| evaluate::mean(&takeoff)));
@@ -333,12 +358,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
     let fitted = fit_variants(&model, &prior, &base, calibrations.len(), &frames_of);
     pb.finish_and_clear();
     let fit_s = t.elapsed().as_secs_f64();
-    stages.push(StageTime::new(
-        "fit",
-        n_frames * fitted.len(),
-        "frame fits",
-        fit_s,
-    ));
+    stages.push(StageTime::new("fit", n_frames * fitted.len(), "frame fits", fit_s));
 
     // --- outputs
     let t = Instant::now();
@@ -389,7 +409,12 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
             },
         }),
     )?;
-    stages.push(StageTime::new("write", out_frames.len(), "frames", t.elapsed().as_secs_f64()));
+    stages.push(StageTime::new(
+        "write",
+        out_frames.len(),
+        "frames",
+        t.elapsed().as_secs_f64(),
+    ));
 
     // --- Step 4: evaluation and the report
     let t = Instant::now();
@@ -412,7 +437,12 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         no_pose,
     );
     let report_path = job.out.join("report.md");
-    stages.push(StageTime::new("evaluate", n_frames, "frames", t.elapsed().as_secs_f64()));
+    stages.push(StageTime::new(
+        "evaluate",
+        n_frames,
+        "frames",
+        t.elapsed().as_secs_f64(),
+    ));
     report.stages = stages;
     report.total_s = t_job.elapsed().as_secs_f64();
     write_report(&report_path, &job.out, &report, &model)?;

@@ -21,7 +21,11 @@ pub fn state_at(states: &[StateSample], t: Timestamp) -> Option<StateSample> {
             if span > 2.0 * MAX_POSE_GAP_S {
                 return None;
             }
-            let k = if span > 0.0 { t.seconds_since(a.stamp) / span } else { 0.0 };
+            let k = if span > 0.0 {
+                t.seconds_since(a.stamp) / span
+            } else {
+                0.0
+            };
             Some(StateSample {
                 stamp: t,
                 position_enu_m: a.position_enu_m.lerp(&b.position_enu_m, k),

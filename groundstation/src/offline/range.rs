@@ -19,13 +19,17 @@ impl std::str::FromStr for RelativeRange {
             range: s.to_string(),
             reason: reason.to_string(),
         };
-        let (a, b) = s.split_once("..").ok_or_else(|| bad("expected START..END in seconds, e.g. 10..40"))?;
+        let (a, b) = s
+            .split_once("..")
+            .ok_or_else(|| bad("expected START..END in seconds, e.g. 10..40"))?;
         let num = |x: &str| -> Result<Option<f64>, OfflineError> {
             let x = x.trim();
             if x.is_empty() {
                 return Ok(None);
             }
-            let v: f64 = x.parse().map_err(|_| bad(&format!("{x:?} is not a number of seconds")))?;
+            let v: f64 = x
+                .parse()
+                .map_err(|_| bad(&format!("{x:?} is not a number of seconds")))?;
             if !v.is_finite() || v < 0.0 {
                 return Err(bad(&format!("{x} must be a finite number ≥ 0")));
             }

@@ -119,7 +119,15 @@ impl Reference {
                 if span > 2.0 * max_gap_s {
                     return None;
                 }
-                (a, b, if span > 0.0 { t.seconds_since(a.stamp) / span } else { 0.0 })
+                (
+                    a,
+                    b,
+                    if span > 0.0 {
+                        t.seconds_since(a.stamp) / span
+                    } else {
+                        0.0
+                    },
+                )
             }
             (Some(a), None) if t.seconds_since(a.stamp) <= max_gap_s => (a, a, 0.0),
             (None, Some(b)) if b.stamp.seconds_since(t) <= max_gap_s => (b, b, 0.0),

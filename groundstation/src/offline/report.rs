@@ -89,7 +89,9 @@ pub struct Report {
 }
 
 fn rel(p: &Path) -> String {
-    p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default()
+    p.file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default()
 }
 
 impl Report {
@@ -129,7 +131,11 @@ impl Report {
                     (Some(r), Some(a), Some(b)) => Some(r.captures_between(m.mav, a, b)),
                     _ => None,
                 };
-                let with_box = step2.images.iter().filter(|i| i.mav_index == mi && i.person_box.is_some()).count();
+                let with_box = step2
+                    .images
+                    .iter()
+                    .filter(|i| i.mav_index == mi && i.person_box.is_some())
+                    .count();
                 let with_keypoints = fitted
                     .first()
                     .map(|(_, frames, _)| {
@@ -153,7 +159,9 @@ impl Report {
                     with_box,
                     with_keypoints,
                     shutters: counts.map(|c| c.shutters).filter(|&s| s > 0),
-                    rendered: counts.map(|c| c.rendered).filter(|_| counts.is_some_and(|c| c.shutters > 0)),
+                    rendered: counts
+                        .map(|c| c.rendered)
+                        .filter(|_| counts.is_some_and(|c| c.shutters > 0)),
                 }
             })
             .collect();
@@ -171,7 +179,10 @@ impl Report {
                 let errors: Vec<FrameErrors> = match reference {
                     Some(r) => {
                         let times: Vec<Timestamp> = frames.iter().map(|f| f.timestamp).collect();
-                        evaluate::fit_errors(model, &times, fits, r).into_iter().map(|e| e.1).collect()
+                        evaluate::fit_errors(model, &times, fits, r)
+                            .into_iter()
+                            .map(|e| e.1)
+                            .collect()
                     }
                     None => Vec::new(),
                 };
@@ -207,7 +218,9 @@ impl Report {
 
     /// The accuracy table (markdown).
     pub fn accuracy_table(&self) -> String {
-        let mut s = String::from("| method | frames | evaluated | MPJPE m | PA-MPJPE m | root mean m | root median m | root vert m |\n|---|---|---|---|---|---|---|---|\n");
+        let mut s = String::from(
+            "| method | frames | evaluated | MPJPE m | PA-MPJPE m | root mean m | root median m | root vert m |\n|---|---|---|---|---|---|---|---|\n",
+        );
         for v in &self.variants {
             match &v.summary {
                 Some(m) => {
@@ -233,7 +246,9 @@ impl Report {
     }
 
     pub fn track_table(&self) -> String {
-        let mut s = String::from("| track | points | mean root error m | median m | horizontal mean m |\n|---|---|---|---|---|\n");
+        let mut s = String::from(
+            "| track | points | mean root error m | median m | horizontal mean m |\n|---|---|---|---|---|\n",
+        );
         for (name, t) in [
             ("Step 1: online estimates (as recorded)", &self.step1),
             ("Step 2: offline forward filter", &self.step2_forward),
@@ -254,7 +269,9 @@ impl Report {
     }
 
     pub fn frames_table(&self) -> String {
-        let mut s = String::from("| MAV | file | span s | images recorded | images/s | shutters (hil) | rendered (hil) | recorded / rendered | with person box | in fitted frames |\n|---|---|---|---|---|---|---|---|---|---|\n");
+        let mut s = String::from(
+            "| MAV | file | span s | images recorded | images/s | shutters (hil) | rendered (hil) | recorded / rendered | with person box | in fitted frames |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        );
         for m in &self.mavs {
             let pct = m
                 .rendered
@@ -300,7 +317,9 @@ impl Report {
     /// The key numbers as JSON (`summary.json`), for scripts and tests.
     pub fn summary_json(&self) -> serde_json::Value {
         let track = |t: &Option<TrackErrors>| {
-            t.as_ref().map(|t| serde_json::json!({"points": t.errors_m.len(), "mean_m": t.mean_m(), "median_m": t.median_m()}))
+            t.as_ref().map(
+                |t| serde_json::json!({"points": t.errors_m.len(), "mean_m": t.mean_m(), "median_m": t.median_m()}),
+            )
         };
         serde_json::json!({
             "mavs": self.mavs.iter().map(|m| serde_json::json!({
@@ -332,11 +351,22 @@ impl Report {
     /// The one-screen summary printed at the end of a run.
     pub fn summary_text(&self, out: &Path) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "aircap-gs fit: {} ({} MAVs), range {}", self.session.display(), self.mavs.len(), self.range);
+        let _ = writeln!(
+            s,
+            "aircap-gs fit: {} ({} MAVs), range {}",
+            self.session.display(),
+            self.mavs.len(),
+            self.range
+        );
         for m in &self.mavs {
             let r = m
                 .rendered
-                .map(|r| format!(", rendered {r} ({:.0} % recorded)", 100.0 * m.images as f64 / r.max(1) as f64))
+                .map(|r| {
+                    format!(
+                        ", rendered {r} ({:.0} % recorded)",
+                        100.0 * m.images as f64 / r.max(1) as f64
+                    )
+                })
                 .unwrap_or_default();
             let _ = writeln!(
                 s,
@@ -367,7 +397,12 @@ impl Report {
             let _ = writeln!(s, "  skipped: {} item(s), see the report", self.skipped.len());
         }
         let _ = writeln!(s, "  {:.1} s; report {}", self.total_s, out.join("report.md").display());
-        let _ = writeln!(s, "  BVH {}, data {}", out.join("motion.bvh").display(), out.join("fit.npz").display());
+        let _ = writeln!(
+            s,
+            "  BVH {}, data {}",
+            out.join("motion.bvh").display(),
+            out.join("fit.npz").display()
+        );
         s
     }
 }
@@ -377,7 +412,11 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
     let mut s = String::new();
     let _ = writeln!(s, "# aircap-gs fit report\n");
     let _ = writeln!(s, "- session: `{}`, range `{}`", r.session.display(), r.range);
-    let _ = writeln!(s, "- person detector: {}; 2D keypoints: BlazePose full (MediaPipe-33)", r.detector);
+    let _ = writeln!(
+        s,
+        "- person detector: {}; 2D keypoints: BlazePose full (MediaPipe-33)",
+        r.detector
+    );
     let _ = writeln!(s, "- pose prior: {}", r.prior);
     let _ = writeln!(
         s,
@@ -392,10 +431,17 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
         r.reference.clone().unwrap_or_else(|| "none (no evaluation)".into())
     );
     if let Some(m) = r.reference_mismatch_m {
-        let _ = writeln!(s, "- reference vs fitted body model at the reference pose: max joint distance {m:.4} m");
+        let _ = writeln!(
+            s,
+            "- reference vs fitted body model at the reference pose: max joint distance {m:.4} m"
+        );
     }
     let _ = writeln!(s, "- keypoint cache: {} hits, {} computed", r.cache.0, r.cache.1);
-    let _ = writeln!(s, "- images without a self-pose (not used): {}\n", r.images_without_pose);
+    let _ = writeln!(
+        s,
+        "- images without a self-pose (not used): {}\n",
+        r.images_without_pose
+    );
     let _ = writeln!(s, "## Frames per MAV\n\n{}", r.frames_table());
     let (m, a, g) = r.step2_counts;
     let _ = writeln!(
@@ -403,14 +449,22 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
         "## Person track: Step 1 vs Step 2\n\n{m} box measurements, {a} accepted, {g} gated.\n\n{}",
         r.track_table()
     );
-    let _ = writeln!(s, "## Body fit (Step 3) against the reference (Step 4)\n\n{}", r.accuracy_table());
+    let _ = writeln!(
+        s,
+        "## Body fit (Step 3) against the reference (Step 4)\n\n{}",
+        r.accuracy_table()
+    );
     let with: Vec<(&str, &SequenceSummary)> = r
         .variants
         .iter()
         .filter_map(|v| v.summary.as_ref().map(|m| (v.name, m)))
         .collect();
     if !with.is_empty() {
-        let _ = writeln!(s, "Per joint (e_jp: position error with global position and rotation zeroed; e_ja: joint angle error):\n\n```\n{}```\n", text_table(&with));
+        let _ = writeln!(
+            s,
+            "Per joint (e_jp: position error with global position and rotation zeroed; e_ja: joint angle error):\n\n```\n{}```\n",
+            text_table(&with)
+        );
         let methods: Vec<(&str, &[FrameErrors])> = r
             .variants
             .iter()
@@ -438,7 +492,13 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
     }
     let _ = writeln!(s, "## Throughput\n\n{}", r.stages_table());
     let _ = writeln!(s, "## Outputs\n");
-    for f in ["fit.npz", "fit.json", "motion.bvh", "error-over-time.png", "root-error.png"] {
+    for f in [
+        "fit.npz",
+        "fit.json",
+        "motion.bvh",
+        "error-over-time.png",
+        "root-error.png",
+    ] {
         if let Ok(md) = std::fs::metadata(out.join(f)) {
             let _ = writeln!(s, "- `{f}`: {} bytes", md.len());
         }

@@ -69,7 +69,11 @@ impl MavRecording {
     /// state is more than 0.5 m lower (a recording started in the air has no take-off point).
     pub fn takeoff_point_enu_m(&self) -> Option<Vector3<f64>> {
         let first = self.states.first()?;
-        let lowest = self.states.iter().map(|s| s.position_enu_m.z).fold(f64::INFINITY, f64::min);
+        let lowest = self
+            .states
+            .iter()
+            .map(|s| s.position_enu_m.z)
+            .fold(f64::INFINITY, f64::min);
         (first.speed_mps < 0.3 && first.position_enu_m.z < lowest + 0.5).then_some(first.position_enu_m)
     }
 }
@@ -107,7 +111,10 @@ pub fn session_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>), Offline
         if p.extension().is_none_or(|x| x != "mcap") || !p.is_file() {
             continue;
         }
-        let name = p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
         if name.starts_with("truth") {
             refs.push(p);
         } else {

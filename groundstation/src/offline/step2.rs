@@ -109,7 +109,10 @@ pub fn refine(
             let roi = roi_of(roi_sigma_scale).map(|r| clip(&r, cal));
             let person_box = roi.and_then(|roi| {
                 let inside = |b: &&BoxDetection| {
-                    let (cx, cy) = (0.5 * (b.rect.x_min_px + b.rect.x_max_px), 0.5 * (b.rect.y_min_px + b.rect.y_max_px));
+                    let (cx, cy) = (
+                        0.5 * (b.rect.x_min_px + b.rect.x_max_px),
+                        0.5 * (b.rect.y_min_px + b.rect.y_max_px),
+                    );
                     cx >= roi.x_min_px && cx <= roi.x_max_px && cy >= roi.y_min_px && cy <= roi.y_max_px
                 };
                 im.boxes

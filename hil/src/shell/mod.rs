@@ -245,7 +245,12 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
                         frames_dropped += 1;
                     }
                     if let Some(r) = truth_rec.as_mut() {
-                        r.capture(&CaptureRecord { mav, seq, stamp, rendered });
+                        r.capture(&CaptureRecord {
+                            mav,
+                            seq,
+                            stamp,
+                            rendered,
+                        });
                     }
                 }
             }

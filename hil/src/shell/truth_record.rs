@@ -14,8 +14,8 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{SyncSender, sync_channel};
 
-use aircap_protocol::messages::{CameraCalibration, MavId, PersonTruth, VehicleTruth};
 use aircap_protocol::Timestamp;
+use aircap_protocol::messages::{CameraCalibration, MavId, PersonTruth, VehicleTruth};
 use anyhow::Context;
 use serde::Serialize;
 
@@ -113,10 +113,7 @@ impl TruthRecorder {
     }
 }
 
-fn write_loop(
-    mut w: mcap::Writer<BufWriter<File>>,
-    rx: std::sync::mpsc::Receiver<Item>,
-) -> anyhow::Result<()> {
+fn write_loop(mut w: mcap::Writer<BufWriter<File>>, rx: std::sync::mpsc::Receiver<Item>) -> anyhow::Result<()> {
     let mut channels: HashMap<&'static str, u16> = HashMap::new();
     let mut seq = 0u32;
     // Chunks are closed every second, so a killed simulator loses at most the last one.
