@@ -32,6 +32,10 @@ fn intrinsics() -> Intrinsics {
     }
 }
 
+fn mount() -> CameraMount {
+    CameraMount::pitched(45f64.to_radians(), 0.0, [0.1, 0.0, 0.0])
+}
+
 fn jpeg() -> Vec<u8> {
     let rgb = vec![128u8; 64 * 48 * 3];
     let mut out = Vec::new();
@@ -88,11 +92,7 @@ fn write_recording(path: &Path, mav: u16, seconds: usize, with_mount: bool, bad_
             mav: MavId(mav),
             camera: "cam0".into(),
             intrinsics: i,
-            mount: CameraMount {
-                pitch_down_deg: 45.0,
-                yaw_right_deg: 0.0,
-                translation_frd_m: [0.1, 0.0, 0.0],
-            },
+            mount: mount(),
         };
         put(&mut w, topics::CAMERA_MOUNT, T0, &serde_json::to_vec(&c).unwrap());
     }
@@ -133,7 +133,7 @@ fn a_whole_recording_is_indexed_with_its_calibration_poses_and_image_times() {
     assert_eq!(rec.image_stamps.len(), 40);
     let c = rec.calibration().unwrap();
     assert_eq!(c.intrinsics, intrinsics());
-    assert_eq!(c.mount.pitch_down_deg, 45.0);
+    assert_eq!(c.mount, mount());
 }
 
 #[test]

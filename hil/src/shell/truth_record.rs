@@ -74,17 +74,19 @@ impl TruthRecorder {
     }
 
     fn put<T: Serialize>(&mut self, topic: &'static str, type_name: &'static str, stamp: Timestamp, v: &T) {
-        let (Some(tx), Ok(json)) = (&self.tx, serde_json::to_vec(v)) else {
-            self.dropped += 1;
-            return;
+        let sent = match serde_json::to_vec(v) {
+            Ok(json) => self.tx.as_ref().is_some_and(|tx| {
+                tx.try_send(Item {
+                    topic,
+                    type_name,
+                    stamp,
+                    json,
+                })
+                .is_ok()
+            }),
+            Err(_) => false,
         };
-        let item = Item {
-            topic,
-            type_name,
-            stamp,
-            json,
-        };
-        if tx.try_send(item).is_err() {
+        if !sent {
             self.dropped += 1;
         }
     }
