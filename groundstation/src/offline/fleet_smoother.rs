@@ -7,7 +7,7 @@
 //! State: `[p (3) | v (3) | o_1 (3) … o_N (3)]`, world ENU. A measurement from MAV i's camera
 //! (projected from its believed pose) observes `p + o_i`. Pure: data in, data out.
 
-use aircap_companion::cdt::CdtParams;
+use aircap_perception::cdt::CdtParams;
 use aircap_protocol::Timestamp;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use aircap_body::{BodyModel, Shape};
-use aircap_companion::cdt::CdtParams;
-use aircap_companion::perception::projection::PersonModel;
-use aircap_companion::perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
+use aircap_perception::cdt::CdtParams;
+use aircap_perception::projection::PersonModel;
+use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
 use aircap_protocol::{CameraCalibration, PixelRect, Timestamp};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Vector2;
@@ -461,7 +461,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
 
 /// The models directory the binaries use by default.
 pub fn default_models_dir() -> PathBuf {
-    aircap_companion::perception::runtime::default_models_dir()
+    aircap_perception::runtime::default_models_dir()
 }
 
 /// Whether `p` looks like a session folder (for CLI messages).

@@ -3,9 +3,9 @@
 //! and RTS smoother ([`super::fleet_smoother`]) over the whole session. Gives the refined
 //! person track, an ROI for every image and offset-corrected camera extrinsics.
 
-use aircap_companion::cdt::CdtParams;
-use aircap_companion::perception::loop_core::pose_uncertainty;
-use aircap_companion::perception::projection::{PersonModel, box_to_point, point_to_roi};
+use aircap_perception::cdt::CdtParams;
+use aircap_perception::projection::pose_uncertainty;
+use aircap_perception::projection::{PersonModel, box_to_point, point_to_roi};
 use aircap_protocol::frames::CameraPose;
 use aircap_protocol::{BoxDetection, CameraCalibration, PixelRect, Timestamp};
 use nalgebra::Matrix3;
