@@ -80,6 +80,7 @@ fn main() -> anyhow::Result<()> {
     let cfg = AutopilotConfig {
         endpoint: format!("udpout:127.0.0.1:{port}"),
         system_id: 1,
+        autopilot_component_id: 1,
         component_id: 191,
         heartbeat_timeout_s: 3.0,
         command_timeout_s: 1.0,

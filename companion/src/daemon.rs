@@ -3,8 +3,8 @@
 //! Everything decided here is decided by the pure cores ([`crate::mission`],
 //! [`crate::safety`]); this file moves data between them and the outside world.
 
-use std::collections::{BTreeMap, VecDeque};
-use std::sync::atomic::AtomicU64;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -12,24 +12,27 @@ use aircap_protocol::frames::{CameraMount, frd_euler_from_enu};
 use aircap_protocol::geodesy::{FleetOrigin, Geodetic};
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
 use aircap_protocol::{
-    AckResult, Alert, CameraCalibration, CommandAck, CommandKind, CommandTarget, Heartbeat, MavId, MissionState,
-    NodeRole, OperatorCommand, PersonEstimate, PlannedTrajectory, Severity, TrackStatus, VehicleState,
+    AckResult, Alert, AutopilotFamily, CameraCalibration, CommandAck, Heartbeat, MavId, MissionState, NodeRole,
+    OperatorCommand, PersonEstimate, PlannedTrajectory, Severity, TrackStatus, VehicleState,
 };
 use aircap_transport::{TypedPublisher, TypedSubscriber, open_session};
 use anyhow::Context;
-use tokio::sync::mpsc;
+use tokio::sync::{Notify, mpsc};
 
 use crate::autopilot::command::CommandError;
 use crate::autopilot::link::{AutopilotLink, wall_now};
+use crate::autopilot::mav::MavState;
 use crate::camera::CapturedFrame;
 use crate::config::{CompanionConfig, FollowMode};
+use crate::control::health::HealthSample;
+use crate::control::{CommandInbox, ControlLoop, DaemonAction, HealthBudgets, HealthMonitor, LinkWatch, LoopInput};
 use crate::formation::MpcFormationPlanner;
 use crate::mission::{
-    AutopilotRequest, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation, OffsetFollowPlanner,
-    PersonSnapshot, Planner, VehicleSnapshot,
+    AutopilotRequest, CompanionStatus, FixedViewpointPlanner, MissionOutput, MissionSettings, Observation,
+    OffsetFollowPlanner, PersonSnapshot, Planner, RequestFailure, VehicleSnapshot,
 };
 use crate::recording::{Recorder, RecorderOptions, schemas, session_path, topics};
-use crate::safety::{Limits, SafetyFilter, SafetyInputs, Teammate};
+use crate::safety::{Limits, Teammate};
 
 /// Alerts stay in heartbeats this long.
 const ALERT_KEEP_S: f64 = 10.0;
@@ -95,6 +98,12 @@ impl Alerts {
 type SharedRecorder = Arc<Mutex<Option<Recorder>>>;
 
 /// Run the daemon until SIGINT/SIGTERM.
+///
+/// Layout: (1) sessions and publishers, (2) input tasks that only move messages into shared
+/// slots (commands into the [`CommandInbox`], heartbeats into the [`LinkWatch`], states,
+/// plans, the person estimate), (3) camera, perception and recording, (4) the select loop,
+/// which builds an [`Observation`] and hands it to [`ControlLoop`]; everything it decides
+/// is carried out by [`handle_output`].
 pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let mav = MavId(cfg.mav_id);
     let keys = FleetKeys::new(&cfg.fleet).context("fleet name")?;
@@ -103,6 +112,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let (link, _link_tasks) = AutopilotLink::start(cfg.autopilot.clone(), mav, origin).map_err(anyhow::Error::msg)?;
     let started = Instant::now();
 
+    // (1) Publishers.
     let ack_pub = TypedPublisher::<CommandAck>::new(&session, keys.mav(mav, Topic::Ack)).await?;
     let hb_pub = TypedPublisher::<Heartbeat>::new(&session, keys.mav(mav, Topic::Heartbeat)).await?;
     // THE single publisher of this MAV's VehicleState (mav<N>/state, 10 Hz, `state_share`
@@ -110,28 +120,30 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     // `TeamLinkOptions { publish_state: false, .. }` (or move this publisher there), never both.
     let state_pub = TypedPublisher::<VehicleState>::new(&session, keys.mav(mav, Topic::State)).await?;
     let calib_pub = TypedPublisher::<CameraCalibration>::new(&session, keys.mav(mav, Topic::Calibration)).await?;
+    let plan_pub = TypedPublisher::<PlannedTrajectory>::new(&session, keys.mav(mav, Topic::Plan)).await?;
 
-    // Inputs from the network, each through its own small task into channels.
-    let (cmd_tx, mut cmd_rx) = mpsc::channel::<OperatorCommand>(64);
-    let last_network: Arc<Mutex<Option<Instant>>> = Arc::new(Mutex::new(None));
+    // (2) Inputs from the network. Commands never wait in a bounded channel: each one goes
+    // straight into the inbox (Land/Abort/RTL are never dropped there).
+    let inbox: Arc<Mutex<CommandInbox>> = Arc::new(Mutex::new(CommandInbox::new()));
+    let inbox_ready = Arc::new(Notify::new());
+    let watch: Arc<Mutex<LinkWatch>> = Arc::new(Mutex::new(LinkWatch::new()));
     let teammates: Arc<Mutex<Vec<(MavId, Teammate)>>> = Arc::new(Mutex::new(Vec::new()));
     let person: Arc<Mutex<Option<PersonEstimate>>> = Arc::new(Mutex::new(None));
     for key in [keys.mav(mav, Topic::Cmd), keys.key(Node::AllMavs, Topic::Cmd)] {
-        let mut sub = TypedSubscriber::<OperatorCommand>::new(&session, key).await?;
-        let tx = cmd_tx.clone();
-        let net = last_network.clone();
+        let mut sub = TypedSubscriber::<OperatorCommand>::with_capacity(&session, key, 4096).await?;
+        let (inbox, ready, watch) = (inbox.clone(), inbox_ready.clone(), watch.clone());
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
-                *lock(&net) = Some(Instant::now());
-                if tx.send(r.msg).await.is_err() {
-                    break;
-                }
+                // Commands come from the ground station (the operator's link).
+                lock(&watch).on_ground(wall_now());
+                lock(&inbox).push(r.msg);
+                ready.notify_one();
             }
         });
     }
     {
         let mut sub = TypedSubscriber::<VehicleState>::new(&session, keys.every_node(Topic::State)).await?;
-        let (net, mates, keys2) = (last_network.clone(), teammates.clone(), keys.clone());
+        let (watch, mates, keys2) = (watch.clone(), teammates.clone(), keys.clone());
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 let Some((Node::Mav(id), _)) = keys2.parse(&r.key) else {
@@ -140,7 +152,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 if id == mav || r.msg.mav != id {
                     continue;
                 }
-                *lock(&net) = Some(Instant::now());
+                lock(&watch).on_teammate(wall_now());
                 let t = Teammate {
                     position_enu_m: r.msg.position_enu_m,
                     stamp: r.msg.stamp,
@@ -155,13 +167,13 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     }
     {
         let mut sub = TypedSubscriber::<Heartbeat>::new(&session, keys.every_node(Topic::Heartbeat)).await?;
-        let (net, keys2) = (last_network.clone(), keys.clone());
+        let (watch, keys2) = (watch.clone(), keys.clone());
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 match keys2.parse(&r.key) {
-                    Some((Node::Mav(id), _)) if id == mav => {}
-                    Some(_) => *lock(&net) = Some(Instant::now()),
-                    None => {}
+                    Some((Node::GroundStation, _)) => lock(&watch).on_ground(wall_now()),
+                    Some((Node::Mav(id), _)) if id != mav => lock(&watch).on_teammate(wall_now()),
+                    _ => {}
                 }
             }
         });
@@ -176,7 +188,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         });
     }
 
-    // Recording: vehicle states at the autopilot's rate.
+    // (3) Recording: vehicle states at the autopilot's rate.
     let recorder: SharedRecorder = Arc::new(Mutex::new(None));
     {
         let mut states = link.states();
@@ -207,6 +219,8 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     };
     let internal_error: Arc<Mutex<Option<String>>> = Arc::new(Mutex::new(None));
     let camera_dropped = Arc::new(AtomicU64::new(0));
+    let frames_captured = Arc::new(AtomicU64::new(0));
+    let frames_detector_skipped = Arc::new(AtomicU64::new(0));
     // Perception: detector, CDT and team sharing run in their own task, fed with camera frames
     // and own states; it publishes detections and the person estimate (never VehicleState).
     let (perception_tx, perception_rx) = mpsc::channel::<CapturedFrame>(2);
@@ -252,19 +266,24 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         });
         let rec = recorder.clone();
         let frame_id = cfg.camera.name.clone();
+        let (captured, skipped) = (frames_captured.clone(), frames_detector_skipped.clone());
         tokio::spawn(async move {
             while let Some(f) = frx.recv().await {
+                captured.fetch_add(1, Ordering::Relaxed);
+                // CPU policy: the recorder takes every frame first (it never starves); the
+                // detector gets a frame only when it is ready for one and skips the rest.
                 if let Some(r) = lock(&rec).as_ref() {
                     r.record_image(&f, &frame_id);
                 }
-                // Full: the detector is behind; it keeps only the newest frame anyway.
-                let _ = perception_tx.try_send(f.clone());
+                if perception_tx.try_send(f).is_err() {
+                    skipped.fetch_add(1, Ordering::Relaxed);
+                }
             }
         });
     }
 
     // Autopilot requests run as tasks; their results come back here.
-    let (ap_tx, mut ap_rx) = mpsc::channel::<(AutopilotRequest, Result<(), String>)>(16);
+    let (ap_tx, mut ap_rx) = mpsc::channel::<(AutopilotRequest, Result<(), RequestFailure>)>(64);
 
     let limits = Limits::from_config(&cfg.limits);
     let settings = MissionSettings {
@@ -272,17 +291,16 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         failsafe: cfg.failsafe,
         limits,
     };
-    // The formation MPC is shared: the mission plans with it, this loop feeds it teammates'
-    // plans and publishes its own.
+    // The formation MPC is shared: the mission plans with it, the loop feeds it teammates'
+    // plans and shares its own.
     let formation: Option<Arc<Mutex<MpcFormationPlanner>>> = match cfg.mission.follow {
         FollowMode::Formation => Some(Arc::new(Mutex::new(
             MpcFormationPlanner::new(cfg.formation, mav).context("formation planner")?,
         ))),
         _ => None,
     };
-    let planner: Box<dyn Planner> = match (cfg.mission.follow, &formation) {
-        (FollowMode::Formation, Some(f)) => Box::new(f.clone()),
-        (FollowMode::Offset, _) => Box::new(OffsetFollowPlanner {
+    let planner: Box<dyn Planner> = match cfg.mission.follow {
+        FollowMode::Offset => Box::new(OffsetFollowPlanner {
             viewpoint_enu_m: cfg.mission.viewpoint_enu_m,
             person_expected_enu_m: cfg.mission.person_expected_enu_m,
         }),
@@ -290,7 +308,6 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             viewpoint_enu_m: cfg.mission.viewpoint_enu_m,
         }),
     };
-    let plan_pub = TypedPublisher::<PlannedTrajectory>::new(&session, keys.mav(mav, Topic::Plan)).await?;
     let team_plans: Arc<Mutex<BTreeMap<MavId, PlannedTrajectory>>> = Arc::new(Mutex::new(BTreeMap::new()));
     if formation.is_some() {
         let mut sub = TypedSubscriber::<PlannedTrajectory>::new(&session, keys.every_node(Topic::Plan)).await?;
@@ -306,16 +323,22 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             }
         });
     }
-    let mut plan_ticks: u64 = 0;
-    let mut mission = Mission::new(settings, planner);
-    let mut safety = SafetyFilter::new(limits);
+    let mut control_loop = ControlLoop::new(mav, settings, planner, formation);
     let mut alerts = Alerts {
         recent: VecDeque::new(),
     };
-    let mut seen_requests: VecDeque<u64> = VecDeque::new();
     let state_rx = link.state();
+    let mut reported_foreign: BTreeSet<(u8, u8)> = BTreeSet::new();
+    let mut health = HealthMonitor::new();
+    let budgets = HealthBudgets {
+        max_data_age_s: cfg.mission.max_person_age_s,
+        ..HealthBudgets::default()
+    };
+    let mut loop_overruns: u64 = 0;
+    let mut health_prev = (0u64, 0u64, 0u64, 0u64);
 
-    let mut control = tokio::time::interval(Duration::from_secs_f64(1.0 / cfg.mission.control_rate_hz));
+    let period = Duration::from_secs_f64(1.0 / cfg.mission.control_rate_hz);
+    let mut control = tokio::time::interval(period);
     control.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut slow = tokio::time::interval(Duration::from_millis(500));
     let mut slow_ticks: u64 = 0;
@@ -324,6 +347,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     tracing::info!(%mav, fleet = %cfg.fleet, "companion running");
 
     let observe = |link: &AutopilotLink| -> Observation {
+        let now = wall_now();
         let vehicle = state_rx.borrow().as_ref().map(snapshot);
         let person = lock(&person)
             .as_ref()
@@ -334,88 +358,72 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 last_update: p.last_update,
             });
         Observation {
-            now: wall_now(),
+            now,
             vehicle,
             autopilot_link_ok: link.is_up(),
-            network_silence_s: lock(&last_network).map(|t| t.elapsed().as_secs_f64()),
+            autopilot_silence_s: link.heartbeat_age_s(),
+            autopilot_family: link.family().unwrap_or(AutopilotFamily::Other),
+            estimator_ok: link.estimator().map(|e| e.position_ok),
+            ground_silence_s: lock(&watch).ground_silence_s(now),
             person,
             internal_error: lock(&internal_error).clone(),
         }
     };
 
+    // (4) The loop.
     loop {
         let mut outputs = Vec::new();
         tokio::select! {
+            biased;
             _ = &mut shutdown => break,
-            _ = control.tick() => {
+            // Commands first: a Land must not wait behind a control tick backlog.
+            _ = inbox_ready.notified() => {
                 let obs = observe(&link);
-                if let Some(f) = &formation {
-                    let plans: Vec<PlannedTrajectory> = lock(&team_plans).values().cloned().collect();
-                    let mut f = lock(f);
-                    f.set_teammates(&plans, obs.now);
-                    if let Some(sigma) = state_rx.borrow().as_ref().and_then(horizontal_sigma_m) {
-                        f.set_self_uncertainty(sigma);
-                    }
+                for (request_id, result) in lock(&inbox).take_dropped() {
+                    outputs.push(MissionOutput::Ack { request_id, result });
                 }
-                outputs.extend(mission.on_tick(&obs));
-                let desired = mission.desired_setpoint(&obs);
-                if mission.wants_setpoints() {
-                    let mates: Vec<Teammate> = lock(&teammates).iter().map(|(_, t)| *t).collect();
-                    let v = obs.vehicle;
-                    let out = safety.step(&SafetyInputs {
-                        now: obs.now,
-                        desired: desired.map(|d| (d, obs.now)),
-                        vehicle_position_enu_m: v.map(|v| v.position_enu_m).unwrap_or([f64::NAN; 3]),
-                        vehicle_velocity_enu_mps: v.map(|v| v.velocity_enu_mps).unwrap_or([0.0; 3]),
-                        vehicle_yaw_ned_rad: v.map(|v| v.yaw_ned_rad).unwrap_or(0.0),
-                        teammates: &mates,
-                    });
-                    link.set_setpoint(out.map(|o| o.setpoint));
-                    // Teammates space themselves against this plan (10 Hz at a 20 Hz loop).
-                    plan_ticks += 1;
-                    let plan = formation
-                        .as_ref()
-                        .filter(|_| mission.state() == MissionState::Following && plan_ticks.is_multiple_of(2))
-                        .and_then(|f| lock(f).planned_trajectory(obs.now));
-                    if let Some(p) = plan && let Err(e) = plan_pub.put(&p).await {
-                        tracing::debug!(%e, "plan not published");
-                    }
-                } else {
-                    safety.reset();
-                    link.set_setpoint(None);
-                }
-            }
-            Some(cmd) = cmd_rx.recv() => {
-                let for_us = match cmd.target { CommandTarget::AllMavs => true, CommandTarget::Mav(m) => m == mav };
-                if for_us && !seen_requests.contains(&cmd.request_id) {
-                    seen_requests.push_back(cmd.request_id);
-                    if seen_requests.len() > 128 { seen_requests.pop_front(); }
+                loop {
+                    let Some(cmd) = lock(&inbox).pop() else { break };
                     tracing::info!(request_id = cmd.request_id, kind = ?cmd.kind, "operator command");
                     if let Some(r) = lock(&recorder).as_ref() {
                         r.record_json(topics::COMMANDS, schemas::aircap("OperatorCommand"), wall_now(), &cmd);
                     }
-                    match &cmd.kind {
-                        CommandKind::RecordStart { session } => {
-                            let result = start_recording(&recorder, &cfg, session, mav, &calibration);
-                            outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result });
+                    let (out, action) = control_loop.command(&cmd, &obs);
+                    outputs.extend(out);
+                    match action {
+                        Some(DaemonAction::RecordStart { request_id, session }) => {
+                            let result = start_recording(&recorder, &cfg, &session, mav, &calibration);
+                            outputs.push(MissionOutput::Ack { request_id, result });
                         }
-                        CommandKind::RecordStop => {
+                        Some(DaemonAction::RecordStop { request_id }) => {
                             let result = stop_recording(&recorder).await;
-                            outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result });
+                            outputs.push(MissionOutput::Ack { request_id, result });
                         }
-                        CommandKind::SetFormation(settings) => {
-                            let result = match &formation {
-                                Some(f) => apply_formation(f, settings, mav),
-                                None => AckResult::Rejected { reason: "mission.follow is not \"formation\" on this MAV".into() },
-                            };
-                            outputs.push(MissionOutput::Ack { request_id: cmd.request_id, result });
-                        }
-                        _ => outputs.extend(mission.on_command(&cmd, &observe(&link))),
+                        None => {}
                     }
                 }
             }
             Some((req, result)) = ap_rx.recv() => {
-                outputs.extend(mission.on_autopilot_result(req, result, &observe(&link)));
+                outputs.extend(control_loop.autopilot_result(req, result, &observe(&link)));
+            }
+            _ = control.tick() => {
+                let t0 = Instant::now();
+                let obs = observe(&link);
+                let input = LoopInput {
+                    teammates: lock(&teammates).iter().map(|(_, t)| *t).collect(),
+                    team_plans: lock(&team_plans).values().cloned().collect(),
+                    self_sigma_m: state_rx.borrow().as_ref().and_then(horizontal_sigma_m),
+                };
+                let out = control_loop.tick(&obs, &input);
+                link.set_setpoint(out.setpoint);
+                link.set_system_status(mav_state(out.status));
+                outputs.extend(out.mission);
+                if let Some(p) = out.plan && let Err(e) = plan_pub.put(&p).await {
+                    tracing::debug!(%e, "plan not published");
+                }
+                if t0.elapsed() > period {
+                    loop_overruns += 1;
+                }
             }
             _ = state_share.tick() => {
                 let s = state_rx.borrow().clone();
@@ -424,14 +432,48 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 }
             }
             _ = slow.tick() => {
-                if let Some(f) = &formation
-                    && mission.state() == MissionState::Following
+                if let Some(f) = control_loop.formation()
+                    && control_loop.state() == MissionState::Following
                     && let Some(e) = lock(f).last_error()
                 {
                     tracing::warn!(error = %e, "formation planner holds");
                 }
+                for id in link.foreign_autopilots() {
+                    if reported_foreign.insert(id) {
+                        alerts.push(Alert {
+                            severity: Severity::Critical,
+                            code: "autopilot.sysid_mismatch".into(),
+                            text: format!(
+                                "autopilot system {} component {} ignored: configured for system {} component {}",
+                                id.0, id.1, cfg.autopilot.system_id, cfg.autopilot.autopilot_component_id
+                            ),
+                        });
+                    }
+                }
                 let rec_alert = lock(&recorder).as_ref().and_then(|r| r.take_alert());
                 if let Some(a) = rec_alert {
+                    alerts.push(a);
+                }
+                // Health over the last 0.5 s window.
+                let now = wall_now();
+                let counters = (
+                    frames_captured.load(Ordering::Relaxed),
+                    camera_dropped.load(Ordering::Relaxed),
+                    frames_detector_skipped.load(Ordering::Relaxed),
+                    loop_overruns,
+                );
+                let sample = HealthSample {
+                    detector_hz: None,
+                    data_age_s: lock(&person).as_ref().map(|p| now.seconds_since(p.last_update)),
+                    frames_captured: counters.0 - health_prev.0,
+                    frames_recorded: (counters.0 - health_prev.0).saturating_sub(counters.1 - health_prev.1),
+                    frames_recorder_dropped: counters.1 - health_prev.1,
+                    frames_detector_skipped: counters.2 - health_prev.2,
+                    loop_overruns: counters.3 - health_prev.3,
+                };
+                health_prev = counters;
+                let following = control_loop.state() == MissionState::Following;
+                for a in health.check(&budgets, &sample, following && cfg.perception.is_some()) {
                     alerts.push(a);
                 }
                 let recording = lock(&recorder).as_ref().is_some_and(|r| !r.is_failed());
@@ -441,7 +483,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     mav: Some(mav),
                     stamp: wall_now(),
                     uptime_s: started.elapsed().as_secs_f64(),
-                    mission: Some(mission.state()),
+                    mission: Some(control_loop.state()),
                     recording,
                     alerts: alerts.current(),
                 };
@@ -452,8 +494,9 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 }
             }
         }
+        let state = control_loop.state();
         for o in outputs {
-            handle_output(o, mav, &link, &ap_tx, &ack_pub, &recorder, &mut alerts, mission.state()).await;
+            handle_output(o, mav, &link, &ap_tx, &ack_pub, &recorder, &mut alerts, state).await;
         }
     }
     tracing::info!("shutting down");
@@ -463,12 +506,21 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The companion's MAVLink HEARTBEAT state.
+fn mav_state(s: CompanionStatus) -> MavState {
+    match s {
+        CompanionStatus::Standby => MavState::MAV_STATE_STANDBY,
+        CompanionStatus::Active => MavState::MAV_STATE_ACTIVE,
+        CompanionStatus::Critical => MavState::MAV_STATE_CRITICAL,
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 async fn handle_output(
     o: MissionOutput,
     mav: MavId,
     link: &AutopilotLink,
-    ap_tx: &mpsc::Sender<(AutopilotRequest, Result<(), String>)>,
+    ap_tx: &mpsc::Sender<(AutopilotRequest, Result<(), RequestFailure>)>,
     ack_pub: &TypedPublisher<CommandAck>,
     recorder: &SharedRecorder,
     alerts: &mut Alerts,
@@ -495,7 +547,10 @@ async fn handle_output(
             let link = link.clone();
             let tx = ap_tx.clone();
             tokio::spawn(async move {
-                let r = execute(&link, req).await.map_err(|e| e.to_string());
+                let r = execute(&link, req).await.map_err(|e| RequestFailure {
+                    reason: e.to_string(),
+                    maybe_executed: e.maybe_executed(),
+                });
                 if let Err(e) = &r {
                     tracing::warn!(?req, %e, "autopilot request failed");
                 }
@@ -531,7 +586,7 @@ async fn execute(link: &AutopilotLink, req: AutopilotRequest) -> Result<(), Comm
     match req {
         AutopilotRequest::SetGuided => link.set_guided().await,
         AutopilotRequest::Arm => link.arm().await,
-        AutopilotRequest::Disarm => link.command(Command::Disarm).await,
+        AutopilotRequest::Disarm => link.disarm().await,
         AutopilotRequest::Takeoff { altitude_m } => link.command(Command::Takeoff { altitude_m }).await,
         AutopilotRequest::Land => link.command(Command::Land).await,
         AutopilotRequest::ReturnToLaunch => link.command(Command::ReturnToLaunch).await,
@@ -613,26 +668,4 @@ fn horizontal_sigma_m(s: &VehicleState) -> Option<f64> {
     let c = &s.position_cov_m2;
     let var = c[0][0].max(c[1][1]);
     (var.is_finite() && var >= 0.0).then(|| var.sqrt())
-}
-
-/// An operator's formation settings onto the running planner (validated first; a refused
-/// setting leaves the planner as it was). Separation stays the safety layer's job.
-fn apply_formation(
-    planner: &Mutex<MpcFormationPlanner>,
-    settings: &aircap_protocol::FormationSettings,
-    mav: MavId,
-) -> AckResult {
-    let mut params = *lock(planner).params();
-    params.radius_m = settings.radius_m;
-    params.altitude_above_person_m = settings.altitude_above_person_m;
-    params.person_keepout_m = settings.person_keepout_m;
-    params.max_horizontal_speed_mps = settings.max_horizontal_speed_mps;
-    params.max_vertical_speed_mps = settings.max_vertical_speed_mps;
-    match MpcFormationPlanner::new(params, mav) {
-        Ok(p) => {
-            *lock(planner) = p;
-            AckResult::Completed
-        }
-        Err(e) => AckResult::Rejected { reason: e.to_string() },
-    }
 }

@@ -8,6 +8,7 @@ pub mod autopilot;
 pub mod camera;
 pub mod cdt;
 pub mod config;
+pub mod control;
 pub mod daemon;
 pub mod formation;
 pub mod mission;

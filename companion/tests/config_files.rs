@@ -124,3 +124,42 @@ fn unknown_and_missing_fields_are_parse_errors_that_say_which() {
         Err(ConfigError::Read { .. })
     ));
 }
+
+/// Durations are bounded to a sane range: `Duration::from_secs_f64` panics on 1e20 and a
+/// denormal timeout makes a busy loop; both must be config errors naming the field.
+#[test]
+fn durations_outside_a_sane_range_are_refused() {
+    let base = hil1();
+    for (from, to, field) in [
+        ("heartbeat_timeout_s = 3.0", "heartbeat_timeout_s = 1e20", "autopilot.heartbeat_timeout_s"),
+        ("heartbeat_timeout_s = 3.0", "heartbeat_timeout_s = 1e-320", "autopilot.heartbeat_timeout_s"),
+        ("command_timeout_s = 1.5", "command_timeout_s = 1e20", "autopilot.command_timeout_s"),
+        ("arm_timeout_s = 60.0", "arm_timeout_s = 1e-320", "autopilot.arm_timeout_s"),
+        ("autopilot_link_lost_s = 3.0", "autopilot_link_lost_s = 1e20", "failsafe.autopilot_link_lost_s"),
+        ("person_lost_s = 3.0", "person_lost_s = 1e-320", "failsafe.person_lost_s"),
+        ("plan_stale_s = 1.0", "plan_stale_s = 1e20", "limits.plan_stale_s"),
+        ("network_land_s = 20.0", "network_land_s = 1e20", "failsafe.network_land_s"),
+    ] {
+        assert!(base.contains(from), "fixture lacks {from}");
+        assert_eq!(invalid_field(&base.replacen(from, to, 1)), field, "{to}");
+    }
+}
+
+/// The vehicle's MAVLink system id is required (no silent default of 1 that binds a
+/// companion to whichever autopilot speaks first) and the hil configs name their MAV's.
+#[test]
+fn the_vehicle_system_id_is_required_and_per_mav() {
+    let base = hil1();
+    let without = base.replacen("system_id = 1\n", "", 1);
+    assert_ne!(without, base);
+    match CompanionConfig::from_toml_str(&without) {
+        Err(ConfigError::Parse(e)) => assert!(e.contains("system_id"), "{e}"),
+        other => panic!("expected a parse error naming system_id, got {other:?}"),
+    }
+    for i in 1..=3u8 {
+        let c = CompanionConfig::load(&config_dir().join(format!("hil-mav{i}.toml"))).unwrap();
+        assert_eq!(c.autopilot.system_id, i);
+        assert_eq!(c.autopilot.autopilot_component_id, 1);
+        assert_eq!(c.autopilot.component_id, 191);
+    }
+}

@@ -229,6 +229,7 @@ async fn link_against_a_fake_ardupilot() {
     let cfg = AutopilotConfig {
         endpoint: format!("udpout:127.0.0.1:{port}"),
         system_id: 1,
+        autopilot_component_id: 1,
         component_id: 191,
         heartbeat_timeout_s: 0.6,
         command_timeout_s: 0.3,
@@ -284,7 +285,8 @@ async fn link_against_a_fake_ardupilot() {
         e,
         CommandError::Refused {
             command: MavCmd::MAV_CMD_NAV_TAKEOFF,
-            result: MavResult::MAV_RESULT_DENIED
+            result: MavResult::MAV_RESULT_DENIED,
+            after_retry: false,
         }
     );
     let e = link.command(Command::Land).await.unwrap_err();

@@ -2,11 +2,13 @@
 
 use aircap_companion::config::{FailsafeConfig, MissionConfig, NetworkLostAction};
 use aircap_companion::mission::{
-    AutopilotRequest, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation, PersonSnapshot,
-    VehicleSnapshot,
+    AutopilotRequest, CompanionStatus, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation,
+    PersonSnapshot, RequestFailure, VehicleSnapshot,
 };
 use aircap_companion::safety::{Fence, Limits};
-use aircap_protocol::{AckResult, CommandKind, CommandTarget, FlightMode, MissionState, OperatorCommand, Timestamp};
+use aircap_protocol::{
+    AckResult, AutopilotFamily, CommandKind, CommandTarget, FlightMode, MissionState, OperatorCommand, Timestamp,
+};
 
 fn settings(action: NetworkLostAction) -> MissionSettings {
     MissionSettings {
@@ -17,6 +19,7 @@ fn settings(action: NetworkLostAction) -> MissionSettings {
             takeoff_done_frac: 0.95,
             control_rate_hz: 20.0,
             goto_reached_m: 1.0,
+            max_person_age_s: 1.0,
         },
         failsafe: FailsafeConfig {
             autopilot_link_lost_s: 3.0,
@@ -74,7 +77,10 @@ impl Sim {
             now: Timestamp::from_secs_f64(100.0),
             vehicle: Some(vehicle(0.0, false, FlightMode::Loiter)),
             autopilot_link_ok: true,
-            network_silence_s: Some(0.1),
+            autopilot_silence_s: Some(0.1),
+            autopilot_family: AutopilotFamily::ArduPilot,
+            estimator_ok: Some(true),
+            ground_silence_s: Some(0.1),
             person: None,
             internal_error: None,
         };
@@ -97,7 +103,7 @@ impl Sim {
         self.out = self.m.on_command(&c, &self.obs);
         id
     }
-    fn ap(&mut self, req: AutopilotRequest, r: Result<(), String>) {
+    fn ap(&mut self, req: AutopilotRequest, r: Result<(), RequestFailure>) {
         self.out = self.m.on_autopilot_result(req, r, &self.obs);
     }
     fn tick(&mut self, dt_s: f64) {
@@ -233,11 +239,11 @@ fn network_loss_holds_then_lands_or_rtls() {
         let mut s = Sim::new(action);
         s.airborne();
         s.cmd(CommandKind::Follow);
-        s.obs.network_silence_s = Some(5.5);
+        s.obs.ground_silence_s = Some(5.5);
         s.tick(0.05);
         assert_eq!(s.m.state(), MissionState::Holding);
         assert!(s.alert_codes().contains(&"failsafe.network_hold".to_string()));
-        s.obs.network_silence_s = Some(20.5);
+        s.obs.ground_silence_s = Some(20.5);
         s.tick(0.05);
         assert_eq!(s.m.state(), state);
         assert_eq!(s.requests(), vec![req]);
@@ -264,11 +270,13 @@ fn autopilot_link_loss_enters_failsafe_and_holds_when_back() {
     let mut s = Sim::new(NetworkLostAction::Land);
     s.airborne();
     s.obs.autopilot_link_ok = false;
+    s.obs.autopilot_silence_s = Some(3.2);
     s.tick(0.05);
     assert_eq!(s.m.state(), MissionState::Failsafe);
     assert!(!s.m.wants_setpoints(), "nothing to send to a lost link");
     assert!(s.alert_codes().contains(&"failsafe.autopilot_link".to_string()));
     s.obs.autopilot_link_ok = true;
+    s.obs.autopilot_silence_s = Some(0.1);
     s.tick(0.05);
     assert_eq!(s.m.state(), MissionState::Holding);
 }
@@ -294,7 +302,7 @@ fn refused_arming_fails_the_takeoff_with_the_reason() {
     s.ap(AutopilotRequest::SetGuided, Ok(()));
     s.ap(
         AutopilotRequest::Arm,
-        Err("MAV_RESULT_FAILED after 60 s of retries".into()),
+        Err(RequestFailure::refused("MAV_RESULT_FAILED after 60 s of retries")),
     );
     assert!(matches!(&s.acks(id)[..], [AckResult::Failed { reason }] if reason.contains("MAV_RESULT_FAILED")));
     assert_eq!(s.m.state(), MissionState::Idle);
@@ -382,4 +390,372 @@ fn offset_follow_keeps_the_viewpoint_offset_from_the_moving_person() {
     // No estimate: hold the configured viewpoint.
     let none = PlannerContext { person: None, ..ctx };
     assert_eq!(p.desired(&none).unwrap().position_enu_m, [0.0, -8.0, 8.0]);
+}
+
+fn mode_of(s: &Sim) -> FlightMode {
+    s.obs.vehicle.unwrap().mode
+}
+
+fn set_mode(s: &mut Sim, mode: FlightMode) {
+    let mut v = s.obs.vehicle.unwrap();
+    v.mode = mode;
+    s.obs.vehicle = Some(v);
+}
+
+/// Defect 1: PX4 takes off in MAVSDK's order — arm, NAV_TAKEOFF (AUTO.TAKEOFF), climb — and
+/// OFFBOARD is asked for only once the mission holds with setpoints streaming (PX4 refuses
+/// it before ≥ 1 s of setpoints). Before: SetGuided first, on the ground, with the mission
+/// not steering (so the daemon stopped the stream every tick and OFFBOARD never came).
+#[test]
+fn px4_takeoff_arms_first_and_asks_offboard_only_while_streaming() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.autopilot_family = AutopilotFamily::Px4;
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    assert_eq!(s.acks(id), vec![AckResult::Accepted]);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Arm], "PX4 arms in its current mode");
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    assert_eq!(s.requests(), vec![AutopilotRequest::Takeoff { altitude_m: 8.0 }]);
+    s.ap(AutopilotRequest::Takeoff { altitude_m: 8.0 }, Ok(()));
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    assert!(!s.m.wants_setpoints());
+    s.obs.vehicle = Some(vehicle(4.0, true, FlightMode::Auto)); // AUTO.TAKEOFF
+    s.tick(2.0);
+    assert!(s.requests().is_empty());
+    s.obs.vehicle = Some(vehicle(7.8, true, FlightMode::Loiter)); // AUTO.LOITER at altitude
+    s.tick(2.0);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    assert_eq!(s.acks(id), vec![AckResult::Completed]);
+    assert_eq!(s.requests(), vec![AutopilotRequest::SetGuided]);
+    assert!(
+        s.m.wants_setpoints(),
+        "setpoints stream while OFFBOARD is requested (the link waits for ≥ 1.2 s of them)"
+    );
+    assert!(s.m.desired_setpoint(&s.obs).is_some());
+    // Not yet in OFFBOARD (AUTO.LOITER still): not a pilot takeover, and not asked again early.
+    s.tick(1.0);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    assert!(s.requests().is_empty());
+    set_mode(&mut s, FlightMode::Guided);
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    assert!(s.m.wants_setpoints());
+}
+
+/// Defect 2: an abort on the ground cancels the takeoff; an arm that still succeeds late is
+/// undone, and a vehicle seen armed after the abort is disarmed again. Before: the late
+/// success was ignored and the vehicle stayed armed on the ground.
+#[test]
+fn abort_during_arming_disarms_and_undoes_a_late_arm() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Guided));
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    assert_eq!(s.requests(), vec![AutopilotRequest::Arm]);
+    let abort = s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+    assert_eq!(s.acks(abort), vec![AckResult::Accepted, AckResult::Completed]);
+    assert_eq!(s.m.state(), MissionState::Idle);
+    // The arm that was in flight succeeds after all.
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm], "a late arm is undone");
+    assert!(s.alert_codes().contains(&"mission.late_arm".to_string()));
+    assert_eq!(s.m.state(), MissionState::Idle);
+    // Still armed a while later (that disarm was lost): disarmed again, at most once a second.
+    s.tick(1.1);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+    s.tick(0.1);
+    assert!(s.requests().is_empty());
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Guided));
+    s.tick(1.5);
+    assert!(s.requests().is_empty());
+    let _ = id;
+}
+
+/// Defect 3: a refused or unanswered LAND is asked again until the mode shows LAND, and the
+/// vehicle is held by setpoints meanwhile (not left in GUIDED without any). Before: one
+/// alert, then nothing.
+#[test]
+fn refused_land_is_retried_until_the_mode_shows() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Land);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    s.ap(AutopilotRequest::Land, Err(RequestFailure::refused("MAV_RESULT_DENIED")));
+    assert!(s.alert_codes().contains(&"mission.land_refused".to_string()));
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert!(s.m.wants_setpoints(), "still in GUIDED: hold, do not leave it without setpoints");
+    assert_eq!(s.m.desired_setpoint(&s.obs).unwrap().position_enu_m, [0.0, -8.0, 7.7]);
+    s.tick(0.5);
+    assert!(s.requests().is_empty(), "not before the retry interval");
+    s.tick(0.6);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land], "asked again");
+    // Unanswered this time (no ACK): asked again after the confirm time.
+    s.ap(AutopilotRequest::Land, Err(RequestFailure::unknown("no COMMAND_ACK")));
+    s.tick(1.1);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    // Accepted, and the heartbeat shows LAND: no more requests, no more setpoints.
+    s.ap(AutopilotRequest::Land, Ok(()));
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    assert!(!s.m.wants_setpoints());
+    s.tick(5.0);
+    assert!(s.requests().is_empty());
+    assert_eq!(mode_of(&s), FlightMode::Land);
+}
+
+/// Defect 3 (RTL): an RTL the autopilot keeps refusing becomes a LAND.
+#[test]
+fn rtl_refused_three_times_lands() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::ReturnToLaunch);
+    for _ in 0..3 {
+        assert_eq!(s.requests(), vec![AutopilotRequest::ReturnToLaunch]);
+        s.ap(AutopilotRequest::ReturnToLaunch, Err(RequestFailure::refused("DENIED")));
+        s.tick(1.1);
+    }
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert!(s.alert_codes().contains(&"mission.rtl_refused".to_string()));
+}
+
+/// Defect 4: an internal error trips once per distinct error; the operator's GoTo flies on
+/// with it (no re-trip on the next tick) and completes; Follow is refused while it lasts;
+/// once cleared the machine holds. Before: GoTo reset the flag, the next tick tripped
+/// again and the GoTo never completed.
+#[test]
+fn internal_error_goto_completes_and_follow_is_refused() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.obs.internal_error = Some("perception: model failed".into());
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+    let target = [2.0, -8.0, 8.0];
+    let id = s.cmd(CommandKind::GoTo {
+        position_enu_m: target,
+        yaw_deg: None,
+    });
+    assert_eq!(s.acks(id), vec![AckResult::Accepted]);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding, "the same error does not trip again");
+    let mut v = vehicle(8.0, true, FlightMode::Guided);
+    v.position_enu_m = [2.1, -8.0, 7.9];
+    s.obs.vehicle = Some(v);
+    s.tick(0.05);
+    assert_eq!(s.acks(id), vec![AckResult::Completed]);
+    let f = s.cmd(CommandKind::Follow);
+    assert!(matches!(&s.acks(f)[..], [AckResult::Rejected { reason }] if reason.contains("perception")));
+    // A different error trips again.
+    s.obs.internal_error = Some("camera: unplugged".into());
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+    assert!(s.alert_codes().contains(&"failsafe.internal_error".to_string()));
+    assert_eq!(s.m.companion_status(&s.obs), CompanionStatus::Critical);
+    // Cleared: back to holding under our control.
+    s.obs.internal_error = None;
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    let f = s.cmd(CommandKind::Follow);
+    assert_eq!(s.acks(f), vec![AckResult::Accepted, AckResult::Completed]);
+}
+
+/// Defect 4: a GoTo the vehicle cannot reach (the safety layer keeps it away) fails after
+/// its deadline instead of staying Accepted for ever.
+#[test]
+fn unreachable_goto_fails_after_its_deadline() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    let id = s.cmd(CommandKind::GoTo {
+        position_enu_m: [10.0, 0.0, 8.0],
+        yaw_deg: None,
+    });
+    assert_eq!(s.acks(id), vec![AckResult::Accepted]);
+    s.tick(10.0);
+    assert!(s.acks(id).is_empty());
+    s.tick(30.0);
+    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { reason }] if reason.contains("not reached")));
+}
+
+/// Defect 5: a mode change by a pilot while we steer hands over; the link coming back with
+/// the pilot in LOITER does not take control back; only the operator re-engages. Before:
+/// any armed state after a link loss got SetGuided.
+#[test]
+fn pilot_takeover_hands_over_and_stays_until_the_operator_reengages() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Follow);
+    s.tick(0.05);
+    set_mode(&mut s, FlightMode::Loiter);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(s.alert_codes().contains(&"mission.pilot_control".to_string()));
+    assert!(s.requests().is_empty(), "no SetGuided: the pilot flies");
+    assert!(!s.m.wants_setpoints());
+    for _ in 0..10 {
+        s.tick(1.0);
+        assert!(s.requests().is_empty());
+    }
+    // Link lost and back, the pilot still in STABILIZE: stays handed over.
+    s.obs.autopilot_link_ok = false;
+    s.obs.autopilot_silence_s = Some(3.5);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+    s.obs.autopilot_link_ok = true;
+    s.obs.autopilot_silence_s = Some(0.2);
+    set_mode(&mut s, FlightMode::Stabilize);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(s.requests().is_empty());
+    // Low battery while the pilot flies: said loudly, nothing commanded.
+    let mut v = s.obs.vehicle.unwrap();
+    v.battery_frac = Some(0.1);
+    s.obs.vehicle = Some(v);
+    s.tick(0.05);
+    assert!(s.alert_codes().contains(&"failsafe.battery".to_string()));
+    assert!(s.requests().is_empty());
+    v.battery_frac = Some(0.9);
+    s.obs.vehicle = Some(v);
+    // The operator re-engages.
+    let id = s.cmd(CommandKind::Hold);
+    assert!(s.acks(id).contains(&AckResult::Completed));
+    assert_eq!(s.requests(), vec![AutopilotRequest::SetGuided]);
+    assert_eq!(s.m.state(), MissionState::Holding);
+}
+
+/// Defect 7: the estimator's verdict gates steering; takeoff is refused on a bad estimate.
+#[test]
+fn a_bad_estimator_stops_steering_and_refuses_takeoff() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.estimator_ok = Some(false);
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    assert!(matches!(&s.acks(id)[..], [AckResult::Rejected { reason }] if reason.contains("estimator")));
+    s.obs.estimator_ok = Some(true);
+    s.airborne();
+    s.cmd(CommandKind::Follow);
+    s.obs.estimator_ok = Some(false);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+    assert!(!s.m.wants_setpoints(), "no position setpoints on a bad position");
+    assert!(s.m.desired_setpoint(&s.obs).is_none());
+    assert_eq!(s.m.companion_status(&s.obs), CompanionStatus::Critical);
+    s.obs.estimator_ok = Some(true);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    assert_eq!(s.m.companion_status(&s.obs), CompanionStatus::Active);
+}
+
+/// Defect 9: the first TAKEOFF's ACK was lost; the re-send is answered FAILED (no longer
+/// landed) while the vehicle climbs: that is a takeoff, judged by the vehicle's state.
+/// Before: the takeoff was reported failed (and the vehicle disarmed) while it climbed.
+#[test]
+fn takeoff_refused_on_a_resend_but_climbing_is_a_takeoff() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Guided));
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(
+        AutopilotRequest::Takeoff { altitude_m: 8.0 },
+        Err(RequestFailure::unknown(
+            "MAV_CMD_NAV_TAKEOFF refused: MAV_RESULT_FAILED (answer to a re-send)",
+        )),
+    );
+    assert!(s.acks(id).is_empty(), "not failed on the answer alone");
+    assert!(!s.requests().contains(&AutopilotRequest::Disarm));
+    s.obs.vehicle = Some(vehicle(1.2, true, FlightMode::Guided));
+    s.tick(0.5);
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    s.obs.vehicle = Some(vehicle(7.8, true, FlightMode::Guided));
+    s.tick(2.0);
+    assert_eq!(s.acks(id), vec![AckResult::Completed]);
+
+    // Same answer but the vehicle stays on the ground: failed after the watch window.
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(
+        AutopilotRequest::Takeoff { altitude_m: 8.0 },
+        Err(RequestFailure::unknown("no COMMAND_ACK")),
+    );
+    s.tick(1.0);
+    assert!(s.acks(id).is_empty());
+    s.tick(2.5);
+    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { .. }]));
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+}
+
+/// Defect 9 (arm): an arm answered with no ACK but shown armed by the heartbeat proceeds.
+#[test]
+fn arm_without_an_ack_but_armed_proceeds() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    s.ap(AutopilotRequest::Arm, Err(RequestFailure::unknown("no COMMAND_ACK")));
+    assert_eq!(s.requests(), vec![AutopilotRequest::Takeoff { altitude_m: 8.0 }]);
+    assert_eq!(s.m.state(), MissionState::Armed);
+}
+
+/// Defect 10: `failsafe.autopilot_link_lost_s` is the link failsafe's time (3 s here):
+/// 2 s of silence is not a failsafe, 3.1 s is.
+#[test]
+fn the_link_failsafe_uses_autopilot_link_lost_s() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.obs.autopilot_silence_s = Some(2.0);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    s.obs.autopilot_silence_s = Some(3.1);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+    assert!(s.alert_codes().contains(&"failsafe.autopilot_link".to_string()));
+}
+
+/// Defect 7: MAV_STATE from the mission: standby on the ground, active in flight, critical
+/// in a failsafe.
+#[test]
+fn companion_status_follows_the_mission() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    assert_eq!(s.m.companion_status(&s.obs), CompanionStatus::Standby);
+    s.airborne();
+    assert_eq!(s.m.companion_status(&s.obs), CompanionStatus::Active);
+    s.obs.autopilot_silence_s = Some(5.0);
+    s.obs.autopilot_link_ok = false;
+    s.tick(0.05);
+    assert_eq!(s.m.companion_status(&s.obs), CompanionStatus::Critical);
+}
+
+/// Item 3: planners never steer on stale estimates: between `max_person_age_s` and
+/// `person_lost_s` the MAV holds where it is; fresh data resumes following.
+#[test]
+fn a_stale_person_estimate_is_held_on_not_followed() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Follow);
+    let seen = s.obs.now;
+    s.obs.person = Some(PersonSnapshot {
+        position_enu_m: [8.0, 0.0, 0.0],
+        velocity_enu_mps: [1.0, 0.0, 0.0],
+        last_update: seen,
+    });
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Following);
+    // 1.5 s old: too old to steer by (1 s), not lost (3 s).
+    s.tick(1.5);
+    assert_eq!(s.m.state(), MissionState::Following);
+    assert!(s.alert_codes().contains(&"mission.person_stale".to_string()));
+    let sp = s.m.desired_setpoint(&s.obs).unwrap();
+    assert_eq!(sp.position_enu_m, [0.0, -8.0, 7.7], "holds where it is");
+    assert_eq!(sp.velocity_enu_mps, [0.0; 3]);
+    // Fresh again.
+    s.obs.person.as_mut().unwrap().last_update = s.obs.now;
+    s.tick(0.05);
+    let sp = s.m.desired_setpoint(&s.obs).unwrap();
+    assert_eq!(sp.position_enu_m, [0.0, -8.0, 8.0], "the planner's viewpoint again");
 }

@@ -329,6 +329,9 @@ pub enum MissionState {
     ReturningToLaunch,
     /// A failsafe took over; the field says which in the heartbeat's alerts.
     Failsafe,
+    /// A pilot (RC) or another ground station changed the flight mode: the companion sends
+    /// nothing until the operator re-engages (Hold, Follow, GoTo).
+    PilotControl,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -14,6 +14,8 @@ const PURE_CORES: &[&str] = &[
     "companion/src/safety",
     "companion/src/cdt",
     "companion/src/formation",
+    "companion/src/control",
+    "companion/src/autopilot/clock.rs",
     "companion/src/perception/projection.rs",
     "companion/src/perception/roi.rs",
     "companion/src/perception/loop_core.rs",

@@ -2,8 +2,8 @@
 //! `aircap-gcs`, all over loopback sockets) and its behaviour asserted:
 //! - autopilot link lost (hil `link_drop` fault) → Failsafe (the autopilot holds by itself),
 //!   then Holding under our control again once the link is back;
-//! - ground/teammate network lost (the ground station's heartbeats stop; "network" is any
-//!   message from the ground station or a teammate) → Holding after T₁, landing after T₂;
+//! - ground station lost (its heartbeats stop; teammates do not count as the ground station
+//!   — their heartbeats are watched apart) → Holding after T₁, landing after T₂;
 //! - person lost (the estimate stops) → Searching: holds where it was and turns;
 //! - low battery (a small pack in the scenario) → landing.
 //!

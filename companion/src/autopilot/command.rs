@@ -26,27 +26,48 @@ pub enum Command {
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CommandError {
-    #[error("{command:?} refused by the autopilot: {result:?}")]
-    Refused { command: MavCmd, result: MavResult },
+    #[error("{command:?} refused by the autopilot: {result:?}{}", retry_note(.after_retry))]
+    Refused {
+        command: MavCmd,
+        result: MavResult,
+        /// The refusal answered a re-send: the first attempt may have been executed (its
+        /// ACK lost or late), so the vehicle's state, not this answer, decides.
+        after_retry: bool,
+    },
     #[error("{command:?}: no COMMAND_ACK after {attempts} attempts")]
     NoAck { command: MavCmd, attempts: u32 },
     #[error("{0:?} is not supported by this autopilot family")]
     Unsupported(Command),
     #[error("link down: {0}")]
     Link(String),
+    #[error("{0:?} cancelled (a newer request superseded it)")]
+    Cancelled(Command),
+}
+
+fn retry_note(after_retry: &bool) -> &'static str {
+    if *after_retry { " (answer to a re-send)" } else { "" }
 }
 
 impl CommandError {
-    /// Arming refusals that usually clear by themselves (GPS not yet good, EKF settling).
+    /// Arming refusals that usually clear by themselves: PX4 answers a failed pre-arm check
+    /// TEMPORARILY_REJECTED, ArduPilot FAILED ("PreArm: GPS not ready"). DENIED (not
+    /// allowed at all) and UNSUPPORTED are final.
     pub fn is_transient_refusal(&self) -> bool {
         matches!(
             self,
             CommandError::Refused {
-                result: MavResult::MAV_RESULT_TEMPORARILY_REJECTED
-                    | MavResult::MAV_RESULT_FAILED
-                    | MavResult::MAV_RESULT_DENIED,
+                result: MavResult::MAV_RESULT_TEMPORARILY_REJECTED | MavResult::MAV_RESULT_FAILED,
                 ..
             }
+        )
+    }
+
+    /// Whether the command may have been executed despite the error (no ACK, or a refusal
+    /// that answered a re-send): only the vehicle's state can tell.
+    pub fn maybe_executed(&self) -> bool {
+        matches!(
+            self,
+            CommandError::NoAck { .. } | CommandError::Refused { after_retry: true, .. }
         )
     }
 }

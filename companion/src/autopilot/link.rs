@@ -5,6 +5,7 @@
 //! heartbeat sender and a fixed-rate setpoint streamer. Malformed frames are counted and
 //! skipped, never fatal.
 
+use std::collections::{BTreeSet, HashMap};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -16,12 +17,13 @@ use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
 use tokio::sync::{broadcast, watch};
 use tokio::task::JoinHandle;
 
+use super::clock::ClockSync;
 use super::command::{AckOutcome, Command, CommandError, command_long, interpret_ack};
 use super::endpoint::parse_endpoint;
 use super::family::{PX4_PRESTREAM_S, needs_setpoints_before_guided};
 use super::mav::{self, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType};
 use super::setpoint::local_ned_target;
-use super::state::StateBuilder;
+use super::state::{EstimatorHealth, StateBuilder};
 use crate::config::AutopilotConfig;
 use crate::safety::Setpoint;
 
@@ -42,6 +44,10 @@ pub mod msg_id {
     pub const GLOBAL_POSITION_INT: u32 = 33;
     pub const GPS_GLOBAL_ORIGIN: u32 = 49;
     pub const BATTERY_STATUS: u32 = 147;
+    /// ArduPilot's estimator flags.
+    pub const EKF_STATUS_REPORT: u32 = 193;
+    /// PX4's estimator flags.
+    pub const ESTIMATOR_STATUS: u32 = 230;
 }
 
 /// Setpoint send times, for rate and jitter figures.
@@ -71,8 +77,22 @@ struct Shared {
     origin: FleetOrigin,
     boot: Instant,
     conn: Mutex<Option<Arc<Conn>>>,
-    /// (system, component) of the autopilot, from its HEARTBEAT.
+    /// (system, component) of the autopilot, from its HEARTBEAT; only ever the configured
+    /// `(system_id, autopilot_component_id)`.
     target: Mutex<Option<(u8, u8)>>,
+    /// Autopilots heard with other ids (refused; reported loudly).
+    foreign: Mutex<BTreeSet<(u8, u8)>>,
+    clock: Mutex<ClockSync>,
+    /// TIMESYNC requests in flight: our ts1 → when sent.
+    timesync_sent: Mutex<Option<(i64, Timestamp)>>,
+    /// MAV_STATE our HEARTBEAT announces (the daemon sets it from the mission).
+    system_status: Mutex<MavState>,
+    /// One command per MAVLink command id in flight: COMMAND_ACK carries only the command id
+    /// in this dialect build (its target/request fields are undecoded extensions), so two
+    /// concurrent ARM_DISARMs (arm and disarm) could otherwise take each other's ACK.
+    inflight: Mutex<HashMap<u32, Arc<tokio::sync::Mutex<()>>>>,
+    /// Bumped by every disarm: an arming retry loop started before stops.
+    arm_epoch: watch::Sender<u64>,
     builder: Mutex<StateBuilder>,
     last_heartbeat: Mutex<Option<Instant>>,
     errors: AtomicU64,
@@ -115,6 +135,12 @@ impl AutopilotLink {
             boot: Instant::now(),
             conn: Mutex::new(None),
             target: Mutex::new(None),
+            foreign: Mutex::new(BTreeSet::new()),
+            clock: Mutex::new(ClockSync::new()),
+            timesync_sent: Mutex::new(None),
+            system_status: Mutex::new(MavState::MAV_STATE_STANDBY),
+            inflight: Mutex::new(HashMap::new()),
+            arm_epoch: watch::channel(0).0,
             builder: Mutex::new(StateBuilder::new()),
             last_heartbeat: Mutex::new(None),
             errors: AtomicU64::new(0),
@@ -156,12 +182,37 @@ impl AutopilotLink {
         lock(&self.sh.builder).family()
     }
 
+    /// The estimator's verdict on the position; `None` when the autopilot does not report it.
+    pub fn estimator(&self) -> Option<EstimatorHealth> {
+        lock(&self.sh.builder).estimator().cloned()
+    }
+
+    /// Autopilots heard with a system/component id other than the configured one.
+    pub fn foreign_autopilots(&self) -> Vec<(u8, u8)> {
+        lock(&self.sh.foreign).iter().copied().collect()
+    }
+
+    /// The MAV_STATE our HEARTBEAT announces from now on.
+    pub fn set_system_status(&self, s: MavState) {
+        *lock(&self.sh.system_status) = s;
+    }
+
+    /// `local − autopilot` clock offset, ns (for logs).
+    pub fn clock_offset_ns(&self) -> Option<i64> {
+        lock(&self.sh.clock).offset_ns()
+    }
+
     pub fn mavlink_errors(&self) -> u64 {
         self.sh.errors.load(Ordering::Relaxed)
     }
 
     pub fn setpoint_stats(&self) -> SetpointStats {
         lock(&self.sh.stats).clone()
+    }
+
+    /// Seconds since the autopilot's last HEARTBEAT; `None` when none was ever heard.
+    pub fn heartbeat_age_s(&self) -> Option<f64> {
+        lock(&self.sh.last_heartbeat).map(|t| t.elapsed().as_secs_f64())
     }
 
     pub fn health(&self) -> LinkHealth {
@@ -228,6 +279,7 @@ impl AutopilotLink {
                     *lock(&self.sh.conn) = None;
                     *lock(&self.sh.target) = None;
                     lock(&self.sh.builder).clear();
+                    lock(&self.sh.clock).clear();
                     self.sh.link_up.send_replace(false);
                     tracing::warn!("autopilot link lost; reconnecting");
                 }
@@ -303,14 +355,25 @@ impl AutopilotLink {
             if !is_autopilot {
                 return false;
             }
-            let mut target = lock(&self.sh.target);
-            match *target {
-                None => {
-                    *target = Some((sys, hdr.component_id));
-                    tracing::info!(system = sys, component = hdr.component_id, autopilot = ?h.autopilot, "autopilot found");
+            let want = (self.sh.cfg.system_id, self.sh.cfg.autopilot_component_id);
+            if (sys, hdr.component_id) != want {
+                if lock(&self.sh.foreign).insert((sys, hdr.component_id)) {
+                    tracing::error!(
+                        system = sys,
+                        component = hdr.component_id,
+                        configured_system = want.0,
+                        configured_component = want.1,
+                        "autopilot HEARTBEAT from another system/component id ignored: \
+                         autopilot.system_id / autopilot_component_id do not match it, or \
+                         another vehicle shares this MAVLink network"
+                    );
                 }
-                Some((s, c)) if s != sys || c != hdr.component_id => return false,
-                _ => {}
+                return false;
+            }
+            let mut target = lock(&self.sh.target);
+            if target.is_none() {
+                *target = Some(want);
+                tracing::info!(system = sys, component = hdr.component_id, autopilot = ?h.autopilot, "autopilot found");
             }
             drop(target);
             *lock(&self.sh.last_heartbeat) = Some(Instant::now());
@@ -324,12 +387,37 @@ impl AutopilotLink {
         if let MavMessage::COMMAND_ACK(a) = msg {
             let _ = self.sh.acks.send(a.clone());
         }
+        let now = wall_now();
+        let remote_ms = match msg {
+            MavMessage::GLOBAL_POSITION_INT(p) => Some(p.time_boot_ms),
+            MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
+            MavMessage::LOCAL_POSITION_NED(l) => Some(l.time_boot_ms),
+            _ => None,
+        };
+        if let Some(ms) = remote_ms {
+            lock(&self.sh.clock).on_passive(ms as i64 * 1_000_000, now);
+        }
+        if let MavMessage::TIMESYNC(t) = msg
+            && t.tc1 != 0
+        {
+            let sent = *lock(&self.sh.timesync_sent);
+            if let Some((ts1, at)) = sent
+                && ts1 == t.ts1
+            {
+                lock(&self.sh.clock).on_timesync(at, t.tc1, now);
+            }
+        }
         if let MavMessage::STATUSTEXT(t) = msg {
             let text: String = t.text.iter().take_while(|&&b| b != 0).map(|&b| b as char).collect();
             tracing::info!(severity = ?t.severity, "autopilot: {text}");
         }
         let health = self.health();
-        let st = lock(&self.sh.builder).on_message(self.sh.mav_id, &self.sh.origin, msg, wall_now(), health);
+        // Stamped with when the autopilot measured it (its clock through the offset).
+        let stamp = match msg {
+            MavMessage::GLOBAL_POSITION_INT(p) => lock(&self.sh.clock).stamp(p.time_boot_ms as i64 * 1_000_000, now),
+            _ => now,
+        };
+        let st = lock(&self.sh.builder).on_message(self.sh.mav_id, &self.sh.origin, msg, stamp, health);
         if let Some(s) = st {
             let _ = self.sh.states.send(s.clone());
             self.sh.state_tx.send_replace(Some(s));
@@ -358,13 +446,28 @@ impl AutopilotLink {
                 tracing::warn!(message_id = id, %e, "stream request not acknowledged");
             }
         }
+        // The estimator report of the family (optional: not every autopilot streams it; the
+        // position is then not gated by it).
+        let estimator_id = match self.family() {
+            Some(AutopilotFamily::Px4) => msg_id::ESTIMATOR_STATUS,
+            _ => msg_id::EKF_STATUS_REPORT,
+        };
+        if let Err(e) = self
+            .command(Command::MessageInterval {
+                message_id: estimator_id,
+                rate_hz: status.max(1.0),
+            })
+            .await
+        {
+            tracing::debug!(message_id = estimator_id, %e, "estimator report not streamed");
+        }
         // One-shot: the EKF origin, for exact local-frame setpoints (the paired-position
         // estimate is used until it arrives).
         let req = MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
             param1: msg_id::GPS_GLOBAL_ORIGIN as f32,
             command: mav::MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            target_system: self.target().map(|t| t.0).unwrap_or(1),
-            target_component: self.target().map(|t| t.1).unwrap_or(1),
+            target_system: self.sh.cfg.system_id,
+            target_component: self.sh.cfg.autopilot_component_id,
             ..Default::default()
         });
         let _ = self.send(&req).await;
@@ -383,12 +486,17 @@ impl AutopilotLink {
                 mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
                 autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
                 base_mode: MavModeFlag::empty(),
-                system_status: MavState::MAV_STATE_ACTIVE,
+                system_status: *lock(&self.sh.system_status),
                 mavlink_version: 3,
             });
             if let Err(e) = self.send(&hb).await {
                 tracing::trace!(%e, "heartbeat not sent");
             }
+            // TIMESYNC request (tc1 = 0, ts1 = ours); the answer refines the clock offset.
+            let now = wall_now();
+            *lock(&self.sh.timesync_sent) = Some((now.0, now));
+            let ts = MavMessage::TIMESYNC(mav::TIMESYNC_DATA { tc1: 0, ts1: now.0 });
+            let _ = self.send(&ts).await;
         }
     }
 
@@ -427,6 +535,11 @@ impl AutopilotLink {
         let family = self.family().unwrap_or(AutopilotFamily::Other);
         let amsl = self.sh.state_tx.borrow().as_ref().map(|s| s.geodetic.alt_m);
         let mut long = command_long(&cmd, family, sys, comp, amsl)?;
+        let slot = lock(&self.sh.inflight)
+            .entry(long.command as u32)
+            .or_insert_with(|| Arc::new(tokio::sync::Mutex::new(())))
+            .clone();
+        let _one_in_flight = slot.lock().await;
         let mut acks = self.sh.acks.subscribe();
         let per_try = Duration::from_secs_f64(self.sh.cfg.command_timeout_s);
         let attempts = self.sh.cfg.command_attempts;
@@ -448,6 +561,7 @@ impl AutopilotLink {
                                 return Err(CommandError::Refused {
                                     command: long.command,
                                     result,
+                                    after_retry: attempt > 0,
                                 });
                             }
                         }
@@ -462,36 +576,46 @@ impl AutopilotLink {
         })
     }
 
-    /// Arm, retrying while the autopilot refuses for reasons that clear (GPS, EKF).
+    /// Arm, retrying while the autopilot refuses for reasons that clear (pre-arm checks:
+    /// GPS, EKF settling). A [`AutopilotLink::disarm`] (abort) stops the retries at once.
     pub async fn arm(&self) -> Result<(), CommandError> {
         let start = Instant::now();
+        // A fresh receiver has seen the current epoch: only a later disarm wakes it.
+        let mut epoch = self.sh.arm_epoch.subscribe();
+        let cancelled = || Err(CommandError::Cancelled(Command::Arm));
         loop {
-            match self.command(Command::Arm).await {
+            let r = tokio::select! {
+                r = self.command(Command::Arm) => r,
+                _ = epoch.changed() => return cancelled(),
+            };
+            match r {
                 Ok(()) => return Ok(()),
                 Err(e) if e.is_transient_refusal() && start.elapsed().as_secs_f64() < self.sh.cfg.arm_timeout_s => {
                     tracing::info!(%e, "arming refused; retrying");
-                    tokio::time::sleep(Duration::from_secs_f64(self.sh.cfg.arm_retry_interval_s)).await;
+                    tokio::select! {
+                        _ = tokio::time::sleep(Duration::from_secs_f64(self.sh.cfg.arm_retry_interval_s)) => {}
+                        _ = epoch.changed() => return cancelled(),
+                    }
                 }
                 Err(e) => return Err(e),
             }
         }
     }
 
+    /// Disarm; first stops any arming still being retried (so an abort on the ground cannot
+    /// be followed by a late arm).
+    pub async fn disarm(&self) -> Result<(), CommandError> {
+        self.sh.arm_epoch.send_modify(|e| *e += 1);
+        self.command(Command::Disarm).await
+    }
+
     /// Enter the mode that accepts our setpoints. PX4 refuses OFFBOARD unless setpoints have
-    /// streamed for ≥ 1 s: hold the current position until they have.
+    /// streamed for ≥ 1 s (MAVSDK's order: stream, then switch): this waits until the
+    /// caller's setpoints — the mission's, through the safety layer; the link never makes
+    /// one up — have streamed for [`PX4_PRESTREAM_S`].
     pub async fn set_guided(&self) -> Result<(), CommandError> {
         let family = self.family().unwrap_or(AutopilotFamily::Other);
         if needs_setpoints_before_guided(family) {
-            if lock(&self.sh.setpoint).is_none()
-                && let Some(s) = self.sh.state_tx.borrow().clone()
-            {
-                let (_, _, yaw) = aircap_protocol::frames::frd_euler_from_enu(&s.attitude.to_rot().unwrap_or_default());
-                self.set_setpoint(Some(Setpoint {
-                    position_enu_m: s.position_enu_m,
-                    velocity_enu_mps: [0.0; 3],
-                    yaw_ned_rad: yaw,
-                }));
-            }
             let t0 = Instant::now();
             loop {
                 let since = *lock(&self.sh.streaming_since);
@@ -500,7 +624,7 @@ impl AutopilotLink {
                 }
                 if t0.elapsed() > Duration::from_secs(5) {
                     return Err(CommandError::Link(
-                        "setpoints not streaming; cannot enter OFFBOARD".into(),
+                        "no setpoints streaming for 5 s: OFFBOARD would be refused".into(),
                     ));
                 }
                 tokio::time::sleep(Duration::from_millis(50)).await;

@@ -5,6 +5,7 @@
 //! the fleet frame), [`setpoint`] (fleet-frame setpoint → SET_POSITION_TARGET_LOCAL_NED),
 //! [`command`] (COMMAND_LONG building and COMMAND_ACK matching). Async shell: [`link`].
 
+pub mod clock;
 pub mod command;
 pub mod endpoint;
 pub mod family;

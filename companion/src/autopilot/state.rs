@@ -35,6 +35,54 @@ pub struct StateBuilder {
     global: Option<(mav::GLOBAL_POSITION_INT_DATA, Vector3<f64>)>,
     local: Option<mav::LOCAL_POSITION_NED_DATA>,
     local_frame: Option<LocalFrame>,
+    estimator: Option<EstimatorHealth>,
+}
+
+/// What the autopilot's estimator says about the position we would steer by
+/// (EKF_STATUS_REPORT from ArduPilot, ESTIMATOR_STATUS from PX4).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EstimatorHealth {
+    pub position_ok: bool,
+    /// Which flags were missing or raised, for the alert.
+    pub why: String,
+}
+
+/// ESTIMATOR_STATUS_FLAGS / EKF_STATUS_FLAGS bits (the same values in both enums).
+pub mod estimator_flags {
+    pub const VELOCITY_HORIZ: u32 = 2;
+    pub const POS_HORIZ_ABS: u32 = 16;
+    /// ESTIMATOR_GPS_GLITCH (PX4's ESTIMATOR_STATUS only).
+    pub const GPS_GLITCH: u32 = 1024;
+    /// ESTIMATOR_ACCEL_ERROR (PX4's ESTIMATOR_STATUS only).
+    pub const ACCEL_ERROR: u32 = 2048;
+}
+
+/// Judge estimator flags: absolute horizontal position and horizontal velocity valid, no
+/// GPS glitch or accelerometer error raised (`glitch_bits` is 0 for ArduPilot, whose
+/// EKF_STATUS_FLAGS use those bit values for other things).
+pub fn judge_estimator(flags: u32, glitch_bits: u32) -> EstimatorHealth {
+    use estimator_flags::*;
+    let mut missing = Vec::new();
+    if flags & POS_HORIZ_ABS == 0 {
+        missing.push("no absolute horizontal position");
+    }
+    if flags & VELOCITY_HORIZ == 0 {
+        missing.push("no horizontal velocity");
+    }
+    if flags & glitch_bits & GPS_GLITCH != 0 {
+        missing.push("GPS glitch");
+    }
+    if flags & glitch_bits & ACCEL_ERROR != 0 {
+        missing.push("accelerometer error");
+    }
+    EstimatorHealth {
+        position_ok: missing.is_empty(),
+        why: if missing.is_empty() {
+            "ok".into()
+        } else {
+            missing.join(", ")
+        },
+    }
 }
 
 /// Offset estimates further apart than this mean the EKF origin was reset: start over.
@@ -63,6 +111,11 @@ impl StateBuilder {
         })
     }
 
+    /// `None` while the autopilot has not reported its estimator (not every one does).
+    pub fn estimator(&self) -> Option<&EstimatorHealth> {
+        self.estimator.as_ref()
+    }
+
     pub fn local_frame(&self) -> Option<LocalFrame> {
         self.local_frame
     }
@@ -87,6 +140,11 @@ impl StateBuilder {
             MavMessage::GPS_RAW_INT(g) => self.gps = Some(g.clone()),
             MavMessage::SYS_STATUS(s) => self.sys = Some(s.clone()),
             MavMessage::BATTERY_STATUS(b) if b.id == 0 => self.battery = Some(b.clone()),
+            MavMessage::EKF_STATUS_REPORT(e) => self.estimator = Some(judge_estimator(e.flags.bits() as u32, 0)),
+            MavMessage::ESTIMATOR_STATUS(e) => {
+                use estimator_flags::{ACCEL_ERROR, GPS_GLITCH};
+                self.estimator = Some(judge_estimator(e.flags.bits() as u32, GPS_GLITCH | ACCEL_ERROR))
+            }
             MavMessage::GPS_GLOBAL_ORIGIN(o) => {
                 let g = Geodetic::new(
                     o.latitude as f64 * 1e-7,

@@ -47,9 +47,15 @@ pub struct OriginConfig {
 pub struct AutopilotConfig {
     /// `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT` (or `tcp:`), `serial:/dev/X:BAUD`.
     pub endpoint: String,
-    /// Our MAVLink system id (usually the autopilot's) and component id (onboard computer).
-    #[serde(default = "default_system_id")]
+    /// The vehicle's MAVLink system id: the autopilot we bind to has it, and our own
+    /// component sends with it (MAVLink: all components of a vehicle share one system id).
+    /// Required: on a shared MAVLink network a default would let one MAV's companion
+    /// command another MAV's autopilot.
     pub system_id: u8,
+    /// The autopilot's component id (MAV_COMP_ID_AUTOPILOT1 = 1).
+    #[serde(default = "default_autopilot_component_id")]
+    pub autopilot_component_id: u8,
+    /// Our component id (MAV_COMP_ID_ONBOARD_COMPUTER = 191).
     #[serde(default = "default_component_id")]
     pub component_id: u8,
     /// No autopilot HEARTBEAT for this long → link lost, reconnect.
@@ -77,8 +83,8 @@ pub struct AutopilotConfig {
     pub status_rate_hz: f64,
 }
 
-fn default_system_id() -> u8 {
-    1
+fn default_autopilot_component_id() -> u8 {
+    1 // MAV_COMP_ID_AUTOPILOT1
 }
 fn default_component_id() -> u8 {
     191 // MAV_COMP_ID_ONBOARD_COMPUTER
@@ -227,7 +233,8 @@ pub enum NetworkLostAction {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FailsafeConfig {
-    /// Autopilot silent this long (while flying) → Failsafe state, alert; hold once back.
+    /// Autopilot silent this long (no HEARTBEAT, while flying) → Failsafe state, alert;
+    /// hold once back (or hand over if the pilot changed the mode meanwhile).
     pub autopilot_link_lost_s: f64,
     /// Ground station and teammates all silent for T₁ → hold; `None` disables.
     pub network_hold_s: Option<f64>,
@@ -267,6 +274,14 @@ pub struct MissionConfig {
     /// A GoTo command completes once the vehicle is this close to its target.
     #[serde(default = "default_goto_reached_m")]
     pub goto_reached_m: f64,
+    /// Planners steer only by person estimates whose latest measurement is at most this old;
+    /// older (up to `failsafe.person_lost_s`) the MAV holds where it is, then searches.
+    #[serde(default = "default_max_person_age_s")]
+    pub max_person_age_s: f64,
+}
+
+fn default_max_person_age_s() -> f64 {
+    1.0
 }
 
 /// How "Following" picks this MAV's position.

@@ -47,6 +47,28 @@ fn at_least(field: &str, x: f64, min: f64) -> Result<(), ConfigError> {
     }
 }
 
+/// A duration in seconds within `min_s..=max_s`: every duration in the config becomes a
+/// `std::time::Duration` or a deadline somewhere, and `Duration::from_secs_f64` panics on
+/// values it cannot hold (1e20) while sub-millisecond ones (1e-320) make busy loops.
+pub(crate) fn duration_s(field: &str, x: f64, min_s: f64, max_s: f64) -> Result<(), ConfigError> {
+    finite(field, x)?;
+    if (min_s..=max_s).contains(&x) {
+        Ok(())
+    } else {
+        Err(bad(field, format!("{x} s is outside the sane range {min_s}..={max_s} s")))
+    }
+}
+
+/// A rate in Hz within `min..=max` (its period becomes a `Duration`).
+fn rate_hz(field: &str, x: f64, min: f64, max: f64) -> Result<(), ConfigError> {
+    finite(field, x)?;
+    if (min..=max).contains(&x) {
+        Ok(())
+    } else {
+        Err(bad(field, format!("{x} Hz is outside {min}..={max} Hz")))
+    }
+}
+
 /// GStreamer sources exist only in builds with the `gstreamer` feature.
 fn gstreamer_built_in() -> Result<(), ConfigError> {
     if cfg!(feature = "gstreamer") {
@@ -94,10 +116,7 @@ impl CompanionConfig {
         if r.chunk_size_bytes < 4096 {
             return Err(bad("recording.chunk_size_bytes", "must be ≥ 4096"));
         }
-        positive("recording.flush_interval_s", r.flush_interval_s)?;
-        if r.flush_interval_s > 1.0 {
-            return Err(bad("recording.flush_interval_s", "must be ≤ 1 s (crash-loss bound)"));
-        }
+        duration_s("recording.flush_interval_s", r.flush_interval_s, 0.01, 1.0)?;
         if !(1..=100).contains(&r.jpeg_quality) {
             return Err(bad("recording.jpeg_quality", "must be 1..=100"));
         }
@@ -119,22 +138,25 @@ impl CompanionConfig {
         if a.component_id == 0 {
             return Err(bad("autopilot.component_id", "0 is the broadcast id"));
         }
-        positive("autopilot.heartbeat_timeout_s", a.heartbeat_timeout_s)?;
-        positive("autopilot.command_timeout_s", a.command_timeout_s)?;
+        if a.autopilot_component_id == 0 {
+            return Err(bad("autopilot.autopilot_component_id", "0 is the broadcast id"));
+        }
+        if a.autopilot_component_id == a.component_id {
+            return Err(bad(
+                "autopilot.component_id",
+                "must differ from autopilot_component_id (our component is not the autopilot)",
+            ));
+        }
+        duration_s("autopilot.heartbeat_timeout_s", a.heartbeat_timeout_s, 0.2, 60.0)?;
+        duration_s("autopilot.command_timeout_s", a.command_timeout_s, 0.05, 30.0)?;
         if a.command_attempts == 0 || a.command_attempts > 20 {
             return Err(bad("autopilot.command_attempts", "must be 1..=20"));
         }
-        positive("autopilot.arm_timeout_s", a.arm_timeout_s)?;
-        positive("autopilot.arm_retry_interval_s", a.arm_retry_interval_s)?;
-        at_least("autopilot.setpoint_rate_hz", a.setpoint_rate_hz, 10.0)?;
-        if a.setpoint_rate_hz > 100.0 {
-            return Err(bad("autopilot.setpoint_rate_hz", "must be ≤ 100"));
-        }
-        at_least("autopilot.position_rate_hz", a.position_rate_hz, 50.0)?;
-        if a.position_rate_hz > 400.0 {
-            return Err(bad("autopilot.position_rate_hz", "must be ≤ 400"));
-        }
-        positive("autopilot.status_rate_hz", a.status_rate_hz)?;
+        duration_s("autopilot.arm_timeout_s", a.arm_timeout_s, 0.1, 600.0)?;
+        duration_s("autopilot.arm_retry_interval_s", a.arm_retry_interval_s, 0.05, 60.0)?;
+        rate_hz("autopilot.setpoint_rate_hz", a.setpoint_rate_hz, 10.0, 100.0)?;
+        rate_hz("autopilot.position_rate_hz", a.position_rate_hz, 50.0, 400.0)?;
+        rate_hz("autopilot.status_rate_hz", a.status_rate_hz, 0.1, 50.0)?;
         Ok(())
     }
 
@@ -265,26 +287,26 @@ impl CompanionConfig {
         positive("limits.max_vertical_speed_mps", l.max_vertical_speed_mps)?;
         positive("limits.max_acceleration_mps2", l.max_acceleration_mps2)?;
         at_least("limits.min_separation_m", l.min_separation_m, 0.0)?;
-        positive("limits.teammate_stale_s", l.teammate_stale_s)?;
-        positive("limits.plan_stale_s", l.plan_stale_s)?;
+        duration_s("limits.teammate_stale_s", l.teammate_stale_s, 0.05, 60.0)?;
+        duration_s("limits.plan_stale_s", l.plan_stale_s, 0.05, 60.0)?;
         Ok(())
     }
 
     fn validate_failsafe(&self) -> Result<(), ConfigError> {
         let f = &self.failsafe;
-        positive("failsafe.autopilot_link_lost_s", f.autopilot_link_lost_s)?;
+        duration_s("failsafe.autopilot_link_lost_s", f.autopilot_link_lost_s, 0.2, 60.0)?;
         if let Some(t1) = f.network_hold_s {
-            positive("failsafe.network_hold_s", t1)?;
+            duration_s("failsafe.network_hold_s", t1, 0.5, 3600.0)?;
         }
         if let Some(t2) = f.network_land_s {
-            positive("failsafe.network_land_s", t2)?;
+            duration_s("failsafe.network_land_s", t2, 0.5, 3600.0)?;
             if let Some(t1) = f.network_hold_s
                 && t2 <= t1
             {
                 return Err(bad("failsafe.network_land_s", "must be > network_hold_s"));
             }
         }
-        positive("failsafe.person_lost_s", f.person_lost_s)?;
+        duration_s("failsafe.person_lost_s", f.person_lost_s, 0.1, 600.0)?;
         finite("failsafe.battery_land_frac", f.battery_land_frac)?;
         if !(0.0..1.0).contains(&f.battery_land_frac) {
             return Err(bad("failsafe.battery_land_frac", "must be within 0..1"));
@@ -313,7 +335,14 @@ impl CompanionConfig {
         if !(0.5..=1.0).contains(&m.takeoff_done_frac) {
             return Err(bad("mission.takeoff_done_frac", "must be within 0.5..=1"));
         }
-        at_least("mission.control_rate_hz", m.control_rate_hz, 10.0)?;
+        rate_hz("mission.control_rate_hz", m.control_rate_hz, 10.0, 200.0)?;
+        duration_s("mission.max_person_age_s", m.max_person_age_s, 0.05, 60.0)?;
+        if m.max_person_age_s > self.failsafe.person_lost_s {
+            return Err(bad(
+                "mission.max_person_age_s",
+                "must be ≤ failsafe.person_lost_s (older estimates are only held on, never steered by)",
+            ));
+        }
         positive("mission.goto_reached_m", m.goto_reached_m)?;
         Ok(())
     }

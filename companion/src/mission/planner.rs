@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 
 use crate::safety::Setpoint;
 
-use super::machine::{PersonSnapshot, VehicleSnapshot};
+use super::types::{PersonSnapshot, VehicleSnapshot};
 
 pub struct PlannerContext<'a> {
     pub vehicle: &'a VehicleSnapshot,

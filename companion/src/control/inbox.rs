@@ -1,0 +1,68 @@
+//! Operator commands waiting for the control loop. Land, Abort and RTL are safety commands:
+//! they are never dropped and always come out first. Other commands wait in a bounded queue;
+//! when it is full the oldest is dropped *and answered* (Rejected, "dropped: queue full"),
+//! never silently.
+
+use std::collections::VecDeque;
+
+use aircap_protocol::{AckResult, CommandKind, OperatorCommand};
+
+/// Ordinary commands kept at most (a flood beyond this drops the oldest, answered).
+pub const ORDINARY_CAPACITY: usize = 64;
+
+pub fn is_safety_command(kind: &CommandKind) -> bool {
+    matches!(kind, CommandKind::Land | CommandKind::Abort | CommandKind::ReturnToLaunch)
+}
+
+#[derive(Debug, Default)]
+pub struct CommandInbox {
+    safety: VecDeque<OperatorCommand>,
+    ordinary: VecDeque<OperatorCommand>,
+    /// Dropped ordinary commands whose Rejected ack is still to be sent.
+    dropped: Vec<(u64, AckResult)>,
+}
+
+impl CommandInbox {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn push(&mut self, cmd: OperatorCommand) {
+        if is_safety_command(&cmd.kind) {
+            // Unbounded by design, but a repeated request id adds nothing.
+            if !self.safety.iter().any(|c| c.request_id == cmd.request_id) {
+                self.safety.push_back(cmd);
+            }
+            return;
+        }
+        if self.ordinary.len() >= ORDINARY_CAPACITY
+            && let Some(old) = self.ordinary.pop_front()
+        {
+            self.dropped.push((
+                old.request_id,
+                AckResult::Rejected {
+                    reason: format!("dropped: more than {ORDINARY_CAPACITY} commands waiting"),
+                },
+            ));
+        }
+        self.ordinary.push_back(cmd);
+    }
+
+    /// The next command: safety commands first.
+    pub fn pop(&mut self) -> Option<OperatorCommand> {
+        self.safety.pop_front().or_else(|| self.ordinary.pop_front())
+    }
+
+    /// Acks owed for dropped commands.
+    pub fn take_dropped(&mut self) -> Vec<(u64, AckResult)> {
+        std::mem::take(&mut self.dropped)
+    }
+
+    pub fn len(&self) -> usize {
+        self.safety.len() + self.ordinary.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}

@@ -1,0 +1,188 @@
+//! Operator commands (Record*/SetFormation are the daemon's, not the mission's).
+
+use aircap_protocol::{AckResult, CommandKind, MissionState, OperatorCommand};
+
+use super::machine::{ABORT_DISARM_WATCH_S, FailsafeCause, Mission, Pending, PendingKind, airborne, steering};
+use super::types::{AutopilotRequest, MissionOutput, Observation};
+
+impl Mission {
+    /// Whether the operator may put us in control now: airborne and steering, handed over
+    /// to a pilot, or holding on an internal error (not in a link/estimator failsafe).
+    fn may_steer(&self) -> bool {
+        steering(self.state)
+            || self.state == MissionState::PilotControl
+            || self.state == MissionState::Failsafe && self.cause == Some(FailsafeCause::Internal)
+    }
+
+    pub fn on_command(&mut self, cmd: &OperatorCommand, obs: &Observation) -> Vec<MissionOutput> {
+        let mut out = Vec::new();
+        let id = cmd.request_id;
+        let reject = |reason: &str| MissionOutput::Ack {
+            request_id: id,
+            result: AckResult::Rejected { reason: reason.into() },
+        };
+        let ack = |result: AckResult| MissionOutput::Ack { request_id: id, result };
+        let s = self.state;
+        match &cmd.kind {
+            CommandKind::Takeoff { altitude_m } => {
+                let l = &self.settings.limits;
+                if !matches!(s, MissionState::Idle | MissionState::Landed) {
+                    out.push(reject(&format!("takeoff needs Idle or Landed, state is {s:?}")));
+                } else if !altitude_m.is_finite() || *altitude_m < l.min_altitude_m || *altitude_m > l.max_altitude_m {
+                    out.push(reject(&format!(
+                        "takeoff altitude {altitude_m} m outside the limits {}..{} m",
+                        l.min_altitude_m, l.max_altitude_m
+                    )));
+                } else if !obs.autopilot_link_ok || obs.vehicle.is_none() {
+                    out.push(reject("no autopilot link / vehicle state yet"));
+                } else if obs.estimator_ok == Some(false) {
+                    out.push(reject("the autopilot's estimator does not trust the position"));
+                } else if self.takeoff.is_some() {
+                    out.push(reject("a takeoff is already in progress"));
+                } else {
+                    out.push(ack(AckResult::Accepted));
+                    self.pending = Some(Pending {
+                        request_id: id,
+                        kind: PendingKind::Takeoff,
+                    });
+                    self.start_takeoff(obs, *altitude_m, &mut out);
+                }
+            }
+            CommandKind::Follow => {
+                if let Some(e) = &obs.internal_error {
+                    out.push(reject(&format!("cannot follow while an internal error lasts: {e}")));
+                } else if self.may_steer() && self.cause.is_none() && !self.battery_failsafe {
+                    out.push(ack(AckResult::Accepted));
+                    if matches!(
+                        self.pending,
+                        Some(Pending {
+                            kind: PendingKind::GoTo { .. },
+                            ..
+                        })
+                    ) {
+                        self.supersede("follow", &mut out);
+                    }
+                    self.start_search(None, obs, &mut out);
+                    self.engage(obs.vehicle.as_ref(), obs.now, &mut out);
+                    self.update_follow(obs, &mut out);
+                    out.push(ack(AckResult::Completed));
+                } else {
+                    out.push(reject(&format!(
+                        "follow needs to be airborne with our control possible, state is {s:?}"
+                    )));
+                }
+            }
+            CommandKind::Hold => {
+                // Hold also stops a landing/RTL, except one forced by the battery.
+                let holdable = self.may_steer()
+                    || matches!(s, MissionState::Landing | MissionState::ReturningToLaunch) && !self.battery_failsafe;
+                if holdable && self.cause.is_none_or(|c| c == FailsafeCause::Internal) {
+                    self.supersede("hold", &mut out);
+                    out.push(ack(AckResult::Accepted));
+                    // Flying on with a known internal error is the operator's call.
+                    self.internal_acked = obs.internal_error.clone();
+                    self.hold_here(obs.vehicle.as_ref());
+                    self.go(MissionState::Holding, "operator hold", &mut out);
+                    self.engage(obs.vehicle.as_ref(), obs.now, &mut out);
+                    out.push(ack(AckResult::Completed));
+                } else {
+                    out.push(reject(&format!(
+                        "hold needs to be airborne with a link and a trusted position, state is {s:?}"
+                    )));
+                }
+            }
+            CommandKind::Land | CommandKind::Abort => {
+                let what = if matches!(cmd.kind, CommandKind::Abort) {
+                    "abort"
+                } else {
+                    "land"
+                };
+                if s == MissionState::Armed || (self.takeoff.is_some() && !airborne(s)) {
+                    // Still on the ground in the takeoff sequence: stop it and disarm; an arm
+                    // still in flight is cancelled by the shell's disarm, and a late one is
+                    // disarmed again (disarm watch).
+                    self.supersede(what, &mut out);
+                    out.push(ack(AckResult::Accepted));
+                    out.push(MissionOutput::Autopilot(AutopilotRequest::Disarm));
+                    self.disarm_watch = Some((obs.now.plus_secs(ABORT_DISARM_WATCH_S), obs.now.plus_secs(1.0)));
+                    self.go(MissionState::Idle, what, &mut out);
+                    out.push(ack(AckResult::Completed));
+                } else if airborne(s) {
+                    self.supersede(what, &mut out);
+                    out.push(ack(AckResult::Accepted));
+                    self.pending = Some(Pending {
+                        request_id: id,
+                        kind: PendingKind::Land,
+                    });
+                    self.hold_here(obs.vehicle.as_ref());
+                    self.go(MissionState::Landing, what, &mut out);
+                    self.order_land(AutopilotRequest::Land, obs.now, &mut out);
+                } else {
+                    out.push(reject(&format!("not flying (state {s:?})")));
+                }
+            }
+            CommandKind::ReturnToLaunch => {
+                if airborne(s) {
+                    self.supersede("rtl", &mut out);
+                    out.push(ack(AckResult::Accepted));
+                    self.pending = Some(Pending {
+                        request_id: id,
+                        kind: PendingKind::Rtl,
+                    });
+                    self.hold_here(obs.vehicle.as_ref());
+                    self.go(MissionState::ReturningToLaunch, "operator rtl", &mut out);
+                    self.order_land(AutopilotRequest::ReturnToLaunch, obs.now, &mut out);
+                } else {
+                    out.push(reject(&format!("not flying (state {s:?})")));
+                }
+            }
+            CommandKind::GoTo {
+                position_enu_m,
+                yaw_deg,
+            } => {
+                let target = *position_enu_m;
+                if !(self.may_steer() && self.cause.is_none_or(|c| c == FailsafeCause::Internal)) || self.battery_failsafe {
+                    out.push(reject(&format!(
+                        "goto needs to be airborne with our control possible, state is {s:?}"
+                    )));
+                } else if !target.iter().all(|x| x.is_finite()) || !yaw_deg.is_none_or(f64::is_finite) {
+                    out.push(reject("goto target or yaw not finite"));
+                } else if !self.settings.limits.contains(&target) {
+                    out.push(reject(&format!(
+                        "goto target {target:?} m is outside the geofence or altitude limits"
+                    )));
+                } else if let Some(v) = obs.vehicle {
+                    self.supersede("goto", &mut out);
+                    out.push(ack(AckResult::Accepted));
+                    self.internal_acked = obs.internal_error.clone();
+                    self.hold_point = Some(target);
+                    self.hold_yaw_ned_rad = yaw_deg.map_or(v.yaw_ned_rad, f64::to_radians);
+                    // Generous: half the speed limit, plus time to turn and settle.
+                    let d = (0..3)
+                        .map(|k| (target[k] - v.position_enu_m[k]).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    let budget_s = d / (0.5 * self.settings.limits.max_horizontal_speed_mps.max(0.1)) + 20.0;
+                    self.pending = Some(Pending {
+                        request_id: id,
+                        kind: PendingKind::GoTo {
+                            target_enu_m: target,
+                            deadline: obs.now.plus_secs(budget_s),
+                        },
+                    });
+                    self.go(MissionState::Holding, "operator goto", &mut out);
+                    self.engage(Some(&v), obs.now, &mut out);
+                    if d <= self.settings.mission.goto_reached_m {
+                        self.finish_pending(AckResult::Completed, &mut out);
+                    }
+                } else {
+                    out.push(reject("no vehicle state yet"));
+                }
+            }
+            CommandKind::RecordStart { .. } | CommandKind::RecordStop | CommandKind::SetFormation(_) => {
+                out.push(reject("not a mission command (handled by the daemon)"));
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,224 @@
+//! The failsafes: an ordered list of small functions, run first on every tick. A function
+//! may end the tick (`Break`) when nothing else may happen (e.g. no autopilot link).
+//!
+//! | # | failsafe | trigger | action | recovery |
+//! |---|----------|---------|--------|----------|
+//! | 1 | autopilot link | no autopilot HEARTBEAT for `failsafe.autopilot_link_lost_s` while airborne | `Failsafe`, no setpoints (the autopilot's own failsafe flies), Critical alert | HEARTBEATs back: LAND/RTL mode → Landing/RTL; GUIDED → Holding here; any other mode → PilotControl (a pilot flies); disarmed → Landed |
+//! | 2 | landed | disarmed (after the heartbeat grace) while airborne | pending command Completed, `Landed` | — |
+//! | 3 | estimator | the autopilot's EKF/estimator says the horizontal position is invalid, while airborne | `Failsafe`, no setpoints (steering on a bad position is worse than the autopilot's own EKF failsafe), Critical alert | estimator good again: as for 1 |
+//! | 4 | battery | battery at or below `battery_land_frac` / `battery_land_v` | under our control: LAND (retried until obeyed), `Landing`, Critical alert; a pilot flying: alert only | landed |
+//! | 5 | ground link | no ground-station heartbeat or command for T₁ (`network_hold_s`) / T₂ (`network_land_s`) while we steer; teammates do not count | T₁: hold here; T₂: `network_action` (LAND/RTL, retried until obeyed) | the ground station heard again before T₂: back to normal (stays holding) |
+//! | 6 | internal error | a daemon part failed (new error text) while we steer | `Failsafe`, hold here under our control, Critical alert | the error clears: `Holding`; or the operator's Hold/GoTo accepts flying on with it (Follow is refused while it lasts) |
+//! | 7 | person lost | no person measurement for `person_lost_s` while following (`steering`) | hold where it was lost and search (yaw sweep) | a fresh estimate: `Following` |
+//!
+//! Between `mission.max_person_age_s` and `person_lost_s` the estimate is too old to steer
+//! by: the MAV holds where it is (planners never steer on stale estimates).
+
+use std::ops::ControlFlow;
+
+use aircap_protocol::{AckResult, FlightMode, MissionState, Severity};
+
+use super::machine::{DISARM_GRACE_S, FailsafeCause, Mission, NetStage, airborne, alert, steering};
+use super::types::{AutopilotRequest, MissionOutput, Observation, VehicleSnapshot};
+use crate::config::NetworkLostAction;
+
+type Step = fn(&mut Mission, &Observation, &mut Vec<MissionOutput>) -> ControlFlow<()>;
+
+/// The failsafes in priority order (see the module table).
+pub const FAILSAFE_TABLE: &[(&str, Step)] = &[
+    ("autopilot_link", autopilot_link),
+    ("landed", landed),
+    ("estimator", estimator),
+    ("battery", battery),
+    ("ground_link", ground_link),
+    ("internal_error", internal_error),
+];
+
+impl Mission {
+    pub(super) fn run_failsafes(&mut self, obs: &Observation, out: &mut Vec<MissionOutput>) -> ControlFlow<()> {
+        for (_, f) in FAILSAFE_TABLE {
+            f(self, obs, out)?;
+        }
+        ControlFlow::Continue(())
+    }
+
+    /// After a failsafe that took our control away: who flies now decides the state.
+    pub(super) fn resume(&mut self, v: Option<VehicleSnapshot>, why: &str, out: &mut Vec<MissionOutput>) {
+        match v {
+            Some(v) if v.armed && v.mode == FlightMode::Land => self.go(MissionState::Landing, why, out),
+            Some(v) if v.armed && v.mode == FlightMode::Rtl => self.go(MissionState::ReturningToLaunch, why, out),
+            Some(v) if v.armed && v.mode == FlightMode::Guided => {
+                self.hold_here(Some(&v));
+                self.go(MissionState::Holding, why, out);
+                self.control = super::handover::Control::Held;
+            }
+            Some(v) if v.armed => self.hand_over(v.mode, why, out),
+            _ => self.go(MissionState::Landed, why, out),
+        }
+    }
+}
+
+fn autopilot_link(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> ControlFlow<()> {
+    let limit = m.settings.failsafe.autopilot_link_lost_s;
+    let lost = obs.autopilot_silence_s.map_or(!obs.autopilot_link_ok, |s| s >= limit);
+    if lost {
+        if m.cause != Some(FailsafeCause::AutopilotLink) && airborne(m.state) {
+            m.supersede("autopilot link lost", out);
+            out.push(alert(
+                Severity::Critical,
+                "failsafe.autopilot_link",
+                format!("autopilot silent for ≥ {limit} s"),
+            ));
+            m.go(MissionState::Failsafe, "autopilot link lost", out);
+            m.cause = Some(FailsafeCause::AutopilotLink);
+        }
+        return ControlFlow::Break(());
+    }
+    if !obs.autopilot_link_ok {
+        // Silent but not yet for the failsafe time: nothing can be commanded this tick.
+        return ControlFlow::Break(());
+    }
+    if m.cause == Some(FailsafeCause::AutopilotLink) {
+        out.push(alert(
+            Severity::Warning,
+            "failsafe.autopilot_link_restored",
+            "autopilot link back",
+        ));
+        m.resume(obs.vehicle, "autopilot link back", out);
+    }
+    ControlFlow::Continue(())
+}
+
+fn landed(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> ControlFlow<()> {
+    let Some(v) = obs.vehicle else {
+        return ControlFlow::Break(());
+    };
+    if airborne(m.state)
+        && m.state != MissionState::TakingOff
+        && !v.armed
+        && obs.now.seconds_since(m.takeoff_since) > DISARM_GRACE_S
+    {
+        m.finish_pending(AckResult::Completed, out);
+        m.go(MissionState::Landed, "disarmed", out);
+        m.net_stage = NetStage::Ok;
+        m.battery_failsafe = false;
+        m.control = super::handover::Control::Off;
+        return ControlFlow::Break(());
+    }
+    ControlFlow::Continue(())
+}
+
+fn estimator(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> ControlFlow<()> {
+    let bad = obs.estimator_ok == Some(false);
+    if bad && m.cause != Some(FailsafeCause::Estimator) && (steering(m.state) || m.state == MissionState::Failsafe) {
+        m.supersede("estimator failure", out);
+        out.push(alert(
+            Severity::Critical,
+            "failsafe.estimator",
+            "the autopilot's estimator does not trust the position: not steering",
+        ));
+        m.go(MissionState::Failsafe, "estimator", out);
+        m.cause = Some(FailsafeCause::Estimator);
+    } else if !bad && m.cause == Some(FailsafeCause::Estimator) {
+        out.push(alert(Severity::Warning, "failsafe.estimator_restored", "estimator good again"));
+        m.resume(obs.vehicle, "estimator good again", out);
+    }
+    ControlFlow::Continue(())
+}
+
+fn battery(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> ControlFlow<()> {
+    let f = m.settings.failsafe;
+    let Some(v) = obs.vehicle else {
+        return ControlFlow::Continue(());
+    };
+    let low = v.battery_frac.is_some_and(|b| b <= f.battery_land_frac)
+        || (f.battery_land_v > 0.0 && v.battery_v > 0.0 && v.battery_v <= f.battery_land_v);
+    if !low || m.battery_failsafe || !airborne(m.state) || m.state == MissionState::Landing {
+        return ControlFlow::Continue(());
+    }
+    m.battery_failsafe = true;
+    if m.state == MissionState::PilotControl {
+        out.push(alert(
+            Severity::Critical,
+            "failsafe.battery",
+            "battery low: a pilot has control, land now",
+        ));
+        return ControlFlow::Continue(());
+    }
+    m.supersede("low battery", out);
+    out.push(alert(Severity::Critical, "failsafe.battery", "battery low: landing"));
+    m.hold_here(Some(&v));
+    m.go(MissionState::Landing, "low battery", out);
+    m.order_land(AutopilotRequest::Land, obs.now, out);
+    ControlFlow::Continue(())
+}
+
+fn ground_link(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> ControlFlow<()> {
+    let f = m.settings.failsafe;
+    let (Some(silence), Some(v)) = (obs.ground_silence_s, obs.vehicle) else {
+        return ControlFlow::Continue(());
+    };
+    let steers = steering(m.state);
+    let first = f
+        .network_hold_s
+        .unwrap_or(f64::INFINITY)
+        .min(f.network_land_s.unwrap_or(f64::INFINITY));
+    if silence < first {
+        if m.net_stage != NetStage::Ok {
+            out.push(alert(Severity::Info, "failsafe.network_restored", "ground station back"));
+        }
+        m.net_stage = NetStage::Ok;
+    } else if f.network_land_s.is_some_and(|t2| silence >= t2)
+        && m.net_stage != NetStage::Landing
+        && (steers || m.state == MissionState::Failsafe && m.cause == Some(FailsafeCause::Internal))
+    {
+        m.net_stage = NetStage::Landing;
+        m.supersede("ground station lost", out);
+        let (req, st) = match f.network_action {
+            NetworkLostAction::Land => (AutopilotRequest::Land, MissionState::Landing),
+            NetworkLostAction::Rtl => (AutopilotRequest::ReturnToLaunch, MissionState::ReturningToLaunch),
+        };
+        out.push(alert(
+            Severity::Critical,
+            "failsafe.network_land",
+            format!("ground station silent {silence:.1} s: {req:?}"),
+        ));
+        m.hold_here(Some(&v));
+        m.go(st, "ground station lost (T2)", out);
+        m.order_land(req, obs.now, out);
+    } else if f.network_hold_s.is_some_and(|t1| silence >= t1) && m.net_stage == NetStage::Ok && steers {
+        m.net_stage = NetStage::Holding;
+        out.push(alert(
+            Severity::Warning,
+            "failsafe.network_hold",
+            format!("ground station silent {silence:.1} s: holding"),
+        ));
+        m.hold_here(Some(&v));
+        m.go(MissionState::Holding, "ground station lost (T1)", out);
+    }
+    ControlFlow::Continue(())
+}
+
+fn internal_error(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> ControlFlow<()> {
+    let Some(e) = &obs.internal_error else {
+        m.internal_acked = None;
+        if m.internal_alerted.take().is_some() {
+            out.push(alert(Severity::Info, "failsafe.internal_error_cleared", "internal error cleared"));
+        }
+        if m.cause == Some(FailsafeCause::Internal) {
+            m.go(MissionState::Holding, "internal error cleared", out);
+        }
+        return ControlFlow::Continue(());
+    };
+    if m.internal_alerted.as_ref() != Some(e) && airborne(m.state) {
+        m.internal_alerted = Some(e.clone());
+        out.push(alert(Severity::Critical, "failsafe.internal_error", e.clone()));
+    }
+    if steering(m.state) && m.internal_acked.as_ref() != Some(e) {
+        m.supersede("internal error", out);
+        m.hold_here(obs.vehicle.as_ref());
+        m.go(MissionState::Failsafe, "internal error", out);
+        m.cause = Some(FailsafeCause::Internal);
+    }
+    ControlFlow::Continue(())
+}

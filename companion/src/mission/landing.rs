@@ -1,0 +1,112 @@
+//! LAND / RTL orders, re-sent until the vehicle obeys. A refused or unacknowledged LAND must
+//! not leave the vehicle hovering in GUIDED without setpoints: until the mode shows LAND /
+//! RTL (or the vehicle disarms) the machine holds position (setpoints) and asks again; an
+//! RTL refused [`RTL_ATTEMPTS`] times becomes a LAND.
+
+use aircap_protocol::{FlightMode, MissionState, Severity, Timestamp};
+
+use super::machine::{Mission, alert};
+use super::types::{AutopilotRequest, MissionOutput, Observation, RequestFailure, VehicleSnapshot};
+
+/// Wait between a refused/unanswered order and the next.
+pub(super) const LAND_RETRY_S: f64 = 1.0;
+/// An accepted order whose mode has not shown after this long is sent again (heartbeats
+/// come at ≈ 1 Hz).
+pub(super) const LAND_CONFIRM_S: f64 = 3.0;
+pub(super) const RTL_ATTEMPTS: u32 = 3;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct LandOrder {
+    pub req: AutopilotRequest,
+    pub attempts: u32,
+    /// A request is out and its result not back.
+    pub awaiting: bool,
+    /// When to send again if the vehicle has not obeyed.
+    pub next_at: Timestamp,
+    /// The vehicle shows the mode (or disarmed).
+    pub obeyed: bool,
+}
+
+fn target_mode(req: AutopilotRequest) -> FlightMode {
+    match req {
+        AutopilotRequest::ReturnToLaunch => FlightMode::Rtl,
+        _ => FlightMode::Land,
+    }
+}
+
+impl Mission {
+    /// Send a LAND or RTL and keep at it until obeyed.
+    pub(super) fn order_land(&mut self, req: AutopilotRequest, now: Timestamp, out: &mut Vec<MissionOutput>) {
+        out.push(MissionOutput::Autopilot(req));
+        self.control = super::handover::Control::Off;
+        self.land = Some(LandOrder {
+            req,
+            attempts: 1,
+            awaiting: true,
+            next_at: now.plus_secs(LAND_CONFIRM_S),
+            obeyed: false,
+        });
+    }
+
+    pub(super) fn on_land_result(
+        &mut self,
+        req: AutopilotRequest,
+        result: Result<(), RequestFailure>,
+        obs: &Observation,
+        out: &mut Vec<MissionOutput>,
+    ) {
+        let Some(order) = self.land.as_mut().filter(|o| o.req == req) else {
+            if let Err(e) = result {
+                out.push(alert(Severity::Warning, "autopilot.request_failed", format!("{req:?}: {e}")));
+            }
+            return;
+        };
+        order.awaiting = false;
+        match result {
+            Ok(()) => order.next_at = obs.now.plus_secs(LAND_CONFIRM_S),
+            Err(e) => {
+                order.next_at = obs.now.plus_secs(LAND_RETRY_S);
+                let obeyed = obs.vehicle.is_some_and(|v| v.mode == target_mode(req) || !v.armed);
+                if !obeyed {
+                    out.push(alert(
+                        Severity::Critical,
+                        "mission.land_refused",
+                        format!("{req:?} (attempt {}): {e}; asking again", order.attempts),
+                    ));
+                }
+            }
+        }
+    }
+
+    pub(super) fn landing_tick(&mut self, obs: &Observation, v: &VehicleSnapshot, out: &mut Vec<MissionOutput>) {
+        if !matches!(self.state, MissionState::Landing | MissionState::ReturningToLaunch) {
+            return;
+        }
+        let Some(mut order) = self.land else { return };
+        if v.mode == target_mode(order.req) || !v.armed {
+            order.obeyed = true;
+            self.land = Some(order);
+            return;
+        }
+        order.obeyed = false;
+        if order.awaiting || obs.now < order.next_at {
+            self.land = Some(order);
+            return;
+        }
+        if order.req == AutopilotRequest::ReturnToLaunch && order.attempts >= RTL_ATTEMPTS {
+            out.push(alert(
+                Severity::Critical,
+                "mission.rtl_refused",
+                format!("RTL not obeyed after {} attempts: landing here", order.attempts),
+            ));
+            self.go(MissionState::Landing, "RTL refused", out);
+            self.order_land(AutopilotRequest::Land, obs.now, out);
+            return;
+        }
+        order.attempts += 1;
+        order.awaiting = true;
+        order.next_at = obs.now.plus_secs(LAND_CONFIRM_S);
+        out.push(MissionOutput::Autopilot(order.req));
+        self.land = Some(order);
+    }
+}

@@ -1,0 +1,254 @@
+//! The takeoff sub-machine and the autopilot results.
+//!
+//! Order per family:
+//! - ArduPilot (and unknown): GUIDED → arm → NAV_TAKEOFF (Copter takes off only in GUIDED);
+//! - PX4 (MAVSDK's order): arm (in the current hold/position mode) → NAV_TAKEOFF (AUTO.TAKEOFF)
+//!   → climb; at altitude the machine holds with setpoints streaming and only then asks for
+//!   OFFBOARD (PX4 refuses it before ≥ 1 s of setpoints).
+//!
+//! Non-idempotent steps are judged by the vehicle's state, not only the last ACK: a TAKEOFF
+//! whose first ACK was lost is answered FAILED on the re-send (the vehicle is no longer
+//! landed) while it climbs; an ARM answered late still arms. A failure that may hide a
+//! success (`RequestFailure::maybe_executed`) is checked against the state for
+//! [`VERIFY_S`] before the takeoff is failed.
+
+use aircap_protocol::{AckResult, AutopilotFamily, FlightMode, MissionState, Severity, Timestamp};
+
+use super::machine::{ABORT_DISARM_WATCH_S, Mission, alert};
+use super::types::{AutopilotRequest, MissionOutput, Observation, RequestFailure, VehicleSnapshot};
+
+/// How long a possibly-executed step is watched for its effect.
+pub const VERIFY_S: f64 = 3.0;
+/// Climb that proves a takeoff is under way.
+pub const CLIMB_EVIDENCE_M: f64 = 0.5;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Step {
+    SetGuided,
+    Arm,
+    Takeoff,
+}
+
+const ARDUPILOT_ORDER: &[Step] = &[Step::SetGuided, Step::Arm, Step::Takeoff];
+const PX4_ORDER: &[Step] = &[Step::Arm, Step::Takeoff];
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Takeoff {
+    steps: &'static [Step],
+    idx: usize,
+    pub altitude_m: f64,
+    pub start_alt_m: f64,
+    /// A failed result that may hide a success: watched until then.
+    verify_until: Option<Timestamp>,
+}
+
+impl Takeoff {
+    pub fn new(family: AutopilotFamily, altitude_m: f64, start_alt_m: f64) -> Self {
+        Takeoff {
+            steps: match family {
+                AutopilotFamily::Px4 => PX4_ORDER,
+                _ => ARDUPILOT_ORDER,
+            },
+            idx: 0,
+            altitude_m,
+            start_alt_m,
+            verify_until: None,
+        }
+    }
+
+    fn step(&self) -> Step {
+        self.steps[self.idx]
+    }
+
+    pub fn request(&self) -> AutopilotRequest {
+        match self.step() {
+            Step::SetGuided => AutopilotRequest::SetGuided,
+            Step::Arm => AutopilotRequest::Arm,
+            Step::Takeoff => AutopilotRequest::Takeoff {
+                altitude_m: self.altitude_m,
+            },
+        }
+    }
+
+    fn matches(&self, req: AutopilotRequest) -> bool {
+        matches!(
+            (self.step(), req),
+            (Step::SetGuided, AutopilotRequest::SetGuided)
+                | (Step::Arm, AutopilotRequest::Arm)
+                | (Step::Takeoff, AutopilotRequest::Takeoff { .. })
+        )
+    }
+
+    /// Whether the vehicle's state shows the current step done.
+    fn done_by_state(&self, v: &VehicleSnapshot) -> bool {
+        match self.step() {
+            Step::SetGuided => v.mode == FlightMode::Guided,
+            Step::Arm => v.armed,
+            Step::Takeoff => {
+                v.armed && (v.position_enu_m[2] - self.start_alt_m >= CLIMB_EVIDENCE_M || v.velocity_enu_mps[2] > 0.3)
+            }
+        }
+    }
+}
+
+impl Mission {
+    /// The shell finished an autopilot request.
+    pub fn on_autopilot_result(
+        &mut self,
+        req: AutopilotRequest,
+        result: Result<(), RequestFailure>,
+        obs: &Observation,
+    ) -> Vec<MissionOutput> {
+        let mut out = Vec::new();
+        if let Some(t) = self.takeoff
+            && t.matches(req)
+        {
+            match result {
+                Ok(()) => self.advance_takeoff(obs, &mut out),
+                Err(e) => match obs.vehicle {
+                    Some(v) if t.done_by_state(&v) => {
+                        out.push(alert(
+                            Severity::Info,
+                            "mission.judged_by_state",
+                            format!("{req:?} answered \"{e}\" but the vehicle shows it done"),
+                        ));
+                        self.advance_takeoff(obs, &mut out);
+                    }
+                    _ if e.maybe_executed => {
+                        self.takeoff = Some(Takeoff {
+                            verify_until: Some(obs.now.plus_secs(VERIFY_S)),
+                            ..t
+                        });
+                    }
+                    _ => self.fail_takeoff(format!("{req:?}: {e}"), obs, &mut out),
+                },
+            }
+            return out;
+        }
+        match (req, result) {
+            (AutopilotRequest::SetGuided, r) => self.on_guided_result(r, obs, &mut out),
+            (AutopilotRequest::Land | AutopilotRequest::ReturnToLaunch, r) => self.on_land_result(req, r, obs, &mut out),
+            // Late results of an aborted takeoff: undo what they did.
+            (AutopilotRequest::Arm, Ok(())) if matches!(self.state, MissionState::Idle | MissionState::Landed) => {
+                out.push(alert(
+                    Severity::Warning,
+                    "mission.late_arm",
+                    "arming succeeded after the takeoff was cancelled: disarming",
+                ));
+                out.push(MissionOutput::Autopilot(AutopilotRequest::Disarm));
+                self.disarm_watch = Some((obs.now.plus_secs(ABORT_DISARM_WATCH_S), obs.now.plus_secs(1.0)));
+            }
+            (AutopilotRequest::Takeoff { .. }, Ok(())) if matches!(self.state, MissionState::Idle | MissionState::Landed) => {
+                out.push(alert(
+                    Severity::Critical,
+                    "mission.late_takeoff",
+                    "takeoff accepted after it was cancelled: landing",
+                ));
+                self.takeoff_since = obs.now;
+                self.hold_here(obs.vehicle.as_ref());
+                self.go(MissionState::Landing, "late takeoff", &mut out);
+                self.order_land(AutopilotRequest::Land, obs.now, &mut out);
+            }
+            (r, Err(e)) => out.push(alert(
+                Severity::Warning,
+                "autopilot.request_failed",
+                format!("{r:?}: {e}"),
+            )),
+            _ => {}
+        }
+        out
+    }
+
+    /// Start the takeoff sequence (the command was accepted).
+    pub(super) fn start_takeoff(&mut self, obs: &Observation, altitude_m: f64, out: &mut Vec<MissionOutput>) {
+        let start = obs.vehicle.map(|v| v.position_enu_m[2]).unwrap_or(0.0);
+        let t = Takeoff::new(obs.autopilot_family, altitude_m, start);
+        self.takeoff_start_alt_m = start;
+        self.takeoff_target_m = altitude_m;
+        out.push(MissionOutput::Autopilot(t.request()));
+        self.takeoff = Some(t);
+        self.disarm_watch = None;
+    }
+
+    fn advance_takeoff(&mut self, obs: &Observation, out: &mut Vec<MissionOutput>) {
+        let Some(mut t) = self.takeoff else { return };
+        let done = t.step();
+        t.verify_until = None;
+        if done == Step::Arm {
+            self.go(MissionState::Armed, "armed", out);
+        }
+        t.idx += 1;
+        if t.idx == t.steps.len() {
+            self.takeoff = None;
+            self.takeoff_since = obs.now;
+            self.go(MissionState::TakingOff, "takeoff accepted by the autopilot", out);
+        } else {
+            out.push(MissionOutput::Autopilot(t.request()));
+            self.takeoff = Some(t);
+        }
+    }
+
+    fn fail_takeoff(&mut self, reason: String, obs: &Observation, out: &mut Vec<MissionOutput>) {
+        let first = self.takeoff.is_some_and(|t| t.idx == 0);
+        self.takeoff = None;
+        self.finish_pending(AckResult::Failed { reason: reason.clone() }, out);
+        out.push(alert(Severity::Warning, "mission.takeoff_failed", reason));
+        if !first && obs.vehicle.is_some_and(|v| v.armed) {
+            out.push(MissionOutput::Autopilot(AutopilotRequest::Disarm));
+        }
+        self.go(MissionState::Idle, "takeoff failed", out);
+    }
+
+    /// Each tick: watched steps, and the climb of an accepted takeoff.
+    pub(super) fn takeoff_tick(&mut self, obs: &Observation, v: &VehicleSnapshot, out: &mut Vec<MissionOutput>) {
+        if let Some(t) = self.takeoff
+            && let Some(until) = t.verify_until
+        {
+            if t.done_by_state(v) {
+                out.push(alert(
+                    Severity::Info,
+                    "mission.judged_by_state",
+                    format!("{:?}: no clear answer, but the vehicle shows it done", t.request()),
+                ));
+                self.advance_takeoff(obs, out);
+            } else if obs.now > until {
+                self.fail_takeoff(
+                    format!("{:?}: no effect on the vehicle within {VERIFY_S} s", t.request()),
+                    obs,
+                    out,
+                );
+            }
+        }
+        if self.state != MissionState::TakingOff {
+            return;
+        }
+        // The armed flag comes with the autopilot's HEARTBEAT (≈ 1 Hz): a disarmed reading
+        // right after takeoff may predate the arming.
+        if !v.armed && obs.now.seconds_since(self.takeoff_since) > super::machine::DISARM_GRACE_S {
+            self.finish_pending(
+                AckResult::Failed {
+                    reason: "disarmed during takeoff".into(),
+                },
+                out,
+            );
+            self.go(MissionState::Idle, "disarmed during takeoff", out);
+            return;
+        }
+        let Some(super::machine::Pending {
+            kind: super::machine::PendingKind::Takeoff,
+            ..
+        }) = self.pending
+        else {
+            return;
+        };
+        let target = self.takeoff_target_m;
+        if v.position_enu_m[2] - self.takeoff_start_alt_m >= self.settings.mission.takeoff_done_frac * target {
+            self.finish_pending(AckResult::Completed, out);
+            self.hold_here(Some(v));
+            self.go(MissionState::Holding, "takeoff altitude reached", out);
+            // PX4: the vehicle holds in AUTO.LOITER; setpoints stream from now on and the
+            // OFFBOARD request waits for them in the link.
+            self.engage(Some(v), obs.now, out);
+        }
+    }
+}

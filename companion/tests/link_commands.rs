@@ -1,0 +1,417 @@
+//! The autopilot link's command and identity rules against a small fake autopilot over
+//! loopback UDP (real MAVLink 2 frames, the `mavlink` crate on both sides; the fake can
+//! behave in ways the hil autopilot does not: speak as another system id, delay an ACK,
+//! refuse arming for ever, behave like PX4's OFFBOARD gate).
+//! - binds only to the configured system/component id and reports a foreign autopilot;
+//! - our HEARTBEAT uses the vehicle's system id and carries the mission's MAV_STATE;
+//! - one command per MAVLink command id in flight (an ACK cannot answer the wrong request);
+//! - a disarm stops an arming retry loop at once;
+//! - PX4 OFFBOARD: the link never makes up a setpoint; with the caller's stream it switches;
+//! - estimator flags (EKF_STATUS_REPORT) gate the position; the clock offset is estimated.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use aircap_companion::autopilot::command::{Command, CommandError};
+use aircap_companion::autopilot::link::AutopilotLink;
+use aircap_companion::autopilot::mav::{
+    self, EkfStatusFlags, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
+};
+use aircap_companion::config::AutopilotConfig;
+use aircap_companion::safety::Setpoint;
+use aircap_protocol::geodesy::{FleetOrigin, Geodetic};
+use aircap_protocol::{FlightMode, MavId};
+use mavlink::{MavHeader, MavlinkReader};
+use nalgebra::Vector3;
+use tokio::net::UdpSocket;
+
+const ORIGIN: (f64, f64, f64) = (47.397742, 8.545594, 488.0);
+
+#[derive(Default)]
+struct Fake {
+    /// The system id the fake speaks as.
+    sysid: u8,
+    px4: bool,
+    /// (command, param1, param2, when received)
+    commands: Vec<(MavCmd, f32, f32, Instant)>,
+    /// Setpoint receive times.
+    setpoints: Vec<Instant>,
+    /// Companion heartbeats: (header system id, component id, MAV_STATE).
+    companion_heartbeats: Vec<(u8, u8, MavState)>,
+    /// Refuse every arm with this.
+    arm_refusal: Option<MavResult>,
+    ekf_flags: Option<u16>,
+    offboard: bool,
+    boot: Option<Instant>,
+}
+
+fn encode(sysid: u8, msg: &MavMessage) -> Vec<u8> {
+    let mut buf = Vec::new();
+    mavlink::write_v2_msg(
+        &mut buf,
+        MavHeader {
+            system_id: sysid,
+            component_id: 1,
+            sequence: 0,
+        },
+        msg,
+    )
+    .unwrap();
+    buf
+}
+
+fn ack(c: MavCmd, r: MavResult) -> MavMessage {
+    MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA { command: c, result: r })
+}
+
+/// PX4 custom mode OFFBOARD (main 6) / AUTO.LOITER (main 4, sub 3).
+fn px4_mode(offboard: bool) -> u32 {
+    if offboard { 6 << 16 } else { (4 << 16) | (3 << 24) }
+}
+
+async fn fake_autopilot(sock: Arc<UdpSocket>, fake: Arc<Mutex<Fake>>) {
+    let origin = FleetOrigin::new(Geodetic::new(ORIGIN.0, ORIGIN.1, ORIGIN.2));
+    let peer: Arc<Mutex<Option<std::net::SocketAddr>>> = Arc::new(Mutex::new(None));
+    fake.lock().unwrap().boot = Some(Instant::now());
+    {
+        let (sock, fake, peer) = (sock.clone(), fake.clone(), peer.clone());
+        tokio::spawn(async move {
+            let g = origin.enu_to_geodetic(&Vector3::new(1.0, 2.0, 5.0));
+            let mut n = 0u32;
+            let mut tick = tokio::time::interval(Duration::from_millis(20));
+            loop {
+                tick.tick().await;
+                n += 1;
+                let Some(to) = *peer.lock().unwrap() else { continue };
+                let (sysid, px4, ekf, offboard, boot) = {
+                    let f = fake.lock().unwrap();
+                    (f.sysid, f.px4, f.ekf_flags, f.offboard, f.boot.unwrap())
+                };
+                let t_ms = boot.elapsed().as_millis() as u32;
+                let mut out = vec![MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
+                    time_boot_ms: t_ms,
+                    lat: (g.lat_deg * 1e7).round() as i32,
+                    lon: (g.lon_deg * 1e7).round() as i32,
+                    alt: (g.alt_m * 1e3).round() as i32,
+                    relative_alt: 5000,
+                    hdg: 0,
+                    ..Default::default()
+                })];
+                out.push(MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
+                    time_boot_ms: t_ms,
+                    x: 2.0,
+                    y: 1.0,
+                    z: -5.0,
+                    ..Default::default()
+                }));
+                if n.is_multiple_of(5) {
+                    out.push(MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+                        custom_mode: if px4 { px4_mode(offboard) } else { 4 },
+                        mavtype: MavType::MAV_TYPE_QUADROTOR,
+                        autopilot: if px4 {
+                            MavAutopilot::MAV_AUTOPILOT_PX4
+                        } else {
+                            MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
+                        },
+                        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                        system_status: MavState::MAV_STATE_STANDBY,
+                        mavlink_version: 3,
+                    }));
+                    if let Some(flags) = ekf {
+                        out.push(MavMessage::EKF_STATUS_REPORT(mav::EKF_STATUS_REPORT_DATA {
+                            flags: EkfStatusFlags::from_bits_truncate(flags),
+                            ..Default::default()
+                        }));
+                    }
+                }
+                for m in out {
+                    let _ = sock.send_to(&encode(sysid, &m), to).await;
+                }
+            }
+        });
+    }
+    let mut buf = vec![0u8; 4096];
+    loop {
+        let Ok((len, from)) = sock.recv_from(&mut buf).await else {
+            return;
+        };
+        *peer.lock().unwrap() = Some(from);
+        let mut r = MavlinkReader::new(&buf[..len]);
+        while let Ok((h, msg)) = r.read_any_message::<MavMessage>() {
+            let (sysid, replies, delayed) = {
+                let mut f = fake.lock().unwrap();
+                let sysid = f.sysid;
+                let mut replies = Vec::new();
+                let mut delayed = None;
+                match msg {
+                    MavMessage::HEARTBEAT(hb) if hb.mavtype == MavType::MAV_TYPE_ONBOARD_CONTROLLER => {
+                        f.companion_heartbeats
+                            .push((h.system_id as u8, h.component_id, hb.system_status));
+                    }
+                    MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => f.setpoints.push(Instant::now()),
+                    MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
+                        let ns = f.boot.unwrap().elapsed().as_nanos() as i64;
+                        replies.push(MavMessage::TIMESYNC(mav::TIMESYNC_DATA { tc1: ns, ts1: t.ts1 }));
+                    }
+                    MavMessage::COMMAND_LONG(c) => {
+                        f.commands.push((c.command, c.param1, c.param2, Instant::now()));
+                        match c.command {
+                            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if c.param1 == 1.0 => {
+                                replies.push(ack(c.command, f.arm_refusal.unwrap_or(MavResult::MAV_RESULT_ACCEPTED)));
+                            }
+                            MavCmd::MAV_CMD_DO_SET_MODE if f.px4 => {
+                                // PX4: OFFBOARD only after ≥ 1 s of setpoints at ≥ 2 Hz.
+                                let now = Instant::now();
+                                let recent: Vec<_> = f
+                                    .setpoints
+                                    .iter()
+                                    .filter(|t| now - **t <= Duration::from_millis(1000))
+                                    .collect();
+                                let ok = recent.len() >= 2
+                                    && f.setpoints.iter().any(|t| now - *t >= Duration::from_millis(1000));
+                                if ok {
+                                    f.offboard = true;
+                                }
+                                replies.push(ack(
+                                    c.command,
+                                    if ok {
+                                        MavResult::MAV_RESULT_ACCEPTED
+                                    } else {
+                                        MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+                                    },
+                                ));
+                            }
+                            // ArduPilot: GUIDED (4) accepted after 300 ms, LOITER (5) denied at once.
+                            MavCmd::MAV_CMD_DO_SET_MODE if c.param2 == 4.0 => {
+                                delayed = Some(ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+                            }
+                            MavCmd::MAV_CMD_DO_SET_MODE => replies.push(ack(c.command, MavResult::MAV_RESULT_DENIED)),
+                            _ => replies.push(ack(c.command, MavResult::MAV_RESULT_ACCEPTED)),
+                        }
+                    }
+                    _ => {}
+                }
+                (sysid, replies, delayed)
+            };
+            for m in replies {
+                let _ = sock.send_to(&encode(sysid, &m), from).await;
+            }
+            if let Some(m) = delayed {
+                let sock = sock.clone();
+                tokio::spawn(async move {
+                    tokio::time::sleep(Duration::from_millis(300)).await;
+                    let _ = sock.send_to(&encode(sysid, &m), from).await;
+                });
+            }
+        }
+    }
+}
+
+fn config(port: u16, system_id: u8) -> AutopilotConfig {
+    AutopilotConfig {
+        endpoint: format!("udpout:127.0.0.1:{port}"),
+        system_id,
+        autopilot_component_id: 1,
+        component_id: 191,
+        heartbeat_timeout_s: 1.0,
+        command_timeout_s: 0.8,
+        command_attempts: 2,
+        arm_timeout_s: 30.0,
+        arm_retry_interval_s: 0.1,
+        setpoint_rate_hz: 20.0,
+        position_rate_hz: 50.0,
+        status_rate_hz: 5.0,
+    }
+}
+
+async fn start(fake: Fake, system_id: u8) -> (AutopilotLink, Arc<Mutex<Fake>>) {
+    let sock = Arc::new(UdpSocket::bind("127.0.0.1:0").await.unwrap());
+    let port = sock.local_addr().unwrap().port();
+    let fake = Arc::new(Mutex::new(fake));
+    tokio::spawn(fake_autopilot(sock, fake.clone()));
+    let origin = FleetOrigin::new(Geodetic::new(ORIGIN.0, ORIGIN.1, ORIGIN.2));
+    let (link, _tasks) = AutopilotLink::start(config(port, system_id), MavId(1), origin).unwrap();
+    (link, fake)
+}
+
+async fn wait_for(what: &str, mut f: impl FnMut() -> bool) {
+    // A liveness bound, not a speed assertion: generous for a loaded 2-core machine.
+    for _ in 0..400 {
+        if f() {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(25)).await;
+    }
+    panic!("timed out waiting for {what}");
+}
+
+/// Defect 6. Before: the link bound to the first autopilot HEARTBEAT of any system id.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn binds_only_to_the_configured_system_id() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 2,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("the foreign autopilot reported", || !link.foreign_autopilots().is_empty()).await;
+    assert_eq!(link.foreign_autopilots(), vec![(2, 1)]);
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert!(!link.is_up(), "system 2's autopilot must not be taken for ours (system 1)");
+    assert!(link.state().borrow().is_none(), "nor its positions");
+    // Our own heartbeats already carry the vehicle's system id (1) and our component (191).
+    fake.lock().unwrap().sysid = 1;
+    wait_for("link up with system 1", || link.is_up()).await;
+    wait_for("a companion heartbeat", || !fake.lock().unwrap().companion_heartbeats.is_empty()).await;
+    let (sys, comp, _) = fake.lock().unwrap().companion_heartbeats[0];
+    assert_eq!((sys, comp), (1, 191));
+}
+
+/// Defect 7: our HEARTBEAT's MAV_STATE is the mission's. Before: always ACTIVE.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heartbeat_carries_the_companion_state() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up()).await;
+    link.set_system_status(MavState::MAV_STATE_CRITICAL);
+    wait_for("a CRITICAL heartbeat", || {
+        fake.lock()
+            .unwrap()
+            .companion_heartbeats
+            .iter()
+            .any(|h| h.2 == MavState::MAV_STATE_CRITICAL)
+    })
+    .await;
+}
+
+/// Defect 2: COMMAND_ACK names only the command id, so two requests with the same id must not
+/// be in flight together. GUIDED is ACKed after 300 ms, LOITER refused at once: the GUIDED
+/// request must get its own ACCEPTED, not LOITER's DENIED. Before: it took the DENIED.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_request_per_command_id_in_flight() {
+    let (link, _fake) = start(
+        Fake {
+            sysid: 1,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up() && link.family().is_some()).await;
+    let l2 = link.clone();
+    let guided = tokio::spawn(async move { l2.command(Command::SetMode(FlightMode::Guided)).await });
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let loiter = link.command(Command::SetMode(FlightMode::Loiter)).await;
+    assert_eq!(guided.await.unwrap(), Ok(()), "GUIDED got its own ACK");
+    assert!(
+        matches!(loiter, Err(CommandError::Refused { result: MavResult::MAV_RESULT_DENIED, .. })),
+        "{loiter:?}"
+    );
+}
+
+/// Defect 2: a disarm (abort) stops arming retries at once; no arm goes out after it.
+/// Before: arm() kept retrying for `arm_timeout_s` after the abort.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn disarm_cancels_arming_retries() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            arm_refusal: Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED),
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up()).await;
+    let l2 = link.clone();
+    let arming = tokio::spawn(async move { l2.arm().await });
+    let arms = |f: &Fake| {
+        f.commands
+            .iter()
+            .filter(|c| c.0 == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && c.1 == 1.0)
+            .count()
+    };
+    wait_for("arming retried", || arms(&fake.lock().unwrap()) >= 3).await;
+    link.disarm().await.unwrap();
+    let r = tokio::time::timeout(Duration::from_secs(2), arming)
+        .await
+        .expect("arm() returns once disarmed")
+        .unwrap();
+    assert_eq!(r, Err(CommandError::Cancelled(Command::Arm)));
+    let after = arms(&fake.lock().unwrap());
+    tokio::time::sleep(Duration::from_millis(600)).await;
+    assert_eq!(arms(&fake.lock().unwrap()), after, "no arm after the disarm");
+}
+
+/// Defect 1: PX4 accepts OFFBOARD only after ≥ 1 s of setpoints. The link waits for the
+/// caller's (the mission's, through the safety layer) and never streams one of its own.
+/// Before: set_guided() made up a hold setpoint at the current position (bypassing the
+/// safety layer).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn px4_offboard_waits_for_the_callers_setpoints() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            px4: true,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up() && link.family().is_some()).await;
+    wait_for("a local frame (a state)", || link.state().borrow().is_some()).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let e = link.set_guided().await.unwrap_err();
+    assert!(matches!(e, CommandError::Link(_)), "{e:?}");
+    assert!(fake.lock().unwrap().setpoints.is_empty(), "the link sent a setpoint of its own");
+    // With the caller's stream (as the control loop refreshes it every tick): OFFBOARD.
+    let l2 = link.clone();
+    let feeder = tokio::spawn(async move {
+        loop {
+            l2.set_setpoint(Some(Setpoint {
+                position_enu_m: [1.0, 2.0, 5.0],
+                velocity_enu_mps: [0.0; 3],
+                yaw_ned_rad: 0.0,
+            }));
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    });
+    link.set_guided().await.unwrap();
+    assert!(fake.lock().unwrap().offboard);
+    feeder.abort();
+}
+
+/// Defect 7: EKF_STATUS_REPORT gates the position; the autopilot's clock is tracked and
+/// states are stamped no later than their receipt.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn estimator_flags_and_clock_offset() {
+    // Attitude + horizontal velocity + vertical velocity, but no absolute horizontal position.
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            ekf_flags: Some(1 | 2 | 4),
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("an estimator report", || link.estimator().is_some()).await;
+    let e = link.estimator().unwrap();
+    assert!(!e.position_ok, "{e:?}");
+    assert!(e.why.contains("horizontal position"), "{}", e.why);
+    fake.lock().unwrap().ekf_flags = Some(1 | 2 | 4 | 8 | 16 | 32);
+    wait_for("estimator good", || link.estimator().is_some_and(|e| e.position_ok)).await;
+    wait_for("a clock offset", || link.clock_offset_ns().is_some()).await;
+    let s = link.state().borrow().clone().unwrap();
+    let now = aircap_companion::autopilot::link::wall_now();
+    let age = now.seconds_since(s.stamp);
+    assert!((0.0..2.0).contains(&age), "stamp {age} s before now");
+}
