@@ -131,14 +131,42 @@ fn unknown_and_missing_fields_are_parse_errors_that_say_which() {
 fn durations_outside_a_sane_range_are_refused() {
     let base = hil1();
     for (from, to, field) in [
-        ("heartbeat_timeout_s = 3.0", "heartbeat_timeout_s = 1e20", "autopilot.heartbeat_timeout_s"),
-        ("heartbeat_timeout_s = 3.0", "heartbeat_timeout_s = 1e-320", "autopilot.heartbeat_timeout_s"),
-        ("command_timeout_s = 1.5", "command_timeout_s = 1e20", "autopilot.command_timeout_s"),
-        ("arm_timeout_s = 60.0", "arm_timeout_s = 1e-320", "autopilot.arm_timeout_s"),
-        ("autopilot_link_lost_s = 3.0", "autopilot_link_lost_s = 1e20", "failsafe.autopilot_link_lost_s"),
-        ("person_lost_s = 3.0", "person_lost_s = 1e-320", "failsafe.person_lost_s"),
+        (
+            "heartbeat_timeout_s = 3.0",
+            "heartbeat_timeout_s = 1e20",
+            "autopilot.heartbeat_timeout_s",
+        ),
+        (
+            "heartbeat_timeout_s = 3.0",
+            "heartbeat_timeout_s = 1e-320",
+            "autopilot.heartbeat_timeout_s",
+        ),
+        (
+            "command_timeout_s = 1.5",
+            "command_timeout_s = 1e20",
+            "autopilot.command_timeout_s",
+        ),
+        (
+            "arm_timeout_s = 60.0",
+            "arm_timeout_s = 1e-320",
+            "autopilot.arm_timeout_s",
+        ),
+        (
+            "autopilot_link_lost_s = 3.0",
+            "autopilot_link_lost_s = 1e20",
+            "failsafe.autopilot_link_lost_s",
+        ),
+        (
+            "person_lost_s = 3.0",
+            "person_lost_s = 1e-320",
+            "failsafe.person_lost_s",
+        ),
         ("plan_stale_s = 1.0", "plan_stale_s = 1e20", "limits.plan_stale_s"),
-        ("network_land_s = 20.0", "network_land_s = 1e20", "failsafe.network_land_s"),
+        (
+            "network_land_s = 20.0",
+            "network_land_s = 1e20",
+            "failsafe.network_land_s",
+        ),
     ] {
         assert!(base.contains(from), "fixture lacks {from}");
         assert_eq!(invalid_field(&base.replacen(from, to, 1)), field, "{to}");

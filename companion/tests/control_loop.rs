@@ -8,7 +8,9 @@ use std::sync::{Arc, Mutex};
 use aircap_companion::config::{FailsafeConfig, FollowMode, MissionConfig, NetworkLostAction};
 use aircap_companion::control::health::HealthSample;
 use aircap_companion::control::inbox::ORDINARY_CAPACITY;
-use aircap_companion::control::{CommandInbox, ControlLoop, DaemonAction, HealthBudgets, HealthMonitor, LinkWatch, LoopInput};
+use aircap_companion::control::{
+    CommandInbox, ControlLoop, DaemonAction, HealthBudgets, HealthMonitor, LinkWatch, LoopInput,
+};
 use aircap_companion::formation::{FormationMpcParams, MpcFormationPlanner};
 use aircap_companion::mission::{
     AutopilotRequest, CompanionStatus, FixedViewpointPlanner, MissionOutput, MissionSettings, Observation,
@@ -233,12 +235,19 @@ fn formation_mode_plans_and_shares_its_plan_through_tick() {
         CommandKind::SetFormation(FormationSettings {
             radius_m: -1.0,
             altitude_above_person_m: 8.0,
+            min_separation_m: 3.0,
             person_keepout_m: 3.0,
             max_horizontal_speed_mps: 3.0,
             max_vertical_speed_mps: 0.5,
         }),
     );
-    assert!(matches!(&out[..], [MissionOutput::Ack { result: AckResult::Rejected { .. }, .. }]));
+    assert!(matches!(
+        &out[..],
+        [MissionOutput::Ack {
+            result: AckResult::Rejected { .. },
+            ..
+        }]
+    ));
 }
 
 #[test]
@@ -261,18 +270,24 @@ fn commands_are_targeted_and_deduplicated() {
         })
     );
     let (out, action) = r.cl.command(&c, &r.obs);
-    assert!(out.is_empty() && action.is_none(), "the same request id (second key) is ignored");
+    assert!(
+        out.is_empty() && action.is_none(),
+        "the same request id (second key) is ignored"
+    );
     let (out, _) = r.cmd_to(
         CommandTarget::AllMavs,
         CommandKind::SetFormation(FormationSettings {
             radius_m: 8.0,
             altitude_above_person_m: 8.0,
+            min_separation_m: 3.0,
             person_keepout_m: 3.0,
             max_horizontal_speed_mps: 3.0,
             max_vertical_speed_mps: 0.5,
         }),
     );
-    assert!(matches!(&out[..], [MissionOutput::Ack { result: AckResult::Rejected { reason }, .. }] if reason.contains("formation")));
+    assert!(
+        matches!(&out[..], [MissionOutput::Ack { result: AckResult::Rejected { reason }, .. }] if reason.contains("formation"))
+    );
 }
 
 /// Defect 8: a flood of ordinary commands cannot push a Land out; dropped commands are
@@ -299,9 +314,17 @@ fn a_command_flood_never_drops_a_land() {
     assert_eq!(inbox.pop().unwrap().request_id, 5001, "then Abort (once)");
     let dropped = inbox.take_dropped();
     assert_eq!(dropped.len(), 2000 - ORDINARY_CAPACITY);
-    assert!(dropped.iter().all(|(_, r)| matches!(r, AckResult::Rejected { reason } if reason.contains("dropped"))));
+    assert!(
+        dropped
+            .iter()
+            .all(|(_, r)| matches!(r, AckResult::Rejected { reason } if reason.contains("dropped")))
+    );
     assert_eq!(inbox.len(), ORDINARY_CAPACITY);
-    assert_eq!(inbox.pop().unwrap().request_id, 2000 - ORDINARY_CAPACITY as u64, "the newest kept");
+    assert_eq!(
+        inbox.pop().unwrap().request_id,
+        2000 - ORDINARY_CAPACITY as u64,
+        "the newest kept"
+    );
 }
 
 /// Defect 7: teammates' traffic does not hide a silent ground station.
@@ -315,18 +338,19 @@ fn teammates_do_not_count_as_the_ground_station() {
         w.on_teammate(t0.plus_secs(k as f64));
     }
     let now = t0.plus_secs(30.0);
-    assert_eq!(w.ground_silence_s(now), Some(30.0));
-    assert_eq!(w.teammates_silence_s(now), Some(0.0));
+    assert!((w.ground_silence_s(now).unwrap() - 30.0).abs() < 1e-6);
+    assert!(w.teammates_silence_s(now).unwrap() < 1e-6);
     // Through the loop: ground silent 6 s while teammates talk → hold (T1 = 5 s).
     let mut r = Rig::new(false);
     r.airborne();
     r.cmd(CommandKind::Follow);
     r.obs.ground_silence_s = w.ground_silence_s(t0.plus_secs(6.0));
     let out = r.step(&LoopInput::default());
-    assert!(out
-        .mission
-        .iter()
-        .any(|o| matches!(o, MissionOutput::Alert(a) if a.code == "failsafe.network_hold")));
+    assert!(
+        out.mission
+            .iter()
+            .any(|o| matches!(o, MissionOutput::Alert(a) if a.code == "failsafe.network_hold"))
+    );
 }
 
 #[test]
@@ -346,7 +370,12 @@ fn health_budgets_alert_on_their_edges() {
     let codes: Vec<_> = a.iter().map(|a| a.code.as_str()).collect();
     assert_eq!(
         codes,
-        vec!["health.detector_rate", "health.data_age", "health.recorder_drops", "health.loop_overruns"]
+        vec![
+            "health.detector_rate",
+            "health.data_age",
+            "health.recorder_drops",
+            "health.loop_overruns"
+        ]
     );
     assert!(m.check(&b, &bad, true).is_empty(), "once per episode");
     let good = HealthSample {

@@ -50,7 +50,7 @@ fn encode(sysid: u8, msg: &MavMessage) -> Vec<u8> {
     mavlink::write_v2_msg(
         &mut buf,
         MavHeader {
-            system_id: sysid,
+            system_id: sysid as u32,
             component_id: 1,
             sequence: 0,
         },
@@ -151,7 +151,11 @@ async fn fake_autopilot(sock: Arc<UdpSocket>, fake: Arc<Mutex<Fake>>) {
                     MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => f.setpoints.push(Instant::now()),
                     MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
                         let ns = f.boot.unwrap().elapsed().as_nanos() as i64;
-                        replies.push(MavMessage::TIMESYNC(mav::TIMESYNC_DATA { tc1: ns, ts1: t.ts1 }));
+                        replies.push(MavMessage::TIMESYNC(mav::TIMESYNC_DATA {
+                            tc1: ns,
+                            ts1: t.ts1,
+                            ..Default::default()
+                        }));
                     }
                     MavMessage::COMMAND_LONG(c) => {
                         f.commands.push((c.command, c.param1, c.param2, Instant::now()));
@@ -256,15 +260,24 @@ async fn binds_only_to_the_configured_system_id() {
         1,
     )
     .await;
-    wait_for("the foreign autopilot reported", || !link.foreign_autopilots().is_empty()).await;
+    wait_for("the foreign autopilot reported", || {
+        !link.foreign_autopilots().is_empty()
+    })
+    .await;
     assert_eq!(link.foreign_autopilots(), vec![(2, 1)]);
     tokio::time::sleep(Duration::from_millis(500)).await;
-    assert!(!link.is_up(), "system 2's autopilot must not be taken for ours (system 1)");
+    assert!(
+        !link.is_up(),
+        "system 2's autopilot must not be taken for ours (system 1)"
+    );
     assert!(link.state().borrow().is_none(), "nor its positions");
     // Our own heartbeats already carry the vehicle's system id (1) and our component (191).
     fake.lock().unwrap().sysid = 1;
     wait_for("link up with system 1", || link.is_up()).await;
-    wait_for("a companion heartbeat", || !fake.lock().unwrap().companion_heartbeats.is_empty()).await;
+    wait_for("a companion heartbeat", || {
+        !fake.lock().unwrap().companion_heartbeats.is_empty()
+    })
+    .await;
     let (sys, comp, _) = fake.lock().unwrap().companion_heartbeats[0];
     assert_eq!((sys, comp), (1, 191));
 }
@@ -312,7 +325,13 @@ async fn one_request_per_command_id_in_flight() {
     let loiter = link.command(Command::SetMode(FlightMode::Loiter)).await;
     assert_eq!(guided.await.unwrap(), Ok(()), "GUIDED got its own ACK");
     assert!(
-        matches!(loiter, Err(CommandError::Refused { result: MavResult::MAV_RESULT_DENIED, .. })),
+        matches!(
+            loiter,
+            Err(CommandError::Refused {
+                result: MavResult::MAV_RESULT_DENIED,
+                ..
+            })
+        ),
         "{loiter:?}"
     );
 }
@@ -371,7 +390,10 @@ async fn px4_offboard_waits_for_the_callers_setpoints() {
     tokio::time::sleep(Duration::from_millis(300)).await;
     let e = link.set_guided().await.unwrap_err();
     assert!(matches!(e, CommandError::Link(_)), "{e:?}");
-    assert!(fake.lock().unwrap().setpoints.is_empty(), "the link sent a setpoint of its own");
+    assert!(
+        fake.lock().unwrap().setpoints.is_empty(),
+        "the link sent a setpoint of its own"
+    );
     // With the caller's stream (as the control loop refreshes it every tick): OFFBOARD.
     let l2 = link.clone();
     let feeder = tokio::spawn(async move {

@@ -412,7 +412,11 @@ fn px4_takeoff_arms_first_and_asks_offboard_only_while_streaming() {
     s.obs.autopilot_family = AutopilotFamily::Px4;
     let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
     assert_eq!(s.acks(id), vec![AckResult::Accepted]);
-    assert_eq!(s.requests(), vec![AutopilotRequest::Arm], "PX4 arms in its current mode");
+    assert_eq!(
+        s.requests(),
+        vec![AutopilotRequest::Arm],
+        "PX4 arms in its current mode"
+    );
     s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
     s.ap(AutopilotRequest::Arm, Ok(()));
     assert_eq!(s.requests(), vec![AutopilotRequest::Takeoff { altitude_m: 8.0 }]);
@@ -483,10 +487,16 @@ fn refused_land_is_retried_until_the_mode_shows() {
     s.airborne();
     s.cmd(CommandKind::Land);
     assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
-    s.ap(AutopilotRequest::Land, Err(RequestFailure::refused("MAV_RESULT_DENIED")));
+    s.ap(
+        AutopilotRequest::Land,
+        Err(RequestFailure::refused("MAV_RESULT_DENIED")),
+    );
     assert!(s.alert_codes().contains(&"mission.land_refused".to_string()));
     assert_eq!(s.m.state(), MissionState::Landing);
-    assert!(s.m.wants_setpoints(), "still in GUIDED: hold, do not leave it without setpoints");
+    assert!(
+        s.m.wants_setpoints(),
+        "still in GUIDED: hold, do not leave it without setpoints"
+    );
     assert_eq!(s.m.desired_setpoint(&s.obs).unwrap().position_enu_m, [0.0, -8.0, 7.7]);
     s.tick(0.5);
     assert!(s.requests().is_empty(), "not before the retry interval");

@@ -73,7 +73,10 @@ impl ClockSync {
         let offset = mid - remote_ns;
         // A newer round trip replaces an older one of similar quality (so drift is
         // followed); a much worse one does not.
-        if self.timesync.is_none_or(|(_, half)| rtt / 2 <= half.saturating_mul(2).max(1_000_000)) {
+        if self
+            .timesync
+            .is_none_or(|(_, half)| rtt / 2 <= half.saturating_mul(2).max(1_000_000))
+        {
             self.timesync = Some((offset, rtt / 2));
         }
     }

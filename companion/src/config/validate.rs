@@ -55,7 +55,10 @@ pub(crate) fn duration_s(field: &str, x: f64, min_s: f64, max_s: f64) -> Result<
     if (min_s..=max_s).contains(&x) {
         Ok(())
     } else {
-        Err(bad(field, format!("{x} s is outside the sane range {min_s}..={max_s} s")))
+        Err(bad(
+            field,
+            format!("{x} s is outside the sane range {min_s}..={max_s} s"),
+        ))
     }
 }
 

@@ -11,7 +11,10 @@ use aircap_protocol::{AckResult, CommandKind, OperatorCommand};
 pub const ORDINARY_CAPACITY: usize = 64;
 
 pub fn is_safety_command(kind: &CommandKind) -> bool {
-    matches!(kind, CommandKind::Land | CommandKind::Abort | CommandKind::ReturnToLaunch)
+    matches!(
+        kind,
+        CommandKind::Land | CommandKind::Abort | CommandKind::ReturnToLaunch
+    )
 }
 
 #[derive(Debug, Default)]

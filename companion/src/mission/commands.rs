@@ -141,7 +141,9 @@ impl Mission {
                 yaw_deg,
             } => {
                 let target = *position_enu_m;
-                if !(self.may_steer() && self.cause.is_none_or(|c| c == FailsafeCause::Internal)) || self.battery_failsafe {
+                if !(self.may_steer() && self.cause.is_none_or(|c| c == FailsafeCause::Internal))
+                    || self.battery_failsafe
+                {
                     out.push(reject(&format!(
                         "goto needs to be airborne with our control possible, state is {s:?}"
                     )));

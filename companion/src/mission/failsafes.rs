@@ -120,7 +120,11 @@ fn estimator(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -
         m.go(MissionState::Failsafe, "estimator", out);
         m.cause = Some(FailsafeCause::Estimator);
     } else if !bad && m.cause == Some(FailsafeCause::Estimator) {
-        out.push(alert(Severity::Warning, "failsafe.estimator_restored", "estimator good again"));
+        out.push(alert(
+            Severity::Warning,
+            "failsafe.estimator_restored",
+            "estimator good again",
+        ));
         m.resume(obs.vehicle, "estimator good again", out);
     }
     ControlFlow::Continue(())
@@ -165,7 +169,11 @@ fn ground_link(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>)
         .min(f.network_land_s.unwrap_or(f64::INFINITY));
     if silence < first {
         if m.net_stage != NetStage::Ok {
-            out.push(alert(Severity::Info, "failsafe.network_restored", "ground station back"));
+            out.push(alert(
+                Severity::Info,
+                "failsafe.network_restored",
+                "ground station back",
+            ));
         }
         m.net_stage = NetStage::Ok;
     } else if f.network_land_s.is_some_and(|t2| silence >= t2)
@@ -203,7 +211,11 @@ fn internal_error(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutpu
     let Some(e) = &obs.internal_error else {
         m.internal_acked = None;
         if m.internal_alerted.take().is_some() {
-            out.push(alert(Severity::Info, "failsafe.internal_error_cleared", "internal error cleared"));
+            out.push(alert(
+                Severity::Info,
+                "failsafe.internal_error_cleared",
+                "internal error cleared",
+            ));
         }
         if m.cause == Some(FailsafeCause::Internal) {
             m.go(MissionState::Holding, "internal error cleared", out);

@@ -115,7 +115,11 @@ impl Mission {
                     format!("guided mode refused: {e}"),
                 ));
                 if steering(self.state) {
-                    self.hand_over(v.map_or(FlightMode::Other, |v| v.mode), "the guided mode was refused", out);
+                    self.hand_over(
+                        v.map_or(FlightMode::Other, |v| v.mode),
+                        "the guided mode was refused",
+                        out,
+                    );
                 } else {
                     self.control = Control::Off;
                 }

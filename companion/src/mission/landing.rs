@@ -57,7 +57,11 @@ impl Mission {
     ) {
         let Some(order) = self.land.as_mut().filter(|o| o.req == req) else {
             if let Err(e) = result {
-                out.push(alert(Severity::Warning, "autopilot.request_failed", format!("{req:?}: {e}")));
+                out.push(alert(
+                    Severity::Warning,
+                    "autopilot.request_failed",
+                    format!("{req:?}: {e}"),
+                ));
             }
             return;
         };

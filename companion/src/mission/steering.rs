@@ -74,7 +74,10 @@ impl Mission {
             yaw_ned_rad: yaw,
         };
         match self.state {
-            MissionState::Holding | MissionState::Failsafe | MissionState::Landing | MissionState::ReturningToLaunch => {
+            MissionState::Holding
+            | MissionState::Failsafe
+            | MissionState::Landing
+            | MissionState::ReturningToLaunch => {
                 Some(hold(self.hold_point.unwrap_or(v.position_enu_m), self.hold_yaw_ned_rad))
             }
             MissionState::Searching => {

@@ -127,7 +127,9 @@ impl Mission {
         }
         match (req, result) {
             (AutopilotRequest::SetGuided, r) => self.on_guided_result(r, obs, &mut out),
-            (AutopilotRequest::Land | AutopilotRequest::ReturnToLaunch, r) => self.on_land_result(req, r, obs, &mut out),
+            (AutopilotRequest::Land | AutopilotRequest::ReturnToLaunch, r) => {
+                self.on_land_result(req, r, obs, &mut out)
+            }
             // Late results of an aborted takeoff: undo what they did.
             (AutopilotRequest::Arm, Ok(())) if matches!(self.state, MissionState::Idle | MissionState::Landed) => {
                 out.push(alert(
@@ -138,7 +140,9 @@ impl Mission {
                 out.push(MissionOutput::Autopilot(AutopilotRequest::Disarm));
                 self.disarm_watch = Some((obs.now.plus_secs(ABORT_DISARM_WATCH_S), obs.now.plus_secs(1.0)));
             }
-            (AutopilotRequest::Takeoff { .. }, Ok(())) if matches!(self.state, MissionState::Idle | MissionState::Landed) => {
+            (AutopilotRequest::Takeoff { .. }, Ok(()))
+                if matches!(self.state, MissionState::Idle | MissionState::Landed) =>
+            {
                 out.push(alert(
                     Severity::Critical,
                     "mission.late_takeoff",
