@@ -15,6 +15,8 @@ const PURE_CORES: &[&str] = &[
     "companion/src/mission",
     "companion/src/safety",
     "companion/src/formation",
+    "companion/src/control",
+    "companion/src/autopilot/clock.rs",
     "companion/src/perception/loop_core.rs",
     // The whole perception crate but its named shells (PERCEPTION_SHELLS) and loader.
     "perception/src",
