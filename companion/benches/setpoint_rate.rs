@@ -89,6 +89,7 @@ fn main() -> anyhow::Result<()> {
         setpoint_rate_hz: rate_hz,
         position_rate_hz: 100.0,
         status_rate_hz: 5.0,
+        signing: None,
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -103,7 +103,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let (link, _link_tasks) = AutopilotLink::start(cfg.autopilot.clone(), mav, origin).map_err(anyhow::Error::msg)?;
     let started = Instant::now();
 
-    let ack_pub = TypedPublisher::<CommandAck>::new(&session, keys.mav(mav, Topic::Ack)).await?;
+    let ack_pub = crate::command_gate::AckPublisher::new(&session, &keys, mav, cfg.command_auth.as_ref()).await?;
     let hb_pub = TypedPublisher::<Heartbeat>::new(&session, keys.mav(mav, Topic::Heartbeat)).await?;
     // THE single publisher of this MAV's VehicleState (mav<N>/state, 10 Hz, `state_share`
     // below). When the sharing module's TeamLink is wired in, build it with
@@ -116,19 +116,18 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let last_network: Arc<Mutex<Option<Instant>>> = Arc::new(Mutex::new(None));
     let teammates: Arc<Mutex<Vec<(MavId, Teammate)>>> = Arc::new(Mutex::new(Vec::new()));
     let person: Arc<Mutex<Option<PersonEstimate>>> = Arc::new(Mutex::new(None));
-    for key in [keys.mav(mav, Topic::Cmd), keys.key(Node::AllMavs, Topic::Cmd)] {
-        let mut sub = TypedSubscriber::<OperatorCommand>::new(&session, key).await?;
-        let tx = cmd_tx.clone();
-        let net = last_network.clone();
-        tokio::spawn(async move {
-            while let Some(r) = sub.recv().await {
-                *lock(&net) = Some(Instant::now());
-                if tx.send(r.msg).await.is_err() {
-                    break;
-                }
-            }
-        });
-    }
+    // Commands pass the signature/replay gate (docs/security.md) before reaching the mission.
+    let auth = cfg.command_auth.as_ref();
+    crate::command_gate::spawn(
+        &session,
+        &keys,
+        mav,
+        auth,
+        ack_pub.clone(),
+        cmd_tx.clone(),
+        last_network.clone(),
+    )
+    .await?;
     {
         let mut sub = TypedSubscriber::<VehicleState>::new(&session, keys.every_node(Topic::State)).await?;
         let (net, mates, keys2) = (last_network.clone(), teammates.clone(), keys.clone());
@@ -469,7 +468,7 @@ async fn handle_output(
     mav: MavId,
     link: &AutopilotLink,
     ap_tx: &mpsc::Sender<(AutopilotRequest, Result<(), String>)>,
-    ack_pub: &TypedPublisher<CommandAck>,
+    ack_pub: &crate::command_gate::AckPublisher,
     recorder: &SharedRecorder,
     alerts: &mut Alerts,
     state: MissionState,

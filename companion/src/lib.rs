@@ -7,9 +7,12 @@
 pub mod autopilot;
 pub mod camera;
 pub mod cdt;
+pub mod command_auth;
+pub mod command_gate;
 pub mod config;
 pub mod daemon;
 pub mod formation;
+pub mod mavlink_signing;
 pub mod mission;
 pub mod perception;
 pub mod recording;

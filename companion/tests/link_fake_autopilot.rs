@@ -238,6 +238,7 @@ async fn link_against_a_fake_ardupilot() {
         setpoint_rate_hz: 20.0,
         position_rate_hz: 100.0,
         status_rate_hz: 5.0,
+        signing: None,
     };
     let origin = FleetOrigin::new(Geodetic::new(ORIGIN.0, ORIGIN.1, ORIGIN.2));
     let (link, _tasks) = AutopilotLink::start(cfg, MavId(1), origin).unwrap();

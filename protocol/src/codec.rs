@@ -12,6 +12,7 @@
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
+use crate::auth::{SignedAck, SignedCommand};
 use crate::messages::*;
 use crate::validate::{InvalidValue, Validate};
 
@@ -36,10 +37,12 @@ pub enum MessageKind {
     PersonTruth = 10,
     VehicleTruth = 11,
     FormationSettings = 12,
+    SignedCommand = 13,
+    SignedAck = 14,
 }
 
 impl MessageKind {
-    pub const ALL: [MessageKind; 12] = [
+    pub const ALL: [MessageKind; 14] = [
         MessageKind::VehicleState,
         MessageKind::PersonDetections,
         MessageKind::PersonEstimate,
@@ -52,6 +55,8 @@ impl MessageKind {
         MessageKind::PersonTruth,
         MessageKind::VehicleTruth,
         MessageKind::FormationSettings,
+        MessageKind::SignedCommand,
+        MessageKind::SignedAck,
     ];
 
     pub fn from_code(code: u8) -> Option<Self> {
@@ -100,6 +105,8 @@ wire!(
     PersonTruth,
     VehicleTruth,
     FormationSettings,
+    SignedCommand,
+    SignedAck,
 );
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -130,6 +137,19 @@ pub enum DecodeError {
     TrailingBytes { kind: MessageKind, extra: usize },
     #[error("{kind:?} message carries an invalid value: {source}")]
     Invalid { kind: MessageKind, source: InvalidValue },
+    #[error("{kind:?} message of {got} bytes exceeds the cap of {cap} bytes")]
+    TooLarge { kind: MessageKind, got: usize, cap: usize },
+}
+
+/// Largest payload (header included) accepted for a kind, checked before decoding so that the
+/// decoder never works on (or allocates for) more: camera frames up to 64 MiB (a 4K RGB8
+/// image is 25 MiB), everything else 256 KiB (the largest real one, a heartbeat full of
+/// alerts, stays under 50 KiB with the [`caps`](crate::validate::caps)).
+pub const fn max_payload_bytes(kind: MessageKind) -> usize {
+    match kind {
+        MessageKind::CameraFrame => 64 << 20,
+        _ => 256 << 10,
+    }
 }
 
 /// Encode with header; fails if the content is invalid.
@@ -168,6 +188,14 @@ pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
         return Err(DecodeError::WrongKind { expected: M::KIND, got });
     }
     let kind = M::KIND;
+    let cap = max_payload_bytes(kind);
+    if bytes.len() > cap {
+        return Err(DecodeError::TooLarge {
+            kind,
+            got: bytes.len(),
+            cap,
+        });
+    }
     let (msg, rest) = postcard::take_from_bytes::<M>(&bytes[HEADER_LEN..]).map_err(|e| match e {
         postcard::Error::DeserializeUnexpectedEnd => DecodeError::Truncated { kind },
         other => DecodeError::Malformed {

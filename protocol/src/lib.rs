@@ -3,6 +3,7 @@
 //!
 //! Invariant: this crate depends on no other crate of ours, does no I/O and reads no clock.
 
+pub mod auth;
 pub mod camera;
 pub mod codec;
 pub mod fixtures;

@@ -106,8 +106,48 @@ pub fn unit_interval(field: &str, x: f64) -> Checked {
 }
 
 pub fn name(field: &str, s: &str) -> Checked {
-    if s.len() > 256 {
-        return Err(bad(field, "longer than 256 bytes"));
+    if s.len() > caps::NAME_BYTES {
+        return Err(bad(field, format!("longer than {} bytes", caps::NAME_BYTES)));
+    }
+    Ok(())
+}
+
+/// Upper bounds on every variable-length field, so that no member can make the others
+/// allocate or iterate without bound. Chosen with a wide margin over real use (noted per cap);
+/// the codec also refuses oversized payloads before decoding ([`crate::codec::max_payload_bytes`]).
+pub mod caps {
+    /// Strings that name things (session, detector, node, camera, alert code, ack reason).
+    pub const NAME_BYTES: usize = 256;
+    /// Free alert text.
+    pub const ALERT_TEXT_BYTES: usize = 1024;
+    /// Boxes per detection message (a detector keeps a handful after NMS).
+    pub const DETECTIONS: usize = 64;
+    /// Points of a planned trajectory (the MPC horizon is tens of points).
+    pub const PLAN_POINTS: usize = 256;
+    /// Alerts in one heartbeat (alerts live 10 s).
+    pub const ALERTS: usize = 32;
+    /// Joints in truth messages (SMPL has 24).
+    pub const JOINTS: usize = 64;
+    /// Body-model shape coefficients (SMPL: 10, up to 300 in the full PCA basis).
+    pub const SHAPE_COEFFS: usize = 300;
+    /// Image side, pixels.
+    pub const IMAGE_SIDE_PX: u32 = 8192;
+}
+
+/// `len <= cap`, else an error naming the field, the length and the cap.
+pub fn at_most(field: &str, len: usize, cap: usize) -> Checked {
+    if len > cap {
+        return Err(bad(field, format!("{len} entries, more than the cap of {cap}")));
+    }
+    Ok(())
+}
+
+fn image_side(field: &str, w: u32, h: u32) -> Checked {
+    if w > caps::IMAGE_SIDE_PX || h > caps::IMAGE_SIDE_PX {
+        return Err(bad(
+            field,
+            format!("{w}×{h} exceeds {} px per side", caps::IMAGE_SIDE_PX),
+        ));
     }
     Ok(())
 }
@@ -171,6 +211,8 @@ impl Validate for PersonDetections {
         if self.image_width_px == 0 || self.image_height_px == 0 {
             return Err(bad("image size", "zero width or height"));
         }
+        image_side("image size", self.image_width_px, self.image_height_px)?;
+        at_most("detections", self.detections.len(), caps::DETECTIONS)?;
         rect("roi", &self.roi)?;
         for (i, d) in self.detections.iter().enumerate() {
             rect(&format!("detections[{i}].rect"), &d.rect)?;
@@ -196,6 +238,7 @@ impl Validate for PersonEstimate {
 impl Validate for PlannedTrajectory {
     fn validate(&self) -> Checked {
         positive("dt_s", self.dt_s)?;
+        at_most("points", self.points.len(), caps::PLAN_POINTS)?;
         for (i, p) in self.points.iter().enumerate() {
             finite_all(&format!("points[{i}].position_enu_m"), &p.position_enu_m)?;
             finite_all(&format!("points[{i}].velocity_enu_mps"), &p.velocity_enu_mps)?;
@@ -260,8 +303,15 @@ impl Validate for Heartbeat {
     fn validate(&self) -> Checked {
         name("node", &self.node)?;
         non_negative("uptime_s", self.uptime_s)?;
-        for a in &self.alerts {
-            name("alert.code", &a.code)?;
+        at_most("alerts", self.alerts.len(), caps::ALERTS)?;
+        for (i, a) in self.alerts.iter().enumerate() {
+            name(&format!("alerts[{i}].code"), &a.code)?;
+            if a.text.len() > caps::ALERT_TEXT_BYTES {
+                return Err(bad(
+                    &format!("alerts[{i}].text"),
+                    format!("longer than {} bytes", caps::ALERT_TEXT_BYTES),
+                ));
+            }
         }
         Ok(())
     }
@@ -272,6 +322,7 @@ impl Validate for CameraFrame {
         if self.width_px == 0 || self.height_px == 0 {
             return Err(bad("size", "zero width or height"));
         }
+        image_side("size", self.width_px, self.height_px)?;
         if self.encoding == ImageEncoding::Rgb8 {
             let want = self.width_px as u64 * self.height_px as u64 * 3;
             if self.data.len() as u64 != want {
@@ -290,6 +341,7 @@ impl Validate for CameraFrame {
             if let Some(b) = &t.person_box {
                 rect("truth.person_box", b)?;
             }
+            at_most("truth.joints_px", t.joints_px.len(), caps::JOINTS)?;
             for (i, j) in t.joints_px.iter().enumerate() {
                 if let Some(j) = j {
                     finite_all(&format!("truth.joints_px[{i}]"), j)?;
@@ -305,6 +357,9 @@ impl Validate for PersonTruth {
     fn validate(&self) -> Checked {
         finite_all("root_position_enu_m", &self.root_position_enu_m)?;
         quat("root_orientation", &self.root_orientation)?;
+        at_most("pose_axis_angle", self.pose_axis_angle.len(), caps::JOINTS)?;
+        at_most("joints_enu_m", self.joints_enu_m.len(), caps::JOINTS)?;
+        at_most("shape", self.shape.len(), caps::SHAPE_COEFFS)?;
         for (i, p) in self.pose_axis_angle.iter().enumerate() {
             finite_all(&format!("pose_axis_angle[{i}]"), p)?;
         }

@@ -4,6 +4,8 @@
 //! it: every session is built from [`ZenohEndpoints`], which names its listen and connect
 //! endpoints and keeps scouting off unless explicitly enabled (field deployments only).
 
+use std::path::PathBuf;
+
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, thiserror::Error)]
@@ -52,6 +54,45 @@ pub struct ZenohEndpoints {
     /// Gossip scouting (peers tell each other about peers). Off unless turned on.
     #[serde(default)]
     pub gossip: bool,
+    /// The interface multicast scouting runs on (e.g. `mesh0`); required when it is on, so
+    /// that scouting never spills onto every interface of the machine.
+    #[serde(default)]
+    pub multicast_interface: Option<String>,
+    /// Mutual TLS with the fleet CA (`tls/` endpoints); docs/security.md.
+    #[serde(default)]
+    pub tls: Option<TlsFiles>,
+    /// Zenoh access control bound to certificate names (needs `tls`); see [`crate::acl`].
+    #[serde(default)]
+    pub access_control: Option<AccessControl>,
+    /// Allow plain (non-TLS) endpoints on non-loopback addresses. Off: such a config is
+    /// refused, so the field network never carries unauthenticated fleet traffic by mistake.
+    #[serde(default)]
+    pub insecure_allow_plain: bool,
+}
+
+/// This member's TLS files (what `aircap-gcs certs` writes).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsFiles {
+    /// The fleet CA's certificate (`ca.pem`): only members it signed are accepted.
+    pub ca_certificate: PathBuf,
+    /// This member's certificate (`<cn>.pem`) and private key (`<cn>.key`, mode 0600), used
+    /// both when listening and when connecting.
+    pub certificate: PathBuf,
+    pub private_key: PathBuf,
+    /// Check that a listener's certificate names the host connected to. Off by default: fleet
+    /// addresses change in the field and identity is the CA-signed common name, which the
+    /// access control checks.
+    #[serde(default)]
+    pub verify_name_on_connect: bool,
+}
+
+/// The fleet ACL ([`crate::acl::access_control`]) for these MAV ids.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccessControl {
+    pub fleet: String,
+    pub mav_ids: Vec<u16>,
 }
 
 impl ZenohEndpoints {
@@ -68,7 +109,53 @@ impl ZenohEndpoints {
             connect: connect_ports.iter().map(|p| format!("tcp/127.0.0.1:{p}")).collect(),
             multicast_scouting: false,
             gossip: false,
+            multicast_interface: None,
+            tls: None,
+            access_control: None,
+            insecure_allow_plain: false,
         }
+    }
+
+    /// Like [`ZenohEndpoints::loopback`] over mutual TLS (`tls/127.0.0.1:PORT`), optionally
+    /// enforcing the fleet ACL.
+    pub fn loopback_tls(listen_port: u16, connect_ports: &[u16], tls: TlsFiles, acl: Option<AccessControl>) -> Self {
+        let mut e = Self::loopback(listen_port, connect_ports);
+        for ep in e.listen.iter_mut().chain(e.connect.iter_mut()) {
+            *ep = ep.replacen("tcp/", "tls/", 1);
+        }
+        e.tls = Some(tls);
+        e.access_control = acl;
+        e
+    }
+
+    /// What makes this config unsafe on a field network (for `--check-config`); empty when
+    /// it is loopback-only or TLS with access control.
+    pub fn security_warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if self.is_loopback_only() {
+            return w;
+        }
+        if self.tls.is_none() {
+            w.push("zenoh: no TLS: anyone on the network can join, read every feed and publish as any member".into());
+        }
+        if self.access_control.is_none() {
+            w.push("zenoh: no access_control: any member can publish commands and other members' state".into());
+        }
+        for e in self.listen.iter().chain(&self.connect) {
+            if !e.starts_with("tls/") && !is_loopback_endpoint(e) {
+                w.push(format!("zenoh: endpoint {e} is not TLS"));
+            }
+        }
+        if self.multicast_scouting {
+            w.push(format!(
+                "zenoh: multicast scouting is on (interface {}): the node announces itself on that network",
+                self.multicast_interface.as_deref().unwrap_or("?")
+            ));
+        }
+        if self.gossip {
+            w.push("zenoh: gossip scouting is on".into());
+        }
+        w
     }
 
     /// Checks each endpoint's shape (`proto/host:port`, proto one of tcp, udp, tls, quic).
@@ -89,6 +176,39 @@ impl ZenohEndpoints {
             }
             port.parse::<u16>().map_err(|_| bad("port is not a number 0–65535"))?;
         }
+        if self.multicast_scouting
+            && self
+                .multicast_interface
+                .as_deref()
+                .is_none_or(|i| i.is_empty() || i == "auto")
+        {
+            return Err(TransportError::Config {
+                key: "multicast_interface".into(),
+                reason: "multicast scouting needs a named interface (e.g. \"mesh0\"), never all of them".into(),
+            });
+        }
+        if !self.insecure_allow_plain {
+            for e in self.listen.iter().chain(&self.connect) {
+                if !e.starts_with("tls/") && !is_loopback_endpoint(e) {
+                    return Err(TransportError::BadEndpoint {
+                        endpoint: e.clone(),
+                        reason: "plain (non-TLS) endpoint off loopback: configure [zenoh.tls] and use tls/, or set insecure_allow_plain = true".into(),
+                    });
+                }
+            }
+        }
+        if self.listen.iter().chain(&self.connect).any(|e| e.starts_with("tls/")) && self.tls.is_none() {
+            return Err(TransportError::Config {
+                key: "tls".into(),
+                reason: "tls/ endpoints need [zenoh.tls] (ca_certificate, certificate, private_key)".into(),
+            });
+        }
+        if self.access_control.is_some() && self.tls.is_none() {
+            return Err(TransportError::Config {
+                key: "access_control".into(),
+                reason: "access control binds to certificate names: it needs [zenoh.tls]".into(),
+            });
+        }
         if self.listen.is_empty() && self.connect.is_empty() && !self.multicast_scouting {
             return Err(TransportError::BadEndpoint {
                 endpoint: String::new(),
@@ -100,11 +220,7 @@ impl ZenohEndpoints {
 
     /// Whether every endpoint is on the loopback interface and nothing scouts.
     pub fn is_loopback_only(&self) -> bool {
-        !self.multicast_scouting
-            && self.listen.iter().chain(&self.connect).all(|e| {
-                let host = e.split_once('/').map(|(_, a)| a).unwrap_or("");
-                host.starts_with("127.") || host.starts_with("[::1]") || host.starts_with("localhost:")
-            })
+        !self.multicast_scouting && self.listen.iter().chain(&self.connect).all(|e| is_loopback_endpoint(e))
     }
 
     /// The Zenoh config for these endpoints.
@@ -128,8 +244,59 @@ impl ZenohEndpoints {
         set(&mut c, "connect/endpoints", json(&self.connect))?;
         set(&mut c, "scouting/multicast/enabled", json(&self.multicast_scouting))?;
         set(&mut c, "scouting/gossip/enabled", json(&self.gossip))?;
+        if let Some(i) = &self.multicast_interface {
+            set(&mut c, "scouting/multicast/interface", json(i))?;
+        }
+        if let Some(t) = &self.tls {
+            for (p, what) in [
+                (&t.ca_certificate, "ca_certificate"),
+                (&t.certificate, "certificate"),
+                (&t.private_key, "private_key"),
+            ] {
+                if !p.is_file() {
+                    return Err(TransportError::Config {
+                        key: format!("tls.{what}"),
+                        reason: format!("{} is not a readable file", p.display()),
+                    });
+                }
+            }
+            let path = |p: &PathBuf| json(&p.display().to_string());
+            set(
+                &mut c,
+                "transport/link/tls/root_ca_certificate",
+                path(&t.ca_certificate),
+            )?;
+            set(&mut c, "transport/link/tls/listen_certificate", path(&t.certificate))?;
+            set(&mut c, "transport/link/tls/listen_private_key", path(&t.private_key))?;
+            set(&mut c, "transport/link/tls/connect_certificate", path(&t.certificate))?;
+            set(&mut c, "transport/link/tls/connect_private_key", path(&t.private_key))?;
+            set(&mut c, "transport/link/tls/enable_mtls", json(&true))?;
+            set(
+                &mut c,
+                "transport/link/tls/verify_name_on_connect",
+                json(&t.verify_name_on_connect),
+            )?;
+        }
+        if let Some(a) = &self.access_control {
+            let keys = aircap_protocol::keys::FleetKeys::new(&a.fleet).map_err(|e| TransportError::Config {
+                key: "access_control.fleet".into(),
+                reason: e.to_string(),
+            })?;
+            let mavs: Vec<_> = a.mav_ids.iter().map(|m| aircap_protocol::MavId(*m)).collect();
+            set(
+                &mut c,
+                "access_control",
+                crate::acl::access_control(&keys, &mavs).to_string(),
+            )?;
+        }
         Ok(c)
     }
+}
+
+/// Whether an endpoint's host is the loopback interface.
+pub fn is_loopback_endpoint(e: &str) -> bool {
+    let host = e.split_once('/').map(|(_, a)| a).unwrap_or("");
+    host.starts_with("127.") || host.starts_with("[::1]") || host.starts_with("localhost:")
 }
 
 mod erased {
@@ -195,6 +362,42 @@ mod tests {
             ..ZenohEndpoints::loopback(0, &[])
         };
         assert!(!field.is_loopback_only());
+        let e = field.validate().unwrap_err().to_string();
+        assert!(e.contains("0.0.0.0") && e.contains("TLS"), "{e}");
+        assert!(!field.security_warnings().is_empty());
+        let opted = ZenohEndpoints {
+            insecure_allow_plain: true,
+            ..field
+        };
+        opted.validate().unwrap();
+        assert!(opted.security_warnings().iter().any(|w| w.contains("no TLS")));
+        let scouting_everywhere = ZenohEndpoints {
+            multicast_scouting: true,
+            ..ZenohEndpoints::loopback(7447, &[])
+        };
+        assert!(
+            scouting_everywhere
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("named interface")
+        );
+        let scouting_named = ZenohEndpoints {
+            multicast_interface: Some("mesh0".into()),
+            ..scouting_everywhere
+        };
+        scouting_named.validate().unwrap();
+        let tls_without_files = ZenohEndpoints {
+            listen: vec!["tls/10.0.0.1:7447".into()],
+            ..ZenohEndpoints::loopback(0, &[])
+        };
+        assert!(
+            tls_without_files
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("[zenoh.tls]")
+        );
     }
 
     #[test]

@@ -5,8 +5,14 @@
 //! - [`typed`]: publishers and subscribers of protocol messages; undecodable payloads are
 //!   counted and logged, never fatal.
 
+pub mod acl;
+pub mod certs;
+pub mod durable;
 pub mod endpoints;
+pub mod keyfile;
 pub mod typed;
 
-pub use endpoints::{SessionMode, TransportError, ZenohEndpoints, free_loopback_port, open_session};
+pub use endpoints::{
+    AccessControl, SessionMode, TlsFiles, TransportError, ZenohEndpoints, free_loopback_port, open_session,
+};
 pub use typed::{Received, SubscriberStats, TypedPublisher, TypedSubscriber};

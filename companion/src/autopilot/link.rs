@@ -220,8 +220,19 @@ impl AutopilotLink {
                 Ok(mut c) => {
                     c.set_protocol_version(MavlinkVersion::V2);
                     c.set_allow_recv_any_version(true);
+                    // MAVLink 2 signing (docs/security.md): sign outbound, verify inbound.
+                    let setup = match crate::mavlink_signing::configure(&mut c, &self.sh.cfg) {
+                        Ok(setup) => setup,
+                        Err(e) => {
+                            tracing::error!(%e, "MAVLink signing not set up; autopilot link not started");
+                            return;
+                        }
+                    };
                     tracing::info!(endpoint = %addr, "autopilot connection open");
                     let c = Arc::new(c);
+                    if let Some(msg) = setup {
+                        let _ = c.send(&self.our_header(), &msg).await;
+                    }
                     *lock(&self.sh.conn) = Some(c.clone());
                     backoff = Duration::from_millis(200);
                     self.read_until_lost(&c).await;

@@ -42,6 +42,9 @@ fn main() -> ExitCode {
             cfg.autopilot.endpoint,
             cfg.camera.source
         );
+        for w in aircap_companion::command_auth::config_warnings(&cfg) {
+            println!("warning: {w}");
+        }
         return ExitCode::SUCCESS;
     }
     let rt = match tokio::runtime::Builder::new_multi_thread()

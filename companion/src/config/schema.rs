@@ -29,6 +29,9 @@ pub struct CompanionConfig {
     /// The formation MPC (`mission.follow = "formation"`); missing fields = the reference's.
     #[serde(default)]
     pub formation: crate::formation::FormationMpcParams,
+    /// Signed operator commands and acks (docs/security.md); absent = unsigned obeyed.
+    #[serde(default)]
+    pub command_auth: Option<crate::command_auth::CommandAuthConfig>,
 }
 
 /// Geodetic origin of the fleet ENU frame. `alt_m` must be in the same vertical datum the
@@ -75,6 +78,9 @@ pub struct AutopilotConfig {
     /// Requested rate of GPS_RAW_INT, SYS_STATUS, BATTERY_STATUS.
     #[serde(default = "default_status_rate_hz")]
     pub status_rate_hz: f64,
+    /// MAVLink 2 message signing on this link (docs/security.md); absent = unsigned.
+    #[serde(default)]
+    pub signing: Option<crate::mavlink_signing::MavlinkSigningConfig>,
 }
 
 fn default_system_id() -> u8 {

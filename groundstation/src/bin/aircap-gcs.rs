@@ -6,7 +6,14 @@
 //! position and holds there. The CLI is a Zenoh client: connect it to any one router (the hil
 //! hub, a base station or any companion) and it reaches the whole fleet. Exit code 0 when
 //! every targeted MAV acknowledged positively, 1 otherwise.
+//!
+//! Security (docs/security.md): `keys --dir D --mav 1 --mav 2` creates the Ed25519 key pairs
+//! (`gcs`, `mav<N>`), `certs --dir D --mav 1 --mav 2 [--host IP]` the fleet CA and member
+//! certificates, `acl --mav 1 --mav 2` prints the access policy. `--key-dir D` signs
+//! commands with `D/gcs.key` (counter in `--counter-file`) and believes only acks signed by
+//! `D/mav<N>.pub`; `--tls-dir D` connects over mutual TLS with `D/gcs.{pem,key}`.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -28,6 +35,15 @@ struct Args {
     /// Zenoh endpoints to listen on; repeatable.
     #[arg(long)]
     listen: Vec<String>,
+    /// Sign commands with KEY_DIR/gcs.key and verify acks with KEY_DIR/mav<N>.pub.
+    #[arg(long)]
+    key_dir: Option<PathBuf>,
+    /// The persisted command counter (default KEY_DIR/gcs.counter).
+    #[arg(long)]
+    counter_file: Option<PathBuf>,
+    /// Mutual TLS with TLS_DIR/ca.pem and TLS_DIR/gcs.{pem,key}.
+    #[arg(long)]
+    tls_dir: Option<PathBuf>,
     #[command(subcommand)]
     what: What,
 }
@@ -50,6 +66,30 @@ enum What {
     Status {
         #[arg(long, default_value_t = 2.0)]
         duration_s: f64,
+    },
+    /// Create Ed25519 key pairs for signed commands: gcs and one per MAV (never overwrites).
+    Keys {
+        #[arg(long)]
+        dir: PathBuf,
+        #[arg(long)]
+        mav: Vec<u16>,
+    },
+    /// Create the fleet CA (when DIR has none) and certificates for gcs, hil, router and MAVs.
+    Certs {
+        #[arg(long)]
+        dir: PathBuf,
+        #[arg(long)]
+        mav: Vec<u16>,
+        /// Addresses/host names the members listen on (certificate alternative names).
+        #[arg(long)]
+        host: Vec<String>,
+    },
+    /// Print the Zenoh access-control policy for these MAVs (`--json`: the config section).
+    Acl {
+        #[arg(long)]
+        mav: Vec<u16>,
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -117,21 +157,84 @@ fn main() -> ExitCode {
     }
 }
 
+/// The offline subcommands (no Zenoh session); `None` when `what` needs the network.
+fn offline(keys: &FleetKeys, what: &What) -> anyhow::Result<Option<bool>> {
+    use aircap_transport::certs::{Member, create_fleet_ca, create_member_certificate};
+    match what {
+        What::Keys { dir, mav } => {
+            let mut names = vec!["gcs".to_string()];
+            names.extend(mav.iter().map(|m| format!("mav{m}")));
+            for n in names {
+                let pk = aircap_transport::keyfile::generate_key_pair(dir, &n)?;
+                println!("{n}: {}/{n}.key (0600), {n}.pub {}", dir.display(), pk.fingerprint());
+            }
+            Ok(Some(true))
+        }
+        What::Certs { dir, mav, host } => {
+            if !dir.join("ca.pem").exists() {
+                create_fleet_ca(dir, keys.fleet())?;
+                println!(
+                    "fleet CA: {}/ca.pem, ca.key (0600: keep it off the field machines)",
+                    dir.display()
+                );
+            }
+            let mut members = vec![Member::GroundStation, Member::Simulator, Member::Router];
+            members.extend(mav.iter().map(|m| Member::Mav(MavId(*m))));
+            for m in members {
+                let f = create_member_certificate(dir, m, host)?;
+                println!(
+                    "{}: {} + {}",
+                    m.common_name(),
+                    f.certificate.display(),
+                    f.private_key.display()
+                );
+            }
+            Ok(Some(true))
+        }
+        What::Acl { mav, json } => {
+            let mavs: Vec<MavId> = mav.iter().map(|m| MavId(*m)).collect();
+            if *json {
+                println!("{:#}", aircap_transport::acl::access_control(keys, &mavs));
+            } else {
+                print!("{}", aircap_transport::acl::describe(keys, &mavs));
+            }
+            Ok(Some(true))
+        }
+        _ => Ok(None),
+    }
+}
+
 async fn run(args: Args) -> anyhow::Result<bool> {
     let keys = FleetKeys::new(&args.fleet)?;
+    if let Some(done) = offline(&keys, &args.what)? {
+        return Ok(done);
+    }
     // A client attached to one router (the hil hub or any companion): routers relay to the
     // whole fleet, peers would not.
     let endpoints = ZenohEndpoints {
         mode: SessionMode::Client,
         listen: args.listen,
         connect: args.connect,
-        multicast_scouting: false,
-        gossip: false,
+        tls: args.tls_dir.as_ref().map(|d| {
+            let f = aircap_transport::certs::member_files(d, aircap_transport::certs::Member::GroundStation);
+            aircap_transport::TlsFiles {
+                ca_certificate: f.ca_certificate,
+                certificate: f.certificate,
+                private_key: f.private_key,
+                verify_name_on_connect: false,
+            }
+        }),
+        ..ZenohEndpoints::loopback(0, &[])
     };
     let session = open_session(&endpoints).await?;
     // Give the connection a moment to establish routes before the first put.
     tokio::time::sleep(Duration::from_millis(300)).await;
-    let op = Operator::new(session, keys).await?;
+    let mut op = Operator::new(session, keys.clone()).await?;
+    if let Some(dir) = &args.key_dir {
+        let counter = args.counter_file.clone().unwrap_or_else(|| dir.join("gcs.counter"));
+        let signer = aircap_groundstation::operator::signer::CommandSigner::load(keys.fleet(), dir, &counter)?;
+        op = op.with_signer(signer);
+    }
     match args.what {
         What::Status { duration_s } => {
             for l in op.status(Duration::from_secs_f64(duration_s.max(0.1))).await? {
@@ -139,6 +242,7 @@ async fn run(args: Args) -> anyhow::Result<bool> {
             }
             Ok(true)
         }
+        What::Keys { .. } | What::Certs { .. } | What::Acl { .. } => Ok(true),
         What::Cmd {
             kind,
             mav,

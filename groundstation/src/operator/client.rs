@@ -5,13 +5,16 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use aircap_protocol::auth::SignedCommand;
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
+use aircap_protocol::{AnyMessage, decode_any};
 use aircap_protocol::{
     CommandAck, CommandKind, CommandTarget, Heartbeat, MavId, NodeRole, OperatorCommand, Timestamp, VehicleState,
 };
-use aircap_transport::{TypedPublisher, TypedSubscriber};
+use aircap_transport::{TransportError, TypedPublisher, TypedSubscriber};
 
 use super::acks::{AckCollector, WaitFor};
+use super::signer::CommandSigner;
 
 pub fn wall_now() -> Timestamp {
     let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap_or_default();
@@ -28,6 +31,14 @@ pub struct Operator {
     keys: FleetKeys,
     hb: TypedPublisher<Heartbeat>,
     started: Instant,
+    /// Signs commands and verifies acks; `None` = unsigned (test fleets without keys).
+    signer: Option<std::sync::Mutex<CommandSigner>>,
+}
+
+/// A command publisher: signed envelopes when the operator has a key.
+enum CmdPublisher {
+    Plain(TypedPublisher<OperatorCommand>),
+    Signed(TypedPublisher<SignedCommand>),
 }
 
 impl Operator {
@@ -38,7 +49,66 @@ impl Operator {
             keys,
             hb,
             started: Instant::now(),
+            signer: None,
         })
+    }
+
+    /// Sign every command with this signer and believe only acks it verifies.
+    pub fn with_signer(mut self, signer: CommandSigner) -> Self {
+        self.signer = Some(std::sync::Mutex::new(signer));
+        self
+    }
+
+    fn signer(&self) -> Option<std::sync::MutexGuard<'_, CommandSigner>> {
+        self.signer
+            .as_ref()
+            .map(|m| m.lock().unwrap_or_else(|p| p.into_inner()))
+    }
+
+    /// Acks of this fleet, decoded (plain or signed) into a channel.
+    async fn ack_feed(
+        &self,
+    ) -> Result<(zenoh::pubsub::Subscriber<()>, tokio::sync::mpsc::Receiver<AnyMessage>), TransportError> {
+        let (tx, rx) = tokio::sync::mpsc::channel(256);
+        let key = self.keys.every_node(Topic::Ack);
+        let sub = self
+            .session
+            .declare_subscriber(key.clone())
+            .callback(
+                move |s: zenoh::sample::Sample| match decode_any(&s.payload().to_bytes()) {
+                    Ok(m @ (AnyMessage::CommandAck(_) | AnyMessage::SignedAck(_))) => {
+                        let _ = tx.try_send(m);
+                    }
+                    Ok(other) => tracing::debug!(kind = ?other.kind(), "non-ack on an ack key"),
+                    Err(e) => tracing::debug!(%e, "undecodable ack"),
+                },
+            )
+            .await
+            .map_err(|e| TransportError::Declare {
+                key,
+                reason: e.to_string(),
+            })?;
+        Ok((sub, rx))
+    }
+
+    /// The ack inside `m` if it is believable: verified when signing, plain otherwise.
+    fn believe(&self, m: AnyMessage, sent: &[u64]) -> Option<CommandAck> {
+        match (m, self.signer()) {
+            (AnyMessage::SignedAck(a), Some(s)) => match s.verify_ack(&a, sent) {
+                Ok(ack) => Some(ack),
+                Err(e) => {
+                    tracing::warn!(%e, "ack not believed");
+                    None
+                }
+            },
+            (AnyMessage::CommandAck(a), Some(_)) => {
+                tracing::warn!(mav = %a.mav, "unsigned ack not believed");
+                None
+            }
+            (AnyMessage::SignedAck(a), None) => Some(a.ack),
+            (AnyMessage::CommandAck(a), None) => Some(a),
+            _ => None,
+        }
     }
 
     async fn beat(&self) {
@@ -81,7 +151,8 @@ impl Operator {
         timeout: Duration,
     ) -> anyhow::Result<AckCollector> {
         let request_id = fresh_request_id();
-        let mut acks = TypedSubscriber::<CommandAck>::new(&self.session, self.keys.every_node(Topic::Ack)).await?;
+        let (_ack_sub, mut acks) = self.ack_feed().await?;
+        let mut sent_counters: Vec<u64> = Vec::new();
         let (targets, sends): (Vec<MavId>, Vec<(String, CommandTarget)>) = if targets.is_empty() {
             let found = self.discover(Duration::from_millis(1500)).await?;
             if found.is_empty() {
@@ -105,10 +176,12 @@ impl Operator {
         };
         let mut publishers = Vec::new();
         for (key, target) in sends {
-            publishers.push((
-                TypedPublisher::<OperatorCommand>::new(&self.session, key).await?,
-                target,
-            ));
+            let p = if self.signer.is_some() {
+                CmdPublisher::Signed(TypedPublisher::new(&self.session, key).await?)
+            } else {
+                CmdPublisher::Plain(TypedPublisher::new(&self.session, key).await?)
+            };
+            publishers.push((p, target));
         }
         let mut collector = AckCollector::new(request_id, targets, wait);
         let deadline = tokio::time::Instant::now() + timeout;
@@ -123,14 +196,26 @@ impl Operator {
                     if !collector.silent().is_empty() {
                         for (p, target) in &publishers {
                             let cmd = OperatorCommand { request_id, target: *target, issued: wall_now(), kind: kind.clone() };
-                            p.put(&cmd).await?;
+                            match p {
+                                CmdPublisher::Plain(p) => p.put(&cmd).await?,
+                                CmdPublisher::Signed(p) => {
+                                    // A fresh counter per resend: receivers dedupe by request id.
+                                    let now_us = (wall_now().as_nanos() / 1000).max(0) as u64;
+                                    let signed = self.signer().map(|mut s| s.sign(cmd, now_us)).transpose()?;
+                                    if let Some(signed) = signed {
+                                        sent_counters.push(signed.counter);
+                                        p.put(&signed).await?;
+                                    }
+                                }
+                            }
                         }
                     }
                 }
                 r = acks.recv() => {
-                    let Some(r) = r else { break };
-                    if collector.offer(&r.msg) {
-                        tracing::info!(mav = %r.msg.mav, result = ?r.msg.result, "ack");
+                    let Some(m) = r else { break };
+                    let Some(ack) = self.believe(m, &sent_counters) else { continue };
+                    if collector.offer(&ack) {
+                        tracing::info!(mav = %ack.mav, result = ?ack.result, "ack");
                         if collector.done() { break; }
                     }
                 }

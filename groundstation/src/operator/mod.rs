@@ -6,3 +6,4 @@
 
 pub mod acks;
 pub mod client;
+pub mod signer;

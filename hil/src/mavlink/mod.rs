@@ -6,6 +6,7 @@
 // *_INT / BODY_NED frame names, and so do we: companions and GCSs in the field use them.
 #![allow(deprecated)]
 
+pub mod signing;
 pub mod streams;
 pub mod telemetry;
 

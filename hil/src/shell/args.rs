@@ -70,6 +70,10 @@ pub struct Args {
     /// Print the endpoints and exit.
     #[arg(long)]
     pub print_endpoints: bool,
+    /// MAVLink 2 signing key (64 hex digits, mode 0600): every link then signs what it sends
+    /// and ignores (and counts) unsigned or wrongly signed frames, like a signing ArduPilot.
+    #[arg(long, value_name = "FILE")]
+    pub mavlink_signing_key: Option<PathBuf>,
 }
 
 use aircap_hil::endpoints as crate_endpoints;

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use ::mavlink::dialects::ardupilotmega::MavMessage;
 use ::mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
 use aircap_hil::mavlink::AUTOPILOT_COMPONENT;
+use aircap_hil::mavlink::signing::LinkSigning;
 use anyhow::Context;
 use tokio::sync::mpsc;
 
@@ -26,6 +27,7 @@ pub async fn open_link(
     system_id: u8,
     endpoint: &str,
     inbound: mpsc::Sender<Inbound>,
+    signing_key: Option<[u8; 32]>,
 ) -> anyhow::Result<LinkHandle> {
     let mut conn = ::mavlink::connect_async::<MavMessage>(endpoint)
         .await
@@ -34,10 +36,35 @@ pub async fn open_link(
     // Accept MAVLink 1 from old clients too, like ArduPilot.
     conn.set_allow_recv_any_version(true);
     let conn = Arc::new(conn);
+    // Signing (docs/security.md): verified on raw frames so refusals can be counted.
+    let signing = signing_key.map(|k| Arc::new(std::sync::Mutex::new(LinkSigning::new(k, 0))));
     let rx_conn = conn.clone();
     let ep = endpoint.to_string();
+    let rx_signing = signing.clone();
     tokio::spawn(async move {
         loop {
+            if let Some(s) = &rx_signing {
+                let Ok(raw) = rx_conn.recv_raw().await else { continue };
+                let (msg, counters) = {
+                    let mut s = s.lock().unwrap_or_else(|p| p.into_inner());
+                    (s.accept(&raw), s.counters)
+                };
+                match msg {
+                    Some((_, msg)) => {
+                        if inbound.send(Inbound { index, msg }).await.is_err() {
+                            break;
+                        }
+                    }
+                    None => {
+                        // The first few and then every 100th, so a flood cannot drown the log.
+                        let n = counters.unsigned + counters.bad_signature + counters.undecodable;
+                        if n <= 5 || n.is_multiple_of(100) {
+                            tracing::warn!(link = %ep, ?counters, "MAVLink frame ignored: unsigned or bad signature");
+                        }
+                    }
+                }
+                continue;
+            }
             match rx_conn.recv().await {
                 Ok((_hdr, msg)) => {
                     if inbound.send(Inbound { index, msg }).await.is_err() {
@@ -61,7 +88,14 @@ pub async fn open_link(
         };
         while let Some(msg) = rx.recv().await {
             // Before anyone has talked to a udpin endpoint there is nobody to send to: skipped.
-            if let Err(e) = conn.send(&header, &msg).await {
+            let sent = match &signing {
+                Some(s) => {
+                    let raw = s.lock().unwrap_or_else(|p| p.into_inner()).sign(header, &msg);
+                    conn.send_raw(&raw).await.map(|_| ())
+                }
+                None => conn.send(&header, &msg).await.map(|_| ()),
+            };
+            if let Err(e) = sent {
                 tracing::debug!("MAVLink send on {ep}: {e}");
             }
         }

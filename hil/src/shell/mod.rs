@@ -145,8 +145,13 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     let (in_tx, mut in_rx) = mpsc::channel::<Inbound>(8192);
     let mut links = Vec::new();
     let mut states = Vec::new();
+    let signing_key = args
+        .mavlink_signing_key
+        .as_deref()
+        .map(aircap_transport::keyfile::load_secret_32)
+        .transpose()?;
     for (i, ep) in endpoints.iter().enumerate() {
-        links.push(open_link(i, world.mav_id(i).0 as u8, ep, in_tx.clone()).await?);
+        links.push(open_link(i, world.mav_id(i).0 as u8, ep, in_tx.clone(), signing_key).await?);
         states.push(LinkState::new(&world, i));
     }
     drop(in_tx);

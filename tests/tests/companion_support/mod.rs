@@ -281,8 +281,7 @@ fn observe(
             mode: SessionMode::Client,
             listen: vec![],
             connect: vec![format!("tcp/127.0.0.1:{hub_port}")],
-            multicast_scouting: false,
-            gossip: false,
+            ..ZenohEndpoints::loopback(0, &[])
         };
         // The hub may still be starting: retry.
         let session = loop {

@@ -1,0 +1,246 @@
+//! The companion's command gate with real Zenoh sessions on loopback and real key files:
+//! valid signed commands pass and are acked with a signature; forged, replayed, stale and
+//! unsigned ones are refused with the reason in a signed ack; the replay counter survives a
+//! restart of the gate (a fresh session reading the same counter file).
+
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use aircap_companion::command_auth::CommandAuthConfig;
+use aircap_companion::command_gate::{self, AckPublisher, GateStats};
+use aircap_protocol::auth::{SignedAck, SignedCommand, SigningKey, ack_signature_ok, sign_command};
+use aircap_protocol::keys::{FleetKeys, Topic};
+use aircap_protocol::{AckResult, CommandAck, CommandKind, CommandTarget, MavId, OperatorCommand, Timestamp};
+use aircap_transport::keyfile::{generate_key_pair, key_paths, load_public_key, load_signing_key};
+use aircap_transport::{TypedPublisher, TypedSubscriber, ZenohEndpoints, free_loopback_port, open_session};
+use tokio::sync::mpsc;
+
+const MAV: MavId = MavId(1);
+
+fn now() -> Timestamp {
+    let d = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap();
+    Timestamp::from_nanos(d.as_nanos() as i64)
+}
+
+fn cmd(request_id: u64, issued: Timestamp) -> OperatorCommand {
+    OperatorCommand {
+        request_id,
+        target: CommandTarget::Mav(MAV),
+        issued,
+        kind: CommandKind::Hold,
+    }
+}
+
+struct Companion {
+    session: zenoh::Session,
+    rx: mpsc::Receiver<OperatorCommand>,
+    acks: AckPublisher,
+    stats: Arc<GateStats>,
+    port: u16,
+}
+
+async fn start_companion(keys: &FleetKeys, auth: &CommandAuthConfig) -> Companion {
+    let port = free_loopback_port();
+    let session = open_session(&ZenohEndpoints::loopback(port, &[])).await.unwrap();
+    let acks = AckPublisher::new(&session, keys, MAV, Some(auth)).await.unwrap();
+    let (tx, rx) = mpsc::channel(16);
+    let net = Arc::new(Mutex::new(None));
+    let stats = command_gate::spawn(&session, keys, MAV, Some(auth), acks.clone(), tx, net)
+        .await
+        .unwrap();
+    Companion {
+        session,
+        rx,
+        acks,
+        stats,
+        port,
+    }
+}
+
+struct Operator {
+    session: zenoh::Session,
+    signed: TypedPublisher<SignedCommand>,
+    plain: TypedPublisher<OperatorCommand>,
+    acks: TypedSubscriber<SignedAck>,
+}
+
+async fn start_operator(keys: &FleetKeys, port: u16) -> Operator {
+    let session = open_session(&ZenohEndpoints::loopback(0, &[port])).await.unwrap();
+    let key = keys.mav(MAV, Topic::Cmd);
+    Operator {
+        signed: TypedPublisher::new(&session, key.clone()).await.unwrap(),
+        plain: TypedPublisher::new(&session, key).await.unwrap(),
+        acks: TypedSubscriber::new(&session, keys.mav(MAV, Topic::Ack)).await.unwrap(),
+        session,
+    }
+}
+
+/// Send fresh valid commands until one passes (the route to the gate takes a moment).
+async fn first_accepted(
+    op: &Operator,
+    c: &mut Companion,
+    gcs: &SigningKey,
+    counter: &mut u64,
+) -> (OperatorCommand, u64) {
+    for _ in 0..100 {
+        *counter += 1;
+        op.signed
+            .put(&sign_command(gcs, "f", cmd(*counter, now()), *counter))
+            .await
+            .unwrap();
+        if let Ok(Some(got)) = tokio::time::timeout(Duration::from_millis(200), c.rx.recv()).await {
+            return (got.clone(), got.request_id);
+        }
+    }
+    panic!("no signed command passed the gate");
+}
+
+async fn next_ack(op: &mut Operator) -> SignedAck {
+    tokio::time::timeout(Duration::from_secs(10), op.acks.recv())
+        .await
+        .expect("an ack within 10 s")
+        .expect("ack stream open")
+        .msg
+}
+
+async fn expect_refusal(
+    op: &mut Operator,
+    c: &mut Companion,
+    request_id: u64,
+    mav_pub: &aircap_protocol::auth::PublicKey,
+    reason_part: &str,
+) {
+    let a = next_ack(op).await;
+    assert!(ack_signature_ok(mav_pub, "f", &a), "refusal acks are signed by the MAV");
+    assert_eq!(a.ack.request_id, request_id);
+    match &a.ack.result {
+        AckResult::Rejected { reason } => assert!(reason.contains(reason_part), "{reason:?} lacks {reason_part:?}"),
+        other => panic!("expected a refusal ({reason_part}), got {other:?}"),
+    }
+    assert!(c.rx.try_recv().is_err(), "a refused command reached the mission");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn forged_replayed_stale_and_unsigned_commands_are_refused_and_the_counter_survives_a_restart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    generate_key_pair(dir, "gcs").unwrap();
+    generate_key_pair(dir, "mav1").unwrap();
+    generate_key_pair(dir, "rogue").unwrap();
+    let gcs = load_signing_key(&key_paths(dir, "gcs").0).unwrap();
+    let rogue = load_signing_key(&key_paths(dir, "rogue").0).unwrap();
+    let mav_pub = load_public_key(&key_paths(dir, "mav1").1).unwrap();
+    let auth = CommandAuthConfig {
+        gcs_public_key: key_paths(dir, "gcs").1,
+        signing_key: key_paths(dir, "mav1").0,
+        counter_file: dir.join("command-counter"),
+        max_age_s: 30.0,
+        max_future_s: 5.0,
+    };
+    let keys = FleetKeys::new("f").unwrap();
+    let mut c = start_companion(&keys, &auth).await;
+    let mut op = start_operator(&keys, c.port).await;
+    let mut counter = 1000u64;
+
+    // Valid: passes, and the daemon's ack comes back signed over the accepted counter.
+    let (accepted, request_id) = first_accepted(&op, &mut c, &gcs, &mut counter).await;
+    // Each probe used its counter as its request id.
+    let accepted_counter = request_id;
+    c.acks
+        .put(&CommandAck {
+            request_id,
+            mav: MAV,
+            stamp: now(),
+            result: AckResult::Accepted,
+        })
+        .await
+        .unwrap();
+    let a = next_ack(&mut op).await;
+    assert_eq!((a.ack.request_id, a.command_counter), (request_id, accepted_counter));
+    assert!(ack_signature_ok(&mav_pub, "f", &a));
+    assert!(
+        !ack_signature_ok(&gcs.public_key(), "f", &a),
+        "the MAV's key, not the gcs's"
+    );
+
+    // Forged: a key the companion does not trust.
+    counter += 1;
+    op.signed
+        .put(&sign_command(&rogue, "f", cmd(7001, now()), counter))
+        .await
+        .unwrap();
+    expect_refusal(&mut op, &mut c, 7001, &mav_pub, "bad signature").await;
+
+    // Tampered: a valid signature over other content.
+    counter += 1;
+    let mut t = sign_command(&gcs, "f", cmd(7002, now()), counter);
+    t.command.kind = CommandKind::Abort;
+    op.signed.put(&t).await.unwrap();
+    expect_refusal(&mut op, &mut c, 7002, &mav_pub, "bad signature").await;
+
+    // Stale: issued two minutes ago, fresh counter.
+    counter += 1;
+    op.signed
+        .put(&sign_command(&gcs, "f", cmd(7003, now().plus_secs(-120.0)), counter))
+        .await
+        .unwrap();
+    expect_refusal(&mut op, &mut c, 7003, &mav_pub, "stale").await;
+
+    // Unsigned.
+    op.plain.put(&cmd(7004, now())).await.unwrap();
+    expect_refusal(&mut op, &mut c, 7004, &mav_pub, "unsigned").await;
+
+    // Replayed with an old counter under a new request id.
+    op.signed
+        .put(&sign_command(&gcs, "f", cmd(7005, now()), accepted_counter - 1))
+        .await
+        .unwrap();
+    expect_refusal(&mut op, &mut c, 7005, &mav_pub, "replayed").await;
+
+    // An exact replay of the accepted command: dropped (counted), no ack, never obeyed.
+    let rejected_before = c.stats.rejected.load(Ordering::Relaxed);
+    op.signed
+        .put(&sign_command(&gcs, "f", accepted.clone(), accepted_counter))
+        .await
+        .unwrap();
+    for _ in 0..100 {
+        if c.stats.rejected.load(Ordering::Relaxed) > rejected_before {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(c.stats.rejected.load(Ordering::Relaxed), rejected_before + 1);
+    assert!(c.rx.try_recv().is_err());
+    assert_eq!(
+        std::fs::read_to_string(&auth.counter_file).unwrap().trim(),
+        accepted_counter.to_string(),
+        "only accepted counters are persisted"
+    );
+
+    // Restart: a new gate reads the counter file; the old command replayed is refused, a new
+    // valid one is accepted.
+    op.session.close().await.unwrap();
+    c.session.close().await.unwrap();
+    let mut c = start_companion(&keys, &auth).await;
+    let mut op = start_operator(&keys, c.port).await;
+    let replay = sign_command(&gcs, "f", accepted, accepted_counter);
+    // The route may take a moment: resend the replay until its refusal arrives.
+    let refusal = loop {
+        op.signed.put(&replay).await.unwrap();
+        if let Ok(Some(r)) = tokio::time::timeout(Duration::from_millis(300), op.acks.recv()).await {
+            break r.msg;
+        }
+    };
+    match &refusal.ack.result {
+        AckResult::Rejected { reason } => assert!(reason.contains("replayed"), "{reason}"),
+        other => panic!("a replay after restart was not refused: {other:?}"),
+    }
+    assert!(c.rx.try_recv().is_err(), "the replay after restart reached the mission");
+    let (_, _) = first_accepted(&op, &mut c, &gcs, &mut counter).await;
+    assert_eq!(c.stats.accepted.load(Ordering::Relaxed), 1);
+    op.session.close().await.unwrap();
+    c.session.close().await.unwrap();
+}
