@@ -266,7 +266,7 @@ mod tests {
             PublicKey::from_bytes(&[1; 33]).unwrap_err(),
             KeyError::PublicKeyLength(33)
         );
-        let pk = PublicKey([0; 32]);
+        let pk = SigningKey::from_seed(&[9; 32]).unwrap().public_key();
         assert!(!pk.verify(b"x", &[0; 64]));
         assert!(!pk.verify(b"x", &[0; 3]));
     }
