@@ -113,7 +113,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let started = Instant::now();
 
     // (1) Publishers.
-    let ack_pub = TypedPublisher::<CommandAck>::new(&session, keys.mav(mav, Topic::Ack)).await?;
+    let ack_pub = crate::command_gate::AckPublisher::new(&session, &keys, mav, cfg.command_auth.as_ref()).await?;
     let hb_pub = TypedPublisher::<Heartbeat>::new(&session, keys.mav(mav, Topic::Heartbeat)).await?;
     // THE single publisher of this MAV's VehicleState (mav<N>/state, 10 Hz, `state_share`
     // below). When the sharing module's TeamLink is wired in, build it with
@@ -129,17 +129,16 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let watch: Arc<Mutex<LinkWatch>> = Arc::new(Mutex::new(LinkWatch::new()));
     let teammates: Arc<Mutex<Vec<(MavId, Teammate)>>> = Arc::new(Mutex::new(Vec::new()));
     let person: Arc<Mutex<Option<PersonEstimate>>> = Arc::new(Mutex::new(None));
-    for key in [keys.mav(mav, Topic::Cmd), keys.key(Node::AllMavs, Topic::Cmd)] {
-        let mut sub = TypedSubscriber::<OperatorCommand>::with_capacity(&session, key, 4096).await?;
+    // Commands pass the signature/replay gate (docs/security.md) before reaching the mission;
+    // only an accepted command counts as the ground station being heard.
+    {
         let (inbox, ready, watch) = (inbox.clone(), inbox_ready.clone(), watch.clone());
-        tokio::spawn(async move {
-            while let Some(r) = sub.recv().await {
-                // Commands come from the ground station (the operator's link).
-                lock(&watch).on_ground(wall_now());
-                lock(&inbox).push(r.msg);
-                ready.notify_one();
-            }
-        });
+        crate::command_gate::spawn(&session, &keys, mav, cfg.command_auth.as_ref(), ack_pub.clone(), move |cmd| {
+            lock(&watch).on_ground(wall_now());
+            lock(&inbox).push(cmd);
+            ready.notify_one();
+        })
+        .await?;
     }
     {
         let mut sub = TypedSubscriber::<VehicleState>::new(&session, keys.every_node(Topic::State)).await?;
@@ -521,7 +520,7 @@ async fn handle_output(
     mav: MavId,
     link: &AutopilotLink,
     ap_tx: &mpsc::Sender<(AutopilotRequest, Result<(), RequestFailure>)>,
-    ack_pub: &TypedPublisher<CommandAck>,
+    ack_pub: &crate::command_gate::AckPublisher,
     recorder: &SharedRecorder,
     alerts: &mut Alerts,
     state: MissionState,

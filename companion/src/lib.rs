@@ -7,10 +7,13 @@
 
 pub mod autopilot;
 pub mod camera;
+pub mod command_auth;
+pub mod command_gate;
 pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod formation;
+pub mod mavlink_signing;
 pub mod mission;
 pub mod perception;
 pub mod recording;
