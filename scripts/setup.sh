@@ -9,6 +9,8 @@ cd "$ROOT"
 # Camera sources: GStreamer build headers + the base/good plugins the tests run (videotestsrc,
 # appsink, decodebin, jpegenc/avimux), pkg-config for gstreamer-sys, the V4L2 header the ABI test compiles against.
 apt_pkgs=(fonts-dejavu-core pkg-config libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev gstreamer1.0-plugins-base gstreamer1.0-plugins-good linux-libc-dev)
+# Operator GUI (egui/glow): Xvfb for the headless smoke test, Mesa llvmpipe (GL/EGL) and the X11 client libs winit loads at run time.
+apt_pkgs+=(xvfb libgl1-mesa-dri libegl1 libegl-mesa0 libx11-6 libxcursor1 libxrandr2 libxi6 libxkbcommon-x11-0)
 missing=()
 for p in "${apt_pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if ((${#missing[@]})); then

@@ -252,8 +252,11 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         });
         let rec = recorder.clone();
         let frame_id = cfg.camera.name.clone();
+        // Operator thumbnails (≈ 2 Hz, small JPEG): off the control path, see crate::thumbnail.
+        let mut thumbs = crate::thumbnail::spawn(&session, &keys, mav, Default::default()).await?;
         tokio::spawn(async move {
             while let Some(f) = frx.recv().await {
+                thumbs.offer(&f);
                 if let Some(r) = lock(&rec).as_ref() {
                     r.record_image(&f, &frame_id);
                 }

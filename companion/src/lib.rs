@@ -2,7 +2,7 @@
 //!
 //! Pure cores (no I/O, no clocks, no tokio): [`mission`], [`safety`], [`cdt`], and the
 //! geometry in [`perception::projection`]. Thin async shells: [`autopilot`], [`camera`],
-//! [`recording`], [`sharing`], [`daemon`].
+//! [`recording`], [`sharing`], [`thumbnail`], [`daemon`].
 
 pub mod autopilot;
 pub mod camera;
@@ -15,3 +15,4 @@ pub mod perception;
 pub mod recording;
 pub mod safety;
 pub mod sharing;
+pub mod thumbnail;

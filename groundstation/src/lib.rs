@@ -1,9 +1,11 @@
 //! `aircap-groundstation`: the operator side and the offline jobs.
 //!
 //! [`fit`] is the pure fitting core (body fit, pose prior, camera refinement, evaluation);
-//! [`operator`] sends operator commands and follows their acknowledgements.
+//! [`operator`] sends operator commands and follows their acknowledgements;
+//! [`gui`] is the operator's egui window (binary `aircap-gui`).
 
 pub mod fit;
+pub mod gui;
 pub mod keypoints2d;
 pub mod operator;
 pub mod tracking_eval;

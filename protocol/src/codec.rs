@@ -36,10 +36,11 @@ pub enum MessageKind {
     PersonTruth = 10,
     VehicleTruth = 11,
     FormationSettings = 12,
+    Thumbnail = 13,
 }
 
 impl MessageKind {
-    pub const ALL: [MessageKind; 12] = [
+    pub const ALL: [MessageKind; 13] = [
         MessageKind::VehicleState,
         MessageKind::PersonDetections,
         MessageKind::PersonEstimate,
@@ -52,6 +53,7 @@ impl MessageKind {
         MessageKind::PersonTruth,
         MessageKind::VehicleTruth,
         MessageKind::FormationSettings,
+        MessageKind::Thumbnail,
     ];
 
     pub fn from_code(code: u8) -> Option<Self> {
@@ -100,6 +102,7 @@ wire!(
     PersonTruth,
     VehicleTruth,
     FormationSettings,
+    Thumbnail,
 );
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -22,7 +22,7 @@ pub enum Topic {
     Cmd,
     /// [`CommandAck`](crate::messages::CommandAck)
     Ack,
-    /// JPEG [`CameraFrame`](crate::messages::CameraFrame), small, for the operator.
+    /// [`Thumbnail`](crate::messages::Thumbnail): small low-rate JPEG with ROI and boxes, for the operator.
     Thumbnail,
     /// [`Heartbeat`](crate::messages::Heartbeat)
     Heartbeat,

@@ -399,6 +399,29 @@ pub struct CameraFrame {
     pub truth: Option<FrameTruth>,
 }
 
+/// A small, low-rate JPEG of a MAV's camera for the operator (≈ 2 Hz, a few kB), with the
+/// detector's region of interest and boxes of the newest detections, in full-image pixels.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Thumbnail {
+    pub mav: MavId,
+    /// Capture time of the source frame.
+    pub stamp: Timestamp,
+    pub seq: u64,
+    /// Size of the full camera image that `roi` and `detections` refer to.
+    pub source_width_px: u32,
+    pub source_height_px: u32,
+    /// Size of the JPEG.
+    pub width_px: u32,
+    pub height_px: u32,
+    #[serde(with = "serde_bytes_compat")]
+    pub jpeg: Vec<u8>,
+    /// The detector's region of interest of the newest detections, if any arrived.
+    pub roi: Option<PixelRect>,
+    pub detections: Vec<BoxDetection>,
+    /// Capture time of the frame the detections came from.
+    pub detections_stamp: Option<Timestamp>,
+}
+
 /// The simulated person's ground truth at one instant (hil only).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PersonTruth {

@@ -301,6 +301,25 @@ impl Validate for CameraFrame {
     }
 }
 
+impl Validate for Thumbnail {
+    fn validate(&self) -> Checked {
+        if self.width_px == 0 || self.height_px == 0 || self.source_width_px == 0 || self.source_height_px == 0 {
+            return Err(bad("size", "zero width or height"));
+        }
+        if self.jpeg.is_empty() {
+            return Err(bad("jpeg", "empty image"));
+        }
+        if let Some(r) = &self.roi {
+            rect("roi", r)?;
+        }
+        for (i, d) in self.detections.iter().enumerate() {
+            rect(&format!("detections[{i}].rect"), &d.rect)?;
+            unit_interval(&format!("detections[{i}].score"), d.score)?;
+        }
+        Ok(())
+    }
+}
+
 impl Validate for PersonTruth {
     fn validate(&self) -> Checked {
         finite_all("root_position_enu_m", &self.root_position_enu_m)?;

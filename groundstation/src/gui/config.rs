@@ -1,0 +1,62 @@
+//! What the GUI needs to start: which fleet, how to reach it, what to draw the limits from.
+
+use std::path::PathBuf;
+
+use aircap_transport::ZenohEndpoints;
+
+use super::model::Geofence;
+
+#[derive(Debug, Clone)]
+pub struct GuiConfig {
+    pub fleet: String,
+    /// A Zenoh client attached to one router (the hil hub, a base station, any companion).
+    pub zenoh: ZenohEndpoints,
+    /// How long a command waits for each MAV's first answer before showing the timeout.
+    pub ack_timeout_s: f64,
+    /// The flight area to draw (and check), usually from a companion config.
+    pub geofence: Option<Geofence>,
+    /// Where recorded sessions live (the after-the-flight tab).
+    pub recordings_dir: PathBuf,
+    /// The offline job's executable (`aircap-gs`, run as `aircap-gs fit <session dir>`).
+    pub fit_program: PathBuf,
+    /// Save a PNG of the window after this many seconds, then exit (smoke tests, docs).
+    pub screenshot: Option<(PathBuf, f64)>,
+    /// Initial window size, logical points.
+    pub window_size: [f32; 2],
+}
+
+impl GuiConfig {
+    pub fn new(fleet: &str, zenoh: ZenohEndpoints) -> Self {
+        GuiConfig {
+            fleet: fleet.to_string(),
+            zenoh,
+            ack_timeout_s: 5.0,
+            geofence: None,
+            recordings_dir: PathBuf::from("recordings"),
+            fit_program: PathBuf::from("aircap-gs"),
+            screenshot: None,
+            window_size: [1440.0, 900.0],
+        }
+    }
+}
+
+/// The geofence of a companion config file (every companion of a fleet flies the same one).
+pub fn geofence_from_companion_config(path: &std::path::Path) -> anyhow::Result<Geofence> {
+    use aircap_companion::config::GeofenceConfig;
+    let cfg = aircap_companion::config::CompanionConfig::load(path)
+        .map_err(|e| anyhow::anyhow!("reading the geofence from {}: {e}", path.display()))?;
+    Ok(match cfg.limits.geofence {
+        GeofenceConfig::Box {
+            east_min_m,
+            east_max_m,
+            north_min_m,
+            north_max_m,
+        } => Geofence::Box {
+            east_min_m,
+            east_max_m,
+            north_min_m,
+            north_max_m,
+        },
+        GeofenceConfig::Cylinder { radius_m } => Geofence::Cylinder { radius_m },
+    })
+}
