@@ -117,12 +117,13 @@ impl GuiApp {
         let now = self.now();
         self.pump(now);
         let started = *self.started.get_or_insert(now);
+        let link_label = self.link_label();
 
         egui::Panel::top("top").show(ui, |ui| {
             ui.horizontal(|ui| {
                 ui.heading("AirCap ground station");
                 ui.label(format!("fleet {}", self.fleet.fleet()));
-                ui.label(self.link_label());
+                ui.label(link_label);
                 ui.separator();
                 ui.selectable_value(&mut self.tab, Tab::Live, "Live");
                 ui.selectable_value(&mut self.tab, Tab::AfterFlight, "After the flight");
@@ -155,6 +156,7 @@ impl GuiApp {
                     Err(e) => tracing::error!("screenshot: {e:#}"),
                 }
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                ctx.request_repaint();
             });
         }
     }

@@ -205,14 +205,23 @@ impl FleetModel {
                     push_trail(&mut self.person_track, pos, TRAIL_MAX_POINTS);
                 }
             }
-            Incoming::Plan(p) => self.track(p.mav).plan = Some(Stamped { value: p, received: now }),
+            Incoming::Plan(p) => {
+                let mav = p.mav;
+                self.track(mav).plan = Some(Stamped { value: p, received: now });
+            }
             Incoming::Detections(d) => {
                 let t = self.track(d.mav);
                 t.detection_rate.record(now);
                 t.detections = Some(Stamped { value: d, received: now });
             }
-            Incoming::Calibration(c) => self.track(c.mav).calibration = Some(c),
-            Incoming::Thumbnail(th) => self.track(th.mav).thumbnail = Some(Stamped { value: th, received: now }),
+            Incoming::Calibration(c) => {
+                let mav = c.mav;
+                self.track(mav).calibration = Some(c);
+            }
+            Incoming::Thumbnail(th) => {
+                let mav = th.mav;
+                self.track(mav).thumbnail = Some(Stamped { value: th, received: now });
+            }
             Incoming::Ack(a) => {
                 self.commands.offer(&a, now);
             }

@@ -160,7 +160,7 @@ pub fn show(ui: &mut egui::Ui, model: &FleetModel, c: &mut Controls, now: Timest
 pub fn confirmation(ctx: &egui::Context, c: &mut Controls) -> Option<(CommandKind, CommandTarget)> {
     let (kind, target) = c.confirm.clone()?;
     let mut decided: Option<bool> = None;
-    egui::Modal::new(egui::Id::new("confirm_flight_command")).show(ctx, |ui| {
+    egui::Modal::new(egui::Id::unique("confirm_flight_command")).show(ctx, |ui| {
         ui.heading("Confirm flight command");
         ui.label(format!("{} for {}?", command_label(&kind), target_label(target)));
         ui.horizontal(|ui| {
