@@ -166,7 +166,8 @@ pub async fn spawn(
     options: ThumbnailOptions,
 ) -> anyhow::Result<ThumbnailTap> {
     let publisher = TypedPublisher::<Thumbnail>::new(session, keys.mav(mav, Topic::Thumbnail)).await?;
-    let mut dets = TypedSubscriber::<PersonDetections>::with_capacity(session, keys.mav(mav, Topic::Detections), 4).await?;
+    let mut dets =
+        TypedSubscriber::<PersonDetections>::with_capacity(session, keys.mav(mav, Topic::Detections), 4).await?;
     let latest: Arc<Mutex<Option<PersonDetections>>> = Arc::new(Mutex::new(None));
     let l = latest.clone();
     tokio::spawn(async move {
@@ -230,9 +231,18 @@ mod tests {
     #[test]
     fn gate_passes_one_frame_per_period() {
         let mut g = ThumbnailGate::new(0.5);
-        let taken: Vec<bool> = (0..30).map(|i| g.due(Timestamp::from_secs_f64(i as f64 / 30.0))).collect();
-        assert_eq!(taken.iter().filter(|t| **t).count(), 2, "0 s and 0.5 s of one second at 30 fps");
-        assert!(g.due(Timestamp::from_secs_f64(0.1)), "a restarted source is not starved");
+        let taken: Vec<bool> = (0..30)
+            .map(|i| g.due(Timestamp::from_secs_f64(i as f64 / 30.0)))
+            .collect();
+        assert_eq!(
+            taken.iter().filter(|t| **t).count(),
+            2,
+            "0 s and 0.5 s of one second at 30 fps"
+        );
+        assert!(
+            g.due(Timestamp::from_secs_f64(0.1)),
+            "a restarted source is not starved"
+        );
     }
 
     #[test]
@@ -245,13 +255,26 @@ mod tests {
             // Detector ran on a half-size image: boxes scale ×2 to this frame.
             image_width_px: 320,
             image_height_px: 240,
-            roi: PixelRect { x_min_px: 10.0, y_min_px: 20.0, x_max_px: 110.0, y_max_px: 220.0 },
+            roi: PixelRect {
+                x_min_px: 10.0,
+                y_min_px: 20.0,
+                x_max_px: 110.0,
+                y_max_px: 220.0,
+            },
             detections: vec![BoxDetection {
-                rect: PixelRect { x_min_px: 50.0, y_min_px: 60.0, x_max_px: 80.0, y_max_px: 140.0 },
+                rect: PixelRect {
+                    x_min_px: 50.0,
+                    y_min_px: 60.0,
+                    x_max_px: 80.0,
+                    y_max_px: 140.0,
+                },
                 score: 0.9,
                 corner_var_px2: [1.0; 4],
             }],
-            camera_pose: WirePose { position_enu_m: [0.0; 3], orientation: Quat::IDENTITY },
+            camera_pose: WirePose {
+                position_enu_m: [0.0; 3],
+                orientation: Quat::IDENTITY,
+            },
             detector: "test".into(),
         };
         let t = make_thumbnail(MavId(2), &f, Some(&d), &ThumbnailOptions::default()).unwrap();
@@ -272,6 +295,9 @@ mod tests {
         let mut f = frame(64, 48);
         f.data.truncate(10);
         let e = make_thumbnail(MavId(1), &f, None, &ThumbnailOptions::default()).unwrap_err();
-        assert!(e.to_string().contains("frame 7") && e.to_string().contains("64×48"), "{e}");
+        assert!(
+            e.to_string().contains("frame 7") && e.to_string().contains("64×48"),
+            "{e}"
+        );
     }
 }

@@ -48,7 +48,14 @@ fn ensure_display() -> Option<Xvfb> {
             continue;
         }
         let child = Command::new("Xvfb")
-            .args([format!(":{n}"), "-screen".into(), "0".into(), "1600x1000x24".into(), "-nolisten".into(), "tcp".into()])
+            .args([
+                format!(":{n}"),
+                "-screen".into(),
+                "0".into(),
+                "1600x1000x24".into(),
+                "-nolisten".into(),
+                "tcp".into(),
+            ])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -69,7 +76,9 @@ fn ensure_display() -> Option<Xvfb> {
 }
 
 fn thumbnail_jpeg() -> Vec<u8> {
-    let img = image::RgbImage::from_fn(240, 180, |x, y| image::Rgb([(x % 256) as u8, (y % 256) as u8, ((x + y) % 256) as u8]));
+    let img = image::RgbImage::from_fn(240, 180, |x, y| {
+        image::Rgb([(x % 256) as u8, (y % 256) as u8, ((x + y) % 256) as u8])
+    });
     let mut out = Vec::new();
     image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 60)
         .encode(img.as_raw(), 240, 180, image::ExtendedColorType::Rgb8)
@@ -84,13 +93,27 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
         let (s, k, jpeg) = (session.clone(), keys.clone(), jpeg.clone());
         tokio::spawn(async move {
             let mav = MavId(id);
-            let state = TypedPublisher::<VehicleState>::new(&s, k.mav(mav, Topic::State)).await.unwrap();
-            let det = TypedPublisher::<PersonDetections>::new(&s, k.mav(mav, Topic::Detections)).await.unwrap();
-            let est = TypedPublisher::<PersonEstimate>::new(&s, k.mav(mav, Topic::Estimate)).await.unwrap();
-            let plan = TypedPublisher::<PlannedTrajectory>::new(&s, k.mav(mav, Topic::Plan)).await.unwrap();
-            let hb = TypedPublisher::<Heartbeat>::new(&s, k.mav(mav, Topic::Heartbeat)).await.unwrap();
-            let cal = TypedPublisher::<CameraCalibration>::new(&s, k.mav(mav, Topic::Calibration)).await.unwrap();
-            let th = TypedPublisher::<Thumbnail>::new(&s, k.mav(mav, Topic::Thumbnail)).await.unwrap();
+            let state = TypedPublisher::<VehicleState>::new(&s, k.mav(mav, Topic::State))
+                .await
+                .unwrap();
+            let det = TypedPublisher::<PersonDetections>::new(&s, k.mav(mav, Topic::Detections))
+                .await
+                .unwrap();
+            let est = TypedPublisher::<PersonEstimate>::new(&s, k.mav(mav, Topic::Estimate))
+                .await
+                .unwrap();
+            let plan = TypedPublisher::<PlannedTrajectory>::new(&s, k.mav(mav, Topic::Plan))
+                .await
+                .unwrap();
+            let hb = TypedPublisher::<Heartbeat>::new(&s, k.mav(mav, Topic::Heartbeat))
+                .await
+                .unwrap();
+            let cal = TypedPublisher::<CameraCalibration>::new(&s, k.mav(mav, Topic::Calibration))
+                .await
+                .unwrap();
+            let th = TypedPublisher::<Thumbnail>::new(&s, k.mav(mav, Topic::Thumbnail))
+                .await
+                .unwrap();
             let mount = CameraMount::pitched(0.6, 0.0, [0.0; 3]);
             let intrinsics = Intrinsics::from_hfov(640, 480, 70f64.to_radians());
             // 30 Hz base tick: every topic at its own divisor of it.
@@ -114,13 +137,25 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
                             velocity_enu_mps: [1.0, 0.0, 0.0],
                         })
                         .collect();
-                    let _ = plan.put(&PlannedTrajectory { mav, stamp: now, dt_s: 0.1, points }).await;
+                    let _ = plan
+                        .put(&PlannedTrajectory {
+                            mav,
+                            stamp: now,
+                            dt_s: 0.1,
+                            points,
+                        })
+                        .await;
                 }
                 if n % 2 == 0 {
                     let pose = mount
                         .camera_pose(&nalgebra::Vector3::from(pos), &att.to_rot().unwrap())
                         .to_wire();
-                    let rect = PixelRect { x_min_px: 300.0, y_min_px: 200.0, x_max_px: 340.0, y_max_px: 300.0 };
+                    let rect = PixelRect {
+                        x_min_px: 300.0,
+                        y_min_px: 200.0,
+                        x_max_px: 340.0,
+                        y_max_px: 300.0,
+                    };
                     let _ = det
                         .put(&PersonDetections {
                             mav,
@@ -128,8 +163,17 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
                             image_seq: n,
                             image_width_px: 640,
                             image_height_px: 480,
-                            roi: PixelRect { x_min_px: 200.0, y_min_px: 100.0, x_max_px: 440.0, y_max_px: 400.0 },
-                            detections: vec![BoxDetection { rect, score: 0.9, corner_var_px2: [4.0; 4] }],
+                            roi: PixelRect {
+                                x_min_px: 200.0,
+                                y_min_px: 100.0,
+                                x_max_px: 440.0,
+                                y_max_px: 400.0,
+                            },
+                            detections: vec![BoxDetection {
+                                rect,
+                                score: 0.9,
+                                corner_var_px2: [4.0; 4],
+                            }],
                             camera_pose: pose,
                             detector: "bench".into(),
                         })
@@ -183,7 +227,12 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
                         })
                         .await;
                     let _ = cal
-                        .put(&CameraCalibration { mav, camera: "cam0".into(), intrinsics, mount })
+                        .put(&CameraCalibration {
+                            mav,
+                            camera: "cam0".into(),
+                            intrinsics,
+                            mount,
+                        })
                         .await;
                 }
             }
@@ -244,7 +293,11 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(20.0);
     let _xvfb = ensure_display();
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     let port = free_loopback_port();
     let keys = FleetKeys::new("bench").unwrap();
     let hub = rt.block_on(open_session(&ZenohEndpoints::loopback(port, &[]))).unwrap();
@@ -257,7 +310,10 @@ fn main() {
         multicast_scouting: false,
         gossip: false,
     };
-    let stats = Arc::new(Mutex::new(Stats { intervals: vec![], inside: vec![] }));
+    let stats = Arc::new(Mutex::new(Stats {
+        intervals: vec![],
+        inside: vec![],
+    }));
     let st = stats.clone();
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size([1440.0, 900.0]),
@@ -288,8 +344,13 @@ fn main() {
     let n = s.intervals.len();
     let (med, p99) = (pct(&mut s.intervals, 0.5), pct(&mut s.intervals, 0.99));
     let (imed, ip99) = (pct(&mut s.inside, 0.5), pct(&mut s.inside, 0.99));
-    let renderer = std::env::var("LIBGL_ALWAYS_SOFTWARE").map(|_| "forced software").unwrap_or("default GL");
+    let renderer = std::env::var("LIBGL_ALWAYS_SOFTWARE")
+        .map(|_| "forced software")
+        .unwrap_or("default GL");
     println!("gui_frame: {MAVS} MAVs at full telemetry rate, {n} frames over {seconds} s ({renderer})");
-    println!("  frame interval: median {med:.2} ms ({:.0} fps), p99 {p99:.2} ms", 1e3 / med);
+    println!(
+        "  frame interval: median {med:.2} ms ({:.0} fps), p99 {p99:.2} ms",
+        1e3 / med
+    );
     println!("  GuiApp::frame (pump + layout): median {imed:.2} ms, p99 {ip99:.2} ms");
 }

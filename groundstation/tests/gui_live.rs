@@ -17,7 +17,9 @@ use aircap_protocol::{
     AckResult, CommandAck, CommandKind, Heartbeat, MavId, MissionState, NodeRole, OperatorCommand, Thumbnail,
     VehicleState,
 };
-use aircap_transport::{SessionMode, TypedPublisher, TypedSubscriber, ZenohEndpoints, free_loopback_port, open_session};
+use aircap_transport::{
+    SessionMode, TypedPublisher, TypedSubscriber, ZenohEndpoints, free_loopback_port, open_session,
+};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 
@@ -68,12 +70,25 @@ impl Fleet {
     fn add_mav(&mut self, id: u16, battery_v: f64, answer: Answer) -> usize {
         let publishing = Arc::new(AtomicBool::new(true));
         let commands = Arc::new(Mutex::new(Vec::new()));
-        let (s, k, p, c) = (self.session.clone(), self.keys.clone(), publishing.clone(), commands.clone());
+        let (s, k, p, c) = (
+            self.session.clone(),
+            self.keys.clone(),
+            publishing.clone(),
+            commands.clone(),
+        );
         let mav = MavId(id);
         self.rt.block_on(async {
-            let state_pub = TypedPublisher::<VehicleState>::new(&s, k.mav(mav, Topic::State)).await.unwrap();
-            let hb_pub = TypedPublisher::<Heartbeat>::new(&s, k.mav(mav, Topic::Heartbeat)).await.unwrap();
-            let ack_pub = Arc::new(TypedPublisher::<CommandAck>::new(&s, k.mav(mav, Topic::Ack)).await.unwrap());
+            let state_pub = TypedPublisher::<VehicleState>::new(&s, k.mav(mav, Topic::State))
+                .await
+                .unwrap();
+            let hb_pub = TypedPublisher::<Heartbeat>::new(&s, k.mav(mav, Topic::Heartbeat))
+                .await
+                .unwrap();
+            let ack_pub = Arc::new(
+                TypedPublisher::<CommandAck>::new(&s, k.mav(mav, Topic::Ack))
+                    .await
+                    .unwrap(),
+            );
             for key in [k.mav(mav, Topic::Cmd), k.key(Node::AllMavs, Topic::Cmd)] {
                 let mut sub = TypedSubscriber::<OperatorCommand>::new(&s, key).await.unwrap();
                 let (c, ack_pub) = (c.clone(), ack_pub.clone());
@@ -107,7 +122,8 @@ impl Fleet {
                         continue;
                     }
                     n += 1;
-                    let mut st = vehicle_state(mav, wall_now(), [id as f64 * 5.0, n as f64 * 0.05, 8.0], Quat::IDENTITY);
+                    let mut st =
+                        vehicle_state(mav, wall_now(), [id as f64 * 5.0, n as f64 * 0.05, 8.0], Quat::IDENTITY);
                     st.battery.voltage_v = battery_v;
                     st.battery.remaining_frac = Some(0.64);
                     let _ = state_pub.put(&st).await;
@@ -181,14 +197,22 @@ impl Fleet {
 }
 
 /// Step the window until `ok` holds (real time passes: the network is real).
-fn wait_until(h: &mut Harness<'static, GuiApp>, what: &str, timeout_s: f64, ok: impl Fn(&Harness<'static, GuiApp>) -> bool) {
+fn wait_until(
+    h: &mut Harness<'static, GuiApp>,
+    what: &str,
+    timeout_s: f64,
+    ok: impl Fn(&Harness<'static, GuiApp>) -> bool,
+) {
     let deadline = Instant::now() + Duration::from_secs_f64(timeout_s);
     loop {
         h.step();
         if ok(h) {
             return;
         }
-        assert!(Instant::now() < deadline, "timed out after {timeout_s} s waiting for: {what}");
+        assert!(
+            Instant::now() < deadline,
+            "timed out after {timeout_s} s waiting for: {what}"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
 }
@@ -232,13 +256,18 @@ fn record_publishes_the_command_and_shows_each_ack() {
     let m1 = fleet.add_mav(1, 16.0, Answer::Accept);
     let m2 = fleet.add_mav(2, 16.0, Answer::Accept);
     let mut h = fleet.gui(5.0);
-    wait_until(&mut h, "both MAVs heard", 15.0, |h| has(h, "mav1 heartbeat age") && has(h, "mav2 heartbeat age"));
+    wait_until(&mut h, "both MAVs heard", 15.0, |h| {
+        has(h, "mav1 heartbeat age") && has(h, "mav2 heartbeat age")
+    });
     h.get_by_label("Record start").click();
-    wait_until(&mut h, "both acks", 10.0, |h| has(h, "mav1: Accepted") && has(h, "mav2: Accepted"));
+    wait_until(&mut h, "both acks", 10.0, |h| {
+        has(h, "mav1: Accepted") && has(h, "mav2: Accepted")
+    });
     for m in [m1, m2] {
         let got = commands_of(&fleet.mavs[m]);
         assert!(
-            got.iter().any(|c| matches!(&c.kind, CommandKind::RecordStart { session } if session.starts_with("session-"))),
+            got.iter()
+                .any(|c| matches!(&c.kind, CommandKind::RecordStart { session } if session.starts_with("session-"))),
             "the fleet received RecordStart: {got:?}"
         );
     }
@@ -264,10 +293,15 @@ fn a_flight_command_needs_its_confirmation() {
     wait_until(&mut h, "dialog closed", 2.0, |h| !has(h, "Land for all MAVs?"));
     std::thread::sleep(Duration::from_millis(500));
     h.step();
-    assert!(commands_of(&fleet.mavs[m1]).is_empty(), "a cancelled command is not sent");
+    assert!(
+        commands_of(&fleet.mavs[m1]).is_empty(),
+        "a cancelled command is not sent"
+    );
 
     h.get_by_label("Land").click();
-    wait_until(&mut h, "the confirmation dialog again", 2.0, |h| has(h, "Land for all MAVs?"));
+    wait_until(&mut h, "the confirmation dialog again", 2.0, |h| {
+        has(h, "Land for all MAVs?")
+    });
     h.get_by_label("Confirm").click();
     wait_until(&mut h, "Land completed", 10.0, |h| has(h, "mav1: Completed"));
     let got = commands_of(&fleet.mavs[m1]);
@@ -281,7 +315,9 @@ fn an_unanswered_command_shows_its_timeout() {
     fleet.add_mav(1, 16.0, Answer::Accept);
     let silent = fleet.add_mav(2, 16.0, Answer::Silent);
     let mut h = fleet.gui(2.0);
-    wait_until(&mut h, "both MAVs heard", 15.0, |h| has(h, "mav1 heartbeat age") && has(h, "mav2 heartbeat age"));
+    wait_until(&mut h, "both MAVs heard", 15.0, |h| {
+        has(h, "mav1 heartbeat age") && has(h, "mav2 heartbeat age")
+    });
     h.get_by_label("Record stop").click();
     wait_until(&mut h, "mav1's ack", 5.0, |h| has(h, "mav1: Accepted"));
     assert!(has(&h, "mav2: waiting"), "before the timeout mav2 is waited for");
@@ -289,5 +325,8 @@ fn an_unanswered_command_shows_its_timeout() {
     // While it was silent the GUI resent the command (receivers dedupe by request id).
     let got = commands_of(&fleet.mavs[silent]);
     assert!(got.len() >= 2, "resent to the silent MAV: {} copies", got.len());
-    assert!(got.iter().all(|c| c.request_id == got[0].request_id && c.kind == CommandKind::RecordStop));
+    assert!(
+        got.iter()
+            .all(|c| c.request_id == got[0].request_id && c.kind == CommandKind::RecordStop)
+    );
 }

@@ -59,10 +59,16 @@ fn companion_config(dir: &Path, i: u16, mav_port: u16, listen: u16, hub: u16) ->
     let name = format!("companion/config/hil-mav{i}.toml");
     let mut text = std::fs::read_to_string(workspace_root().join(&name)).unwrap();
     let replace = [
-        (format!("udpout:127.0.0.1:{}", 14550 + 10 * (i - 1)), format!("udpout:127.0.0.1:{mav_port}")),
+        (
+            format!("udpout:127.0.0.1:{}", 14550 + 10 * (i - 1)),
+            format!("udpout:127.0.0.1:{mav_port}"),
+        ),
         (format!("tcp/127.0.0.1:745{i}"), format!("tcp/127.0.0.1:{listen}")),
         ("tcp/127.0.0.1:7447".to_string(), format!("tcp/127.0.0.1:{hub}")),
-        ("dir = \"recordings\"".to_string(), format!("dir = {:?}", dir.join("rec").display().to_string())),
+        (
+            "dir = \"recordings\"".to_string(),
+            format!("dir = {:?}", dir.join("rec").display().to_string()),
+        ),
         (
             "width_px = 640, height_px = 480, fx_px = 456.96, fy_px = 456.96, cx_px = 320.0, cy_px = 240.0".to_string(),
             "width_px = 320, height_px = 240, fx_px = 228.48, fy_px = 228.48, cx_px = 160.0, cy_px = 120.0".to_string(),
@@ -156,7 +162,11 @@ fn the_real_window_shows_a_three_mav_hil_flight() {
     }
 
     // The operator (the same client the aircap-gcs CLI uses): take off, follow.
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     let connect = format!("tcp/127.0.0.1:{hub}");
     rt.block_on(async {
         let ep = ZenohEndpoints {
@@ -170,15 +180,30 @@ fn the_real_window_shows_a_three_mav_hil_flight() {
         let op = Operator::new(session, FleetKeys::new("aircap").unwrap()).await.unwrap();
         let t0 = Instant::now();
         while op.discover(Duration::from_secs(1)).await.unwrap().len() < 3 {
-            assert!(t0.elapsed() < Duration::from_secs(60), "the companions never all reported");
+            assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "the companions never all reported"
+            );
         }
         let c = op
-            .command(CommandKind::Takeoff { altitude_m: 8.0 }, &[], WaitFor::Completed, Duration::from_secs(90))
+            .command(
+                CommandKind::Takeoff { altitude_m: 8.0 },
+                &[],
+                WaitFor::Completed,
+                Duration::from_secs(90),
+            )
             .await
             .unwrap();
         assert!(c.all_succeeded(), "takeoff: {:?}", c.report());
         let c = op
-            .command(CommandKind::RecordStart { session: "gui-smoke".into() }, &[], WaitFor::Accepted, Duration::from_secs(10))
+            .command(
+                CommandKind::RecordStart {
+                    session: "gui-smoke".into(),
+                },
+                &[],
+                WaitFor::Accepted,
+                Duration::from_secs(10),
+            )
             .await
             .unwrap();
         assert!(c.all_succeeded(), "record: {:?}", c.report());
@@ -213,18 +238,30 @@ fn the_real_window_shows_a_three_mav_hil_flight() {
         if let Some(s) = gui.1.try_wait().unwrap() {
             break s;
         }
-        assert!(t0.elapsed() < Duration::from_secs(120), "aircap-gui did not exit after its screenshot");
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "aircap-gui did not exit after its screenshot"
+        );
         std::thread::sleep(Duration::from_millis(200));
     };
     assert!(status.success(), "aircap-gui exited with {status}");
     let img = image::open(&shot)
         .unwrap_or_else(|e| panic!("screenshot {}: {e}", shot.display()))
         .to_rgba8();
-    assert!(img.width() >= 1200 && img.height() >= 800, "{}×{}", img.width(), img.height());
+    assert!(
+        img.width() >= 1200 && img.height() >= 800,
+        "{}×{}",
+        img.width(),
+        img.height()
+    );
     // Each MAV's colour (views::style::mav_color) is on screen: markers, labels, panel titles.
     for (mav, c) in [(1, [66, 135, 245]), (2, [245, 130, 48]), (3, [60, 180, 75])] {
         let n = count_color(&img, c);
-        assert!(n > 50, "mav{mav}'s colour {c:?} is on {n} pixels only: {}", shot.display());
+        assert!(
+            n > 50,
+            "mav{mav}'s colour {c:?} is on {n} pixels only: {}",
+            shot.display()
+        );
     }
     for c in companions.iter_mut() {
         assert!(c.1.try_wait().unwrap().is_none(), "{} died during the test", c.0);

@@ -84,7 +84,10 @@ impl Link {
     }
 
     pub fn status(&self) -> LinkStatus {
-        self.status.lock().map(|s| s.clone()).unwrap_or(LinkStatus::Failed("status poisoned".into()))
+        self.status
+            .lock()
+            .map(|s| s.clone())
+            .unwrap_or(LinkStatus::Failed("status poisoned".into()))
     }
 }
 
@@ -143,16 +146,59 @@ async fn run(
     let session = open_session(&endpoints).await?;
     let s = &session;
     forward::<VehicleState>(s, &keys, Topic::State, 1024, Incoming::State, tx.clone(), wake.clone()).await?;
-    forward::<Heartbeat>(s, &keys, Topic::Heartbeat, 256, Incoming::Heartbeat, tx.clone(), wake.clone()).await?;
-    forward::<PersonEstimate>(s, &keys, Topic::Estimate, 1024, Incoming::Estimate, tx.clone(), wake.clone()).await?;
+    forward::<Heartbeat>(
+        s,
+        &keys,
+        Topic::Heartbeat,
+        256,
+        Incoming::Heartbeat,
+        tx.clone(),
+        wake.clone(),
+    )
+    .await?;
+    forward::<PersonEstimate>(
+        s,
+        &keys,
+        Topic::Estimate,
+        1024,
+        Incoming::Estimate,
+        tx.clone(),
+        wake.clone(),
+    )
+    .await?;
     forward::<PlannedTrajectory>(s, &keys, Topic::Plan, 256, Incoming::Plan, tx.clone(), wake.clone()).await?;
-    forward::<PersonDetections>(s, &keys, Topic::Detections, 1024, Incoming::Detections, tx.clone(), wake.clone())
-        .await?;
+    forward::<PersonDetections>(
+        s,
+        &keys,
+        Topic::Detections,
+        1024,
+        Incoming::Detections,
+        tx.clone(),
+        wake.clone(),
+    )
+    .await?;
     forward::<CommandAck>(s, &keys, Topic::Ack, 1024, Incoming::Ack, tx.clone(), wake.clone()).await?;
-    forward::<CameraCalibration>(s, &keys, Topic::Calibration, 64, Incoming::Calibration, tx.clone(), wake.clone())
-        .await?;
+    forward::<CameraCalibration>(
+        s,
+        &keys,
+        Topic::Calibration,
+        64,
+        Incoming::Calibration,
+        tx.clone(),
+        wake.clone(),
+    )
+    .await?;
     // Thumbnails are the only large messages: a short queue, never a backlog.
-    forward::<Thumbnail>(s, &keys, Topic::Thumbnail, 8, Incoming::Thumbnail, tx.clone(), wake.clone()).await?;
+    forward::<Thumbnail>(
+        s,
+        &keys,
+        Topic::Thumbnail,
+        8,
+        Incoming::Thumbnail,
+        tx.clone(),
+        wake.clone(),
+    )
+    .await?;
 
     let hb = TypedPublisher::<Heartbeat>::new(s, keys.key(Node::GroundStation, Topic::Heartbeat)).await?;
     let mut cmd_pubs: HashMap<String, TypedPublisher<OperatorCommand>> = HashMap::new();
@@ -196,6 +242,9 @@ async fn run(
     }
     drop(cmd_pubs);
     drop(hb);
-    session.close().await.map_err(|e| anyhow::anyhow!("closing the Zenoh session: {e}"))?;
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow::anyhow!("closing the Zenoh session: {e}"))?;
     Ok(())
 }

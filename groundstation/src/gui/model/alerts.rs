@@ -46,9 +46,12 @@ pub struct AlertLog {
 
 impl AlertLog {
     pub fn raise(&mut self, now: Timestamp, mav: Option<MavId>, severity: Severity, code: &str, text: &str) {
-        if let Some(e) = self.entries.iter_mut().rev().find(|e| {
-            e.mav == mav && e.code == code && now.seconds_since(e.last_seen) <= REPEAT_WINDOW_S
-        }) {
+        if let Some(e) = self
+            .entries
+            .iter_mut()
+            .rev()
+            .find(|e| e.mav == mav && e.code == code && now.seconds_since(e.last_seen) <= REPEAT_WINDOW_S)
+        {
             e.last_seen = now;
             e.count += 1;
             // Escalation shows; text follows the latest wording (it may carry numbers).
@@ -116,22 +119,52 @@ mod tests {
     #[test]
     fn repeats_refresh_and_worst_is_the_most_severe_active() {
         let mut log = AlertLog::default();
-        log.raise(t(0.0), Some(MavId(1)), Severity::Warning, "battery.low", "mav1 battery 20 %");
-        log.raise(t(1.0), Some(MavId(1)), Severity::Warning, "battery.low", "mav1 battery 19 %");
+        log.raise(
+            t(0.0),
+            Some(MavId(1)),
+            Severity::Warning,
+            "battery.low",
+            "mav1 battery 20 %",
+        );
+        log.raise(
+            t(1.0),
+            Some(MavId(1)),
+            Severity::Warning,
+            "battery.low",
+            "mav1 battery 19 %",
+        );
         assert_eq!(log.len(), 1);
         assert_eq!(log.newest_first().next().unwrap().count, 2);
         assert_eq!(log.newest_first().next().unwrap().text, "mav1 battery 19 %");
-        log.raise(t(2.0), Some(MavId(2)), Severity::Critical, "link.lost", "mav2 link lost");
+        log.raise(
+            t(2.0),
+            Some(MavId(2)),
+            Severity::Critical,
+            "link.lost",
+            "mav2 link lost",
+        );
         log.raise(t(3.0), None, Severity::Info, "person.found", "person found");
         let order: Vec<&str> = log.newest_first().map(|e| e.code.as_str()).collect();
         assert_eq!(order, ["person.found", "link.lost", "battery.low"]);
         assert_eq!(log.worst(t(3.0)).unwrap().code, "link.lost");
         // Once the critical one is no longer raised it stops being active; the log keeps it.
-        log.raise(t(9.0), Some(MavId(1)), Severity::Warning, "battery.low", "mav1 battery 18 %");
+        log.raise(
+            t(9.0),
+            Some(MavId(1)),
+            Severity::Warning,
+            "battery.low",
+            "mav1 battery 18 %",
+        );
         assert_eq!(log.worst(t(9.0)).unwrap().code, "battery.low");
         assert_eq!(log.len(), 3);
         // Long after the window a repeat is a new entry.
-        log.raise(t(40.0), Some(MavId(2)), Severity::Critical, "link.lost", "mav2 link lost");
+        log.raise(
+            t(40.0),
+            Some(MavId(2)),
+            Severity::Critical,
+            "link.lost",
+            "mav2 link lost",
+        );
         assert_eq!(log.len(), 4);
         assert!(log.worst(t(100.0)).is_none());
     }

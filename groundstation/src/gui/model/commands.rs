@@ -158,7 +158,11 @@ impl CommandTracker {
 
     /// Take an ack; returns whether it belonged to a tracked command and targeted MAV.
     pub fn offer(&mut self, ack: &CommandAck, now: Timestamp) -> bool {
-        let Some(c) = self.commands.iter_mut().find(|c| c.command.request_id == ack.request_id) else {
+        let Some(c) = self
+            .commands
+            .iter_mut()
+            .find(|c| c.command.request_id == ack.request_id)
+        else {
             return false;
         };
         match c.answers.get_mut(&ack.mav) {
@@ -220,7 +224,16 @@ mod tests {
         assert!(!tr.offer(&ack(8, 1, AckResult::Completed), t(0.1)), "other request");
         assert!(!tr.offer(&ack(7, 9, AckResult::Completed), t(0.1)), "untargeted MAV");
         assert!(tr.offer(&ack(7, 1, AckResult::Accepted), t(0.2)));
-        assert!(tr.offer(&ack(7, 2, AckResult::Rejected { reason: "not flying".into() }), t(0.2)));
+        assert!(tr.offer(
+            &ack(
+                7,
+                2,
+                AckResult::Rejected {
+                    reason: "not flying".into()
+                }
+            ),
+            t(0.2)
+        ));
         assert!(tr.due_resends(t(0.5)).is_empty(), "too early");
         assert_eq!(tr.due_resends(t(0.8)).len(), 1, "mav3 silent");
         assert!(tr.due_resends(t(1.0)).is_empty(), "just resent");

@@ -9,11 +9,11 @@ use aircap_protocol::{
     PlannedTrajectory, Severity, Thumbnail, Timestamp, TrackStatus, VehicleState,
 };
 
+use super::Incoming;
 use super::alerts::AlertLog;
 use super::commands::CommandTracker;
 use super::rates::RateMeter;
 use super::staleness::{Freshness, StaleLimits};
-use super::Incoming;
 
 const TRAIL_MIN_STEP_M: f64 = 0.5;
 const TRAIL_MAX_POINTS: usize = 400;
@@ -133,7 +133,11 @@ impl MavTrack {
 
     /// Whether this MAV announced itself as a companion (a heartbeat) or sent a state.
     pub fn is_companion(&self) -> bool {
-        self.state.is_some() || self.heartbeat.as_ref().is_some_and(|h| h.value.role == NodeRole::Companion)
+        self.state.is_some()
+            || self
+                .heartbeat
+                .as_ref()
+                .is_some_and(|h| h.value.role == NodeRole::Companion)
     }
 }
 
@@ -183,7 +187,10 @@ impl FleetModel {
             Incoming::State(s) => {
                 let t = self.track(s.mav);
                 push_trail(&mut t.trail, s.position_enu_m, TRAIL_MAX_POINTS);
-                t.state = Some(Stamped { value: s, received: now });
+                t.state = Some(Stamped {
+                    value: s,
+                    received: now,
+                });
             }
             Incoming::Heartbeat(h) => {
                 if h.role != NodeRole::Companion {
@@ -194,12 +201,18 @@ impl FleetModel {
                     self.alerts
                         .raise(now, Some(mav), a.severity, &a.code, &format!("{mav}: {}", a.text));
                 }
-                self.track(mav).heartbeat = Some(Stamped { value: h, received: now });
+                self.track(mav).heartbeat = Some(Stamped {
+                    value: h,
+                    received: now,
+                });
             }
             Incoming::Estimate(e) => {
                 let t = self.track(e.producer);
                 t.estimate_rate.record(now);
-                t.estimate = Some(Stamped { value: e, received: now });
+                t.estimate = Some(Stamped {
+                    value: e,
+                    received: now,
+                });
                 if let Some(p) = self.person(now) {
                     let pos = p.position_enu_m;
                     push_trail(&mut self.person_track, pos, TRAIL_MAX_POINTS);
@@ -207,12 +220,18 @@ impl FleetModel {
             }
             Incoming::Plan(p) => {
                 let mav = p.mav;
-                self.track(mav).plan = Some(Stamped { value: p, received: now });
+                self.track(mav).plan = Some(Stamped {
+                    value: p,
+                    received: now,
+                });
             }
             Incoming::Detections(d) => {
                 let t = self.track(d.mav);
                 t.detection_rate.record(now);
-                t.detections = Some(Stamped { value: d, received: now });
+                t.detections = Some(Stamped {
+                    value: d,
+                    received: now,
+                });
             }
             Incoming::Calibration(c) => {
                 let mav = c.mav;
@@ -220,7 +239,10 @@ impl FleetModel {
             }
             Incoming::Thumbnail(th) => {
                 let mav = th.mav;
-                self.track(mav).thumbnail = Some(Stamped { value: th, received: now });
+                self.track(mav).thumbnail = Some(Stamped {
+                    value: th,
+                    received: now,
+                });
             }
             Incoming::Ack(a) => {
                 self.commands.offer(&a, now);
@@ -253,16 +275,31 @@ impl FleetModel {
         let mut fresh_positions: Vec<(MavId, [f64; 3])> = Vec::new();
         for t in self.mavs.values().filter(|t| t.is_companion()) {
             if let Freshness::Stale { age_s } = t.link_freshness(now, &l) {
-                raised.push((Some(t.mav), Severity::Critical, "link.lost", format!("{}: link lost ({age_s:.0} s silent)", t.mav)));
+                raised.push((
+                    Some(t.mav),
+                    Severity::Critical,
+                    "link.lost",
+                    format!("{}: link lost ({age_s:.0} s silent)", t.mav),
+                ));
                 continue;
             }
             let Some(s) = &t.state else { continue };
             let s = &s.value;
             if let Some(f) = s.battery.remaining_frac {
                 if f < BATTERY_CRITICAL_FRAC {
-                    raised.push((Some(t.mav), Severity::Critical, "battery.low", format!("{}: battery {:.0} %", t.mav, f * 100.0)));
+                    raised.push((
+                        Some(t.mav),
+                        Severity::Critical,
+                        "battery.low",
+                        format!("{}: battery {:.0} %", t.mav, f * 100.0),
+                    ));
                 } else if f < BATTERY_WARN_FRAC {
-                    raised.push((Some(t.mav), Severity::Warning, "battery.low", format!("{}: battery {:.0} %", t.mav, f * 100.0)));
+                    raised.push((
+                        Some(t.mav),
+                        Severity::Warning,
+                        "battery.low",
+                        format!("{}: battery {:.0} %", t.mav, f * 100.0),
+                    ));
                 }
             }
             if t.state_freshness(now, &l).is_fresh() {
@@ -271,7 +308,12 @@ impl FleetModel {
                     && s.autopilot.armed
                     && !g.contains(s.position_enu_m[0], s.position_enu_m[1])
                 {
-                    raised.push((Some(t.mav), Severity::Critical, "fence.outside", format!("{}: outside the geofence", t.mav)));
+                    raised.push((
+                        Some(t.mav),
+                        Severity::Critical,
+                        "fence.outside",
+                        format!("{}: outside the geofence", t.mav),
+                    ));
                 }
             }
         }
@@ -282,7 +324,12 @@ impl FleetModel {
                 // Two MAVs on the ground next to each other are no hazard: only when one is airborne.
                 let airborne = pa[2] > 1.0 || pb[2] > 1.0;
                 if d < min_sep && airborne {
-                    raised.push((None, Severity::Critical, "separation", format!("{a}–{b} separation {d:.1} m < {min_sep:.1} m")));
+                    raised.push((
+                        None,
+                        Severity::Critical,
+                        "separation",
+                        format!("{a}–{b} separation {d:.1} m < {min_sep:.1} m"),
+                    ));
                 }
             }
         }
@@ -290,7 +337,12 @@ impl FleetModel {
         if tracking {
             self.person_was_tracked = true;
         } else if self.person_was_tracked {
-            raised.push((None, Severity::Warning, "person.lost", "person lost: no MAV is tracking".into()));
+            raised.push((
+                None,
+                Severity::Warning,
+                "person.lost",
+                "person lost: no MAV is tracking".into(),
+            ));
         }
         for (mav, sev, code, text) in raised {
             self.alerts.raise(now, mav, sev, code, &text);
@@ -365,14 +417,20 @@ mod tests {
         for s in [a, b, c] {
             m.apply(Incoming::State(s), t(0.0));
         }
-        m.apply(Incoming::Estimate(estimate(1, TrackStatus::Tracking, [5.0, 5.0, 0.0])), t(0.0));
+        m.apply(
+            Incoming::Estimate(estimate(1, TrackStatus::Tracking, [5.0, 5.0, 0.0])),
+            t(0.0),
+        );
         m.evaluate(t(0.1));
         let codes: Vec<&str> = m.alerts.newest_first().map(|a| a.code.as_str()).collect();
         for want in ["battery.low", "separation", "fence.outside"] {
             assert!(codes.contains(&want), "{want} missing from {codes:?}");
         }
         assert!(!codes.contains(&"person.lost"));
-        m.apply(Incoming::Estimate(estimate(1, TrackStatus::Coasting, [5.0, 5.0, 0.0])), t(0.2));
+        m.apply(
+            Incoming::Estimate(estimate(1, TrackStatus::Coasting, [5.0, 5.0, 0.0])),
+            t(0.2),
+        );
         m.evaluate(t(0.3));
         assert!(m.alerts.newest_first().any(|a| a.code == "person.lost"));
     }
@@ -390,9 +448,18 @@ mod tests {
         }
         assert_eq!(m.alerts.len(), 1);
         let e = m.alerts.newest_first().next().unwrap();
-        assert_eq!((e.mav, e.text.as_str(), e.count), (Some(MavId(2)), "mav2: disk full", 5));
-        m.apply(Incoming::Estimate(estimate(1, TrackStatus::Tracking, [1.0, 0.0, 0.0])), t(5.0));
-        m.apply(Incoming::Estimate(estimate(2, TrackStatus::Coasting, [9.0, 0.0, 0.0])), t(5.1));
+        assert_eq!(
+            (e.mav, e.text.as_str(), e.count),
+            (Some(MavId(2)), "mav2: disk full", 5)
+        );
+        m.apply(
+            Incoming::Estimate(estimate(1, TrackStatus::Tracking, [1.0, 0.0, 0.0])),
+            t(5.0),
+        );
+        m.apply(
+            Incoming::Estimate(estimate(2, TrackStatus::Coasting, [9.0, 0.0, 0.0])),
+            t(5.1),
+        );
         assert_eq!(m.person(t(5.2)).unwrap().producer, MavId(1));
         assert!(m.person(t(20.0)).is_none(), "stale estimates are not shown");
     }

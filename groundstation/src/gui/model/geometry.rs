@@ -22,7 +22,11 @@ pub fn camera_footprint_en_m(pose: &WirePose, intrinsics: &Intrinsics, ground_up
         let horizontal = (ray.x * ray.x + ray.y * ray.y).sqrt();
         let p = if ray.z < -1e-6 && drop_m > 0.0 {
             let t = drop_m / -ray.z;
-            let t = if horizontal * t > FOOTPRINT_MAX_RANGE_M { FOOTPRINT_MAX_RANGE_M / horizontal } else { t };
+            let t = if horizontal * t > FOOTPRINT_MAX_RANGE_M {
+                FOOTPRINT_MAX_RANGE_M / horizontal
+            } else {
+                t
+            };
             origin + ray * t
         } else if horizontal > 1e-9 {
             origin + ray * (FOOTPRINT_MAX_RANGE_M / horizontal)
@@ -43,7 +47,11 @@ pub fn covariance_ellipse(cov_en_m2: [[f64; 2]; 2], k_sigma: f64) -> Option<(f64
     }
     let sym = (m + m.transpose()) * 0.5;
     let eig = sym.symmetric_eigen();
-    let (i_major, i_minor) = if eig.eigenvalues[0] >= eig.eigenvalues[1] { (0, 1) } else { (1, 0) };
+    let (i_major, i_minor) = if eig.eigenvalues[0] >= eig.eigenvalues[1] {
+        (0, 1)
+    } else {
+        (1, 0)
+    };
     let (l_major, l_minor) = (eig.eigenvalues[i_major], eig.eigenvalues[i_minor]);
     if l_minor < -1e-9 {
         return None;
@@ -90,7 +98,10 @@ mod tests {
             .to_wire();
         let fp = camera_footprint_en_m(&pose, &intr, 0.0).unwrap();
         for p in fp {
-            assert!((p[0] * p[0] + p[1] * p[1]).sqrt() <= FOOTPRINT_MAX_RANGE_M + 1e-6, "{p:?}");
+            assert!(
+                (p[0] * p[0] + p[1] * p[1]).sqrt() <= FOOTPRINT_MAX_RANGE_M + 1e-6,
+                "{p:?}"
+            );
         }
     }
 

@@ -31,8 +31,12 @@ impl Default for StaleLimits {
 pub enum Freshness {
     /// Never received.
     Missing,
-    Fresh { age_s: f64 },
-    Stale { age_s: f64 },
+    Fresh {
+        age_s: f64,
+    },
+    Stale {
+        age_s: f64,
+    },
 }
 
 impl Freshness {
@@ -84,6 +88,9 @@ mod tests {
         let s = Freshness::of(Some(t(2.0)), t(5.0), 1.0);
         assert_eq!(s, Freshness::Stale { age_s: 3.0 });
         assert_eq!(s.label(), "stale 3.0 s");
-        assert_eq!(Freshness::of(Some(t(6.0)), t(5.0), 1.0), Freshness::Fresh { age_s: 0.0 });
+        assert_eq!(
+            Freshness::of(Some(t(6.0)), t(5.0), 1.0),
+            Freshness::Fresh { age_s: 0.0 }
+        );
     }
 }

@@ -65,8 +65,14 @@ impl AfterFlight {
         match spawned {
             Ok(mut child) => {
                 for pipe in [
-                    child.stdout.take().map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
-                    child.stderr.take().map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
+                    child
+                        .stdout
+                        .take()
+                        .map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
+                    child
+                        .stderr
+                        .take()
+                        .map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
                 ]
                 .into_iter()
                 .flatten()
@@ -109,7 +115,11 @@ impl AfterFlight {
         let mut start = None;
         for s in &self.sessions {
             ui.horizontal(|ui| {
-                ui.label(s.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default());
+                ui.label(
+                    s.file_name()
+                        .map(|n| n.to_string_lossy().to_string())
+                        .unwrap_or_default(),
+                );
                 if ui.add_enabled(!running, egui::Button::new("Fit")).clicked() {
                     start = Some(s.clone());
                 }
@@ -139,11 +149,14 @@ impl AfterFlight {
                 }
             }
             let lines = job.lines.lock().map(|v| v.clone()).unwrap_or_default();
-            egui::ScrollArea::vertical().stick_to_bottom(true).max_height(300.0).show(ui, |ui| {
-                for l in lines.iter().rev().take(200).rev() {
-                    ui.monospace(l);
-                }
-            });
+            egui::ScrollArea::vertical()
+                .stick_to_bottom(true)
+                .max_height(300.0)
+                .show(ui, |ui| {
+                    for l in lines.iter().rev().take(200).rev() {
+                        ui.monospace(l);
+                    }
+                });
         }
     }
 }

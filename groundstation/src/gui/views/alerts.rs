@@ -31,10 +31,19 @@ pub fn list(ui: &mut egui::Ui, model: &FleetModel, now: Timestamp) {
         if !a.is_active(now) {
             color = color.gamma_multiply(0.6);
         }
-        let repeat = if a.count > 1 { format!(" ×{}", a.count) } else { String::new() };
+        let repeat = if a.count > 1 {
+            format!(" ×{}", a.count)
+        } else {
+            String::new()
+        };
         ui.colored_label(
             color,
-            format!("{} {mav} {}: {}{repeat}", clock_label(a.first_seen), severity_label(a.severity), a.text),
+            format!(
+                "{} {mav} {}: {}{repeat}",
+                clock_label(a.first_seen),
+                severity_label(a.severity),
+                a.text
+            ),
         );
     }
 }

@@ -48,7 +48,12 @@ fn default_session(now: Timestamp) -> String {
 
 /// Draw the panel; returns a command to send right away (record commands, or none: flight
 /// commands go to `controls.confirm` first).
-pub fn show(ui: &mut egui::Ui, model: &FleetModel, c: &mut Controls, now: Timestamp) -> Option<(CommandKind, CommandTarget)> {
+pub fn show(
+    ui: &mut egui::Ui,
+    model: &FleetModel,
+    c: &mut Controls,
+    now: Timestamp,
+) -> Option<(CommandKind, CommandTarget)> {
     ui.heading("Commands");
     ui.horizontal_wrapped(|ui| {
         ui.label("Target:");
@@ -109,7 +114,11 @@ pub fn show(ui: &mut egui::Ui, model: &FleetModel, c: &mut Controls, now: Timest
     });
     ui.horizontal(|ui| {
         ui.label("Session:");
-        ui.add(egui::TextEdit::singleline(&mut c.session_name).hint_text("auto").desired_width(140.0));
+        ui.add(
+            egui::TextEdit::singleline(&mut c.session_name)
+                .hint_text("auto")
+                .desired_width(140.0),
+        );
     });
     let mut now_send = None;
     ui.horizontal(|ui| {
@@ -143,7 +152,14 @@ pub fn show(ui: &mut egui::Ui, model: &FleetModel, c: &mut Controls, now: Timest
     ui.heading("Acknowledgements");
     for cmd in model.commands.newest_first().take(8) {
         let age = now.seconds_since(cmd.sent).max(0.0);
-        ui.label(egui::RichText::new(format!("{} → {} ({age:.0} s ago)", cmd.label, target_label(cmd.command.target))).strong());
+        ui.label(
+            egui::RichText::new(format!(
+                "{} → {} ({age:.0} s ago)",
+                cmd.label,
+                target_label(cmd.command.target)
+            ))
+            .strong(),
+        );
         for (mav, v) in cmd.views(now) {
             let color = match &v {
                 AckView::Accepted | AckView::Completed => egui::Color32::from_rgb(90, 200, 90),

@@ -66,7 +66,11 @@ impl MapView {
         let mut pts: Vec<[f64; 2]> = model
             .mavs
             .values()
-            .filter_map(|t| t.state.as_ref().map(|s| [s.value.position_enu_m[0], s.value.position_enu_m[1]]))
+            .filter_map(|t| {
+                t.state
+                    .as_ref()
+                    .map(|s| [s.value.position_enu_m[0], s.value.position_enu_m[1]])
+            })
             .collect();
         if let Some(p) = model.person(now) {
             pts.push([p.position_enu_m[0], p.position_enu_m[1]]);
@@ -101,10 +105,15 @@ impl MapView {
             self.user_moved = true;
         }
         if resp.hovered() {
-            let (scroll, zoom, pointer) = ui.input(|i| (i.smooth_scroll_delta.y, i.zoom_delta(), i.pointer.hover_pos()));
+            let (scroll, zoom, pointer) =
+                ui.input(|i| (i.smooth_scroll_delta.y, i.zoom_delta(), i.pointer.hover_pos()));
             let factor = zoom as f64 * (-(scroll as f64) * 0.002).exp();
             if (factor - 1.0).abs() > 1e-4 {
-                let xf = Xf { center: rect.center(), c: self.center_en_m, mpp: self.metres_per_point };
+                let xf = Xf {
+                    center: rect.center(),
+                    c: self.center_en_m,
+                    mpp: self.metres_per_point,
+                };
                 let p = pointer.unwrap_or(rect.center());
                 let w = xf.to_world(p);
                 self.metres_per_point = (self.metres_per_point / factor).clamp(0.005, 20.0);
@@ -139,7 +148,10 @@ impl MapView {
                     north_min_m,
                     north_max_m,
                 } => {
-                    let r = egui::Rect::from_two_pos(xf.to_screen(east_min_m, north_min_m), xf.to_screen(east_max_m, north_max_m));
+                    let r = egui::Rect::from_two_pos(
+                        xf.to_screen(east_min_m, north_min_m),
+                        xf.to_screen(east_max_m, north_max_m),
+                    );
                     painter.rect_stroke(r, 0.0, fence, egui::StrokeKind::Middle);
                 }
             }
@@ -147,7 +159,13 @@ impl MapView {
         if let Some(p) = model.ground_station_enu_m {
             let s = xf.to_screen(p[0], p[1]);
             painter.rect_filled(egui::Rect::from_center_size(s, vec2(10.0, 10.0)), 1.0, Color32::WHITE);
-            painter.text(s + vec2(8.0, 0.0), egui::Align2::LEFT_CENTER, "GCS", egui::FontId::proportional(12.0), Color32::WHITE);
+            painter.text(
+                s + vec2(8.0, 0.0),
+                egui::Align2::LEFT_CENTER,
+                "GCS",
+                egui::FontId::proportional(12.0),
+                Color32::WHITE,
+            );
         }
 
         // Person: track, formation circle, 2σ ellipse, position.
@@ -164,7 +182,10 @@ impl MapView {
                 (model.formation.radius_m / xf.mpp) as f32,
                 Stroke::new(1.0, Color32::from_rgb(200, 200, 120)),
             );
-            let cov = [[p.covariance[0][0], p.covariance[0][1]], [p.covariance[1][0], p.covariance[1][1]]];
+            let cov = [
+                [p.covariance[0][0], p.covariance[0][1]],
+                [p.covariance[1][0], p.covariance[1][1]],
+            ];
             if let Some((a, b, ang)) = covariance_ellipse(cov, 2.0) {
                 let pts: Vec<Pos2> = (0..48)
                     .map(|i| {
@@ -178,7 +199,11 @@ impl MapView {
                     .collect();
                 painter.add(Shape::closed_line(pts, Stroke::new(1.5, PERSON)));
             }
-            let fill = if p.status == TrackStatus::Tracking { PERSON } else { PERSON.gamma_multiply(0.4) };
+            let fill = if p.status == TrackStatus::Tracking {
+                PERSON
+            } else {
+                PERSON.gamma_multiply(0.4)
+            };
             painter.circle_filled(c, 5.0, fill);
             painter.text(
                 c + vec2(8.0, -8.0),
@@ -200,13 +225,20 @@ impl MapView {
             if let Some(plan) = &t.plan
                 && plan.value.points.len() >= 2
             {
-                let pts: Vec<Pos2> = plan.value.points.iter().map(|q| xf.to_screen(q.position_enu_m[0], q.position_enu_m[1])).collect();
+                let pts: Vec<Pos2> = plan
+                    .value
+                    .points
+                    .iter()
+                    .map(|q| xf.to_screen(q.position_enu_m[0], q.position_enu_m[1]))
+                    .collect();
                 painter.add(Shape::dashed_line(&pts, Stroke::new(1.5, color), 4.0, 3.0));
             }
             // Camera footprint: the pose of the newest detections, else the mount on the current attitude.
             if let Some(cal) = &t.calibration {
                 let pose = match &t.detections {
-                    Some(d) if now.seconds_since(d.received) <= model.limits.perception_stale_s => Some(d.value.camera_pose),
+                    Some(d) if now.seconds_since(d.received) <= model.limits.perception_stale_s => {
+                        Some(d.value.camera_pose)
+                    }
                     _ => s.value.attitude.to_rot().map(|r| {
                         cal.mount
                             .camera_pose(&nalgebra::Vector3::from(s.value.position_enu_m), &r)
@@ -215,12 +247,21 @@ impl MapView {
                 };
                 if let Some(fp) = pose.and_then(|p| camera_footprint_en_m(&p, &cal.intrinsics, ground_up_m)) {
                     let pts: Vec<Pos2> = fp.iter().map(|q| xf.to_screen(q[0], q[1])).collect();
-                    painter.add(Shape::convex_polygon(pts, color.gamma_multiply(0.08), Stroke::new(1.0, color.gamma_multiply(0.6))));
+                    painter.add(Shape::convex_polygon(
+                        pts,
+                        color.gamma_multiply(0.08),
+                        Stroke::new(1.0, color.gamma_multiply(0.6)),
+                    ));
                 }
             }
             let p = s.value.position_enu_m;
             let c = xf.to_screen(p[0], p[1]);
-            let yaw = s.value.attitude.to_rot().map(|r| frd_euler_from_enu(&r).2).unwrap_or(0.0);
+            let yaw = s
+                .value
+                .attitude
+                .to_rot()
+                .map(|r| frd_euler_from_enu(&r).2)
+                .unwrap_or(0.0);
             // NED yaw: 0 = north, clockwise; on screen north is up.
             let fwd = vec2(yaw.sin() as f32, -(yaw.cos() as f32));
             let side = vec2(-fwd.y, fwd.x);
@@ -258,7 +299,13 @@ impl MapView {
             let x = xf.to_screen(e, 0.0).x;
             let s = if e.abs() < step * 1e-6 { axis } else { minor };
             painter.line_segment([pos2(x, rect.top()), pos2(x, rect.bottom())], s);
-            painter.text(pos2(x + 2.0, rect.top() + 2.0), egui::Align2::LEFT_TOP, format!("{e:.0}"), font.clone(), Color32::from_gray(110));
+            painter.text(
+                pos2(x + 2.0, rect.top() + 2.0),
+                egui::Align2::LEFT_TOP,
+                format!("{e:.0}"),
+                font.clone(),
+                Color32::from_gray(110),
+            );
             e += step;
         }
         let mut n = (lo[1] / step).floor() * step;
@@ -266,10 +313,22 @@ impl MapView {
             let y = xf.to_screen(0.0, n).y;
             let s = if n.abs() < step * 1e-6 { axis } else { minor };
             painter.line_segment([pos2(rect.left(), y), pos2(rect.right(), y)], s);
-            painter.text(pos2(rect.left() + 2.0, y - 2.0), egui::Align2::LEFT_BOTTOM, format!("{n:.0}"), font.clone(), Color32::from_gray(110));
+            painter.text(
+                pos2(rect.left() + 2.0, y - 2.0),
+                egui::Align2::LEFT_BOTTOM,
+                format!("{n:.0}"),
+                font.clone(),
+                Color32::from_gray(110),
+            );
             n += step;
         }
-        painter.text(rect.right_top() + vec2(-8.0, 8.0), egui::Align2::RIGHT_TOP, "N ↑", egui::FontId::proportional(14.0), Color32::from_gray(200));
+        painter.text(
+            rect.right_top() + vec2(-8.0, 8.0),
+            egui::Align2::RIGHT_TOP,
+            "N ↑",
+            egui::FontId::proportional(14.0),
+            Color32::from_gray(200),
+        );
     }
 }
 
@@ -287,7 +346,11 @@ mod tests {
 
     #[test]
     fn screen_and_world_round_trip() {
-        let xf = Xf { center: pos2(100.0, 100.0), c: [5.0, -3.0], mpp: 0.5 };
+        let xf = Xf {
+            center: pos2(100.0, 100.0),
+            c: [5.0, -3.0],
+            mpp: 0.5,
+        };
         let p = xf.to_screen(10.0, 2.0);
         assert_eq!(p, pos2(110.0, 90.0), "east is right, north is up");
         let w = xf.to_world(p);

@@ -5,7 +5,7 @@ use aircap_protocol::frames::frd_euler_from_enu;
 use aircap_protocol::{AutopilotFamily, Timestamp};
 
 use super::style::{STALE, mav_color};
-use crate::gui::model::{Freshness, FleetModel, MavTrack};
+use crate::gui::model::{FleetModel, Freshness, MavTrack};
 
 pub fn show_all(ui: &mut egui::Ui, model: &FleetModel, now: Timestamp) {
     ui.heading("MAVs");
@@ -40,7 +40,12 @@ pub fn show(ui: &mut egui::Ui, model: &FleetModel, t: &MavTrack, now: Timestamp)
         Freshness::Missing => "none",
     };
     ui.horizontal(|ui| {
-        ui.label(egui::RichText::new(t.mav.to_string()).strong().size(16.0).color(mav_color(t.mav)));
+        ui.label(
+            egui::RichText::new(t.mav.to_string())
+                .strong()
+                .size(16.0)
+                .color(mav_color(t.mav)),
+        );
         let c = match link_word {
             "ok" => egui::Color32::from_rgb(90, 200, 90),
             "stale" => egui::Color32::from_rgb(255, 190, 40),
@@ -48,8 +53,16 @@ pub fn show(ui: &mut egui::Ui, model: &FleetModel, t: &MavTrack, now: Timestamp)
         };
         ui.colored_label(c, format!("{} link: {link_word}", t.mav));
     });
-    row(ui, state_f.is_fresh(), format!("{} state age: {}", t.mav, state_f.label()));
-    row(ui, hb_f.is_fresh(), format!("{} heartbeat age: {}", t.mav, hb_f.label()));
+    row(
+        ui,
+        state_f.is_fresh(),
+        format!("{} state age: {}", t.mav, state_f.label()),
+    );
+    row(
+        ui,
+        hb_f.is_fresh(),
+        format!("{} heartbeat age: {}", t.mav, hb_f.label()),
+    );
 
     if let Some(s) = &t.state {
         let s = &s.value;
@@ -74,13 +87,21 @@ pub fn show(ui: &mut egui::Ui, model: &FleetModel, t: &MavTrack, now: Timestamp)
         } else {
             format!("autopilot link LOST ({:.1} s)", s.link.autopilot_silence_s)
         };
-        row(ui, fresh, format!("{ap_link}, {} MAVLink errors", s.link.mavlink_errors));
+        row(
+            ui,
+            fresh,
+            format!("{ap_link}, {} MAVLink errors", s.link.mavlink_errors),
+        );
         let pct = s
             .battery
             .remaining_frac
             .map(|f| format!(", {:.0} %", f * 100.0))
             .unwrap_or_default();
-        row(ui, fresh, format!("{} battery: {:.1} V{pct}", t.mav, s.battery.voltage_v));
+        row(
+            ui,
+            fresh,
+            format!("{} battery: {:.1} V{pct}", t.mav, s.battery.voltage_v),
+        );
         let acc = |a: Option<f64>| a.map(|v| format!("{v:.1} m")).unwrap_or_else(|| "?".into());
         row(
             ui,
@@ -124,11 +145,7 @@ pub fn show(ui: &mut egui::Ui, model: &FleetModel, t: &MavTrack, now: Timestamp)
         row(
             ui,
             fresh,
-            format!(
-                "{} recording: {}",
-                t.mav,
-                if h.recording { "RECORDING" } else { "off" }
-            ),
+            format!("{} recording: {}", t.mav, if h.recording { "RECORDING" } else { "off" }),
         );
     }
     let det_fresh = t

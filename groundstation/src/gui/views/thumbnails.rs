@@ -29,7 +29,8 @@ impl ThumbnailCache {
     fn texture(&mut self, ctx: &egui::Context, th: &Thumbnail) -> &Result<egui::TextureHandle, String> {
         let stale = self.textures.get(&th.mav).is_none_or(|(seq, _)| *seq != th.seq);
         if stale {
-            let tex = decode(th).map(|img| ctx.load_texture(format!("thumb-{}", th.mav), img, egui::TextureOptions::LINEAR));
+            let tex =
+                decode(th).map(|img| ctx.load_texture(format!("thumb-{}", th.mav), img, egui::TextureOptions::LINEAR));
             self.textures.insert(th.mav, (th.seq, tex));
         }
         &self.textures[&th.mav].1
@@ -45,7 +46,11 @@ impl ThumbnailCache {
                 let stale = age > model.limits.perception_stale_s;
                 ui.vertical(|ui| {
                     let title = format!("{} camera {age:.1} s", t.mav);
-                    ui.label(egui::RichText::new(title).color(if stale { super::style::STALE } else { mav_color(t.mav) }));
+                    ui.label(egui::RichText::new(title).color(if stale {
+                        super::style::STALE
+                    } else {
+                        mav_color(t.mav)
+                    }));
                     let h = (ui.available_height() - 4.0).clamp(60.0, 240.0);
                     let th = &th.value;
                     let w = h * th.width_px as f32 / th.height_px.max(1) as f32;
@@ -64,10 +69,20 @@ impl ThumbnailCache {
                             };
                             let painter = ui.painter().with_clip_rect(r);
                             if let Some(roi) = &th.roi {
-                                painter.rect_stroke(to_rect(roi), 0.0, Stroke::new(1.0, Color32::YELLOW), egui::StrokeKind::Middle);
+                                painter.rect_stroke(
+                                    to_rect(roi),
+                                    0.0,
+                                    Stroke::new(1.0, Color32::YELLOW),
+                                    egui::StrokeKind::Middle,
+                                );
                             }
                             for d in &th.detections {
-                                painter.rect_stroke(to_rect(&d.rect), 0.0, Stroke::new(2.0, Color32::GREEN), egui::StrokeKind::Middle);
+                                painter.rect_stroke(
+                                    to_rect(&d.rect),
+                                    0.0,
+                                    Stroke::new(2.0, Color32::GREEN),
+                                    egui::StrokeKind::Middle,
+                                );
                             }
                         }
                         Err(e) => {
