@@ -266,9 +266,12 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         let rec = recorder.clone();
         let frame_id = cfg.camera.name.clone();
         let (captured, skipped) = (frames_captured.clone(), frames_detector_skipped.clone());
+        // Operator thumbnails (≈ 2 Hz, small JPEG): off the control path, see crate::thumbnail.
+        let mut thumbs = crate::thumbnail::spawn(&session, &keys, mav, Default::default()).await?;
         tokio::spawn(async move {
             while let Some(f) = frx.recv().await {
                 captured.fetch_add(1, Ordering::Relaxed);
+                thumbs.offer(&f);
                 // CPU policy: the recorder takes every frame first (it never starves); the
                 // detector gets a frame only when it is ready for one and skips the rest.
                 if let Some(r) = lock(&rec).as_ref() {

@@ -3,7 +3,7 @@
 //! Pure cores (no I/O, no clocks, no tokio): [`mission`], [`safety`], and the perception
 //! loop core [`perception::loop_core`]; the CDT filter, the detectors and the box/3D geometry
 //! are the `aircap-perception` crate's (re-exported as [`cdt`] and under [`perception`]).
-//! Thin async shells: [`autopilot`], [`camera`], [`recording`], [`sharing`], [`daemon`].
+//! Thin async shells: [`autopilot`], [`camera`], [`recording`], [`sharing`], [`thumbnail`], [`daemon`].
 
 pub mod autopilot;
 pub mod camera;
@@ -19,6 +19,7 @@ pub mod perception;
 pub mod recording;
 pub mod safety;
 pub mod sharing;
+pub mod thumbnail;
 
 /// The CDT filter lives in `aircap-perception` (the offline job reuses it); re-exported so
 /// that `crate::cdt::…` paths keep working.

@@ -39,10 +39,11 @@ pub enum MessageKind {
     FormationSettings = 12,
     SignedCommand = 13,
     SignedAck = 14,
+    Thumbnail = 15,
 }
 
 impl MessageKind {
-    pub const ALL: [MessageKind; 14] = [
+    pub const ALL: [MessageKind; 15] = [
         MessageKind::VehicleState,
         MessageKind::PersonDetections,
         MessageKind::PersonEstimate,
@@ -57,6 +58,7 @@ impl MessageKind {
         MessageKind::FormationSettings,
         MessageKind::SignedCommand,
         MessageKind::SignedAck,
+        MessageKind::Thumbnail,
     ];
 
     pub fn from_code(code: u8) -> Option<Self> {
@@ -107,6 +109,7 @@ wire!(
     FormationSettings,
     SignedCommand,
     SignedAck,
+    Thumbnail,
 );
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
