@@ -18,11 +18,22 @@ if ((${#missing[@]})); then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
 
+# The independent-implementation tests (pymavlink, the Python mcap reader) need python3 + pip;
+# they fail, not skip, without them. Installed from Debian only when no python3 is on PATH.
+if ! command -v python3 >/dev/null 2>&1 || ! python3 -m pip --version >/dev/null 2>&1; then
+  echo "[setup] apt-get install python3 python3-pip"
+  SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq python3 python3-pip >/dev/null
+fi
+
 req=scripts/requirements-test.txt
 stamp="$HOME/.cache/aircap/requirements-test.sha256"
 if [[ -f $req ]] && [[ "$(cat "$stamp" 2>/dev/null)" != "$(sha256sum "$req" | cut -d' ' -f1)" ]]; then
   echo "[setup] pip install -r $req"
-  python3 -m pip install --disable-pip-version-check -q -r "$req"
+  # Debian's own python3 is "externally managed" (PEP 668): a test machine's tools go in anyway.
+  python3 -m pip install --disable-pip-version-check -q -r "$req" \
+    || python3 -m pip install --disable-pip-version-check -q --break-system-packages -r "$req"
   mkdir -p "$(dirname "$stamp")"; sha256sum "$req" | cut -d' ' -f1 > "$stamp"
 fi
 

@@ -1,7 +1,7 @@
 //! Landmarks regressed from the model's mesh (`coco_regressor`, `coco_foot_regressor`): loading,
 //! typed errors, the keypoint sources built from them, and how closely the rigid joint-frame
 //! offset follows the skinned mesh — exactly on generated files (landmark vertices skinned to one
-//! joint), within a measured bound on the prepared anny body when `models/cache` has it.
+//! joint), within a measured bound on the prepared anny body (`models/cache`, required).
 
 #[path = "support/smpl_fixture.rs"]
 mod smpl_fixture;
@@ -254,21 +254,22 @@ fn malformed_regressors_name_the_key() {
     }
 }
 
-/// The prepared anny files, when `scripts/prepare-models.sh` has made them.
+/// The prepared anny files. `scripts/setup.sh` (the test command's set-up) prepares both; a
+/// missing one fails the test instead of looping over nothing.
 fn prepared_anny() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/cache/body");
-    let found: Vec<PathBuf> = ["anny_smpl_layout.npz", "anny_smpl_layout_lowres.npz"]
+    let files: Vec<PathBuf> = ["anny_smpl_layout.npz", "anny_smpl_layout_lowres.npz"]
         .iter()
         .map(|f| dir.join(f))
-        .filter(|p| p.exists())
         .collect();
-    if found.is_empty() {
-        eprintln!(
-            "SKIPPED: no prepared anny body in {} (run scripts/prepare-models.sh)",
-            dir.display()
+    for p in &files {
+        assert!(
+            p.is_file(),
+            "{} is missing: run scripts/prepare-models.sh (scripts/setup.sh runs it) to prepare the anny body",
+            p.display()
         );
     }
-    found
+    files
 }
 
 /// The real anny mesh: face offsets are anatomically plausible, and the rigid offsets follow the

@@ -10,16 +10,20 @@ use aircap_groundstation::fit::sequence::{SequenceConfig, fit_sequence};
 use aircap_groundstation::fit::synthetic::{SyntheticConfig, SyntheticSequence, generate};
 use aircap_groundstation::fit::{FitConfig, FrameFit, FrameFitter, Solver};
 
-/// The default prior, fitted on the prepared DeepMimic clips when present: the synthetic motion
-/// (the procedural walk) is then not the prior's training data.
+/// The default prior, fitted on the prepared DeepMimic clips: the synthetic motion (the
+/// procedural walk) is then not the prior's training data. The procedural fallback would be
+/// fitted on the test motion itself and flatter every accuracy number, so it fails the test
+/// (`scripts/setup.sh` prepares the clips).
 fn held_out_prior(m: &BodyModel) -> GaussianPosePrior {
     let cache = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/cache");
     let (prior, training) = GaussianPosePrior::default_for_model(m, &cache);
     match training {
         PriorTraining::DeepMimic { frames, .. } => assert!(frames > 100, "{}", prior.source),
-        PriorTraining::Procedural { reason } => {
-            eprintln!("WARNING: models/cache missing ({reason}); the prior is fitted on the test motion")
-        }
+        PriorTraining::Procedural { reason } => panic!(
+            "the DeepMimic clips in {} are unusable ({reason}): the prior would be fitted on the test motion itself; \
+             run scripts/prepare-models.sh (scripts/setup.sh runs it)",
+            cache.display()
+        ),
     }
     prior
 }

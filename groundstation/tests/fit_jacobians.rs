@@ -44,15 +44,17 @@ fn keypoint_jacobians_match_finite_differences_with_mesh_landmarks() {
     check_keypoint_jacobians(&m);
 }
 
-/// The prepared anny body (mesh-regressed face and feet), when `models/cache` has it.
+/// The prepared anny body (mesh-regressed face and feet). `scripts/setup.sh` (the test command's
+/// set-up) prepares it; a missing file fails the test instead of passing without checking.
 #[test]
 fn keypoint_jacobians_match_finite_differences_on_prepared_anny() {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/cache/body/anny_smpl_layout_lowres.npz");
-    if !path.exists() {
-        eprintln!("SKIPPED: {} missing (run scripts/prepare-models.sh)", path.display());
-        return;
-    }
+    assert!(
+        path.is_file(),
+        "{} is missing: run scripts/prepare-models.sh (scripts/setup.sh runs it) to prepare the anny body",
+        path.display()
+    );
     let m = BodyModel::load_smpl_npz(&path).unwrap();
     assert!(m.landmark_regressor("left_heel").is_some());
     check_keypoint_jacobians(&m);

@@ -19,13 +19,14 @@ fn free_udp_port() -> u16 {
 #[test]
 fn pymavlink_flies_arm_guided_takeoff_goto_land() {
     let root = workspace_root();
-    let python = match Command::new("python3").arg("--version").output() {
-        Ok(o) if o.status.success() => "python3",
-        _ => {
-            eprintln!("\n\n!!! SKIPPING hil_pymavlink: python3 is not installed on this machine !!!\n\n");
-            return;
-        }
-    };
+    // python3 and pymavlink are prerequisites of the test command (scripts/setup.sh installs
+    // them): missing, the test fails naming the fix rather than passing without a check.
+    let python = "python3";
+    let version = Command::new(python).arg("--version").output();
+    assert!(
+        version.as_ref().is_ok_and(|o| o.status.success()),
+        "python3 is not runnable ({version:?}): install it (Debian: apt-get install python3 python3-pip) and run scripts/setup.sh"
+    );
     let probe = Command::new(python)
         .args(["-c", "import pymavlink"])
         .output()
