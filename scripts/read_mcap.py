@@ -3,9 +3,11 @@
 
 Usage: read_mcap.py FILE [--json] [--expect-image-hz HZ --duration-s S] [--min-pose-hz HZ]
 
-Prints per-topic counts, schema names and rates. Reads files without a summary (a recording
-killed mid-way) up to the last complete record and reports `truncated`. With expectations
-given, exits 1 when they are not met:
+Prints per-topic counts, schema names and rates, read in the reader's default mode
+(`make_reader(f).iter_messages()`). A recording killed mid-way reads like any other (the
+recorder keeps a provisional footer at the end of the file). A torn file (killed inside a
+write; `aircap-companion recover FILE` repairs it) is read linearly up to the last complete
+record and reported `truncated`. With expectations given, exits 1 when they are not met:
   * images: count within 2 % of HZ × S,
   * poses (/vehicle/pose): rate ≥ the minimum.
 """
@@ -14,33 +16,50 @@ import argparse
 import json
 import sys
 
-from mcap.reader import NonSeekingReader  # pip install mcap
+from mcap.reader import NonSeekingReader, make_reader  # pip install mcap
+
+
+def _count(topics, schema, channel, message):
+    t = topics.setdefault(
+        channel.topic,
+        {"schema": schema.name if schema else "", "encoding": channel.message_encoding, "count": 0, "first_ns": None, "last_ns": None},
+    )
+    t["count"] += 1
+    ns = message.log_time
+    t["first_ns"] = ns if t["first_ns"] is None else min(t["first_ns"], ns)
+    t["last_ns"] = ns if t["last_ns"] is None else max(t["last_ns"], ns)
 
 
 def read(path):
+    """Counts in the reader's default mode (what Foxglove-side tools and a field crew's script
+    do). If that fails (a torn file), counts what an unordered linear read salvages and reports
+    `truncated`; `aircap-companion recover FILE` then repairs the file."""
     topics = {}
     truncated = False
-    with open(path, "rb") as f:
-        reader = NonSeekingReader(f, validate_crcs=True)
-        try:
-            for schema, channel, message in reader.iter_messages():
-                t = topics.setdefault(
-                    channel.topic,
-                    {"schema": schema.name if schema else "", "encoding": channel.message_encoding, "count": 0, "first_ns": None, "last_ns": None},
-                )
-                t["count"] += 1
-                ns = message.log_time
-                t["first_ns"] = ns if t["first_ns"] is None else min(t["first_ns"], ns)
-                t["last_ns"] = ns if t["last_ns"] is None else max(t["last_ns"], ns)
-        except Exception as e:  # a torn tail after kill -9
-            truncated = True
-            topics.setdefault("_error", {"schema": "", "encoding": "", "count": 0, "first_ns": None, "last_ns": None, "error": repr(e)})
+    summary = False
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            summary = reader.get_summary() is not None
+        with open(path, "rb") as f:
+            for schema, channel, message in make_reader(f, validate_crcs=True).iter_messages():
+                _count(topics, schema, channel, message)
+    except Exception as e:
+        truncated = True
+        topics = {"_error": {"schema": "", "encoding": "", "count": 0, "first_ns": None, "last_ns": None, "error": repr(e)}}
+        with open(path, "rb") as f:
+            try:
+                for schema, channel, message in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False):
+                    _count(topics, schema, channel, message)
+            except Exception:  # the torn tail itself
+                pass
     for t in topics.values():
         if t["count"] > 1 and t["last_ns"] > t["first_ns"]:
             t["rate_hz"] = (t["count"] - 1) / ((t["last_ns"] - t["first_ns"]) * 1e-9)
         else:
             t["rate_hz"] = None
-    return {"file": path, "truncated": truncated, "topics": topics}
+    total = sum(t["count"] for t in topics.values())
+    return {"file": path, "truncated": truncated, "summary": summary, "messages": total, "topics": topics}
 
 
 def main():
@@ -70,7 +89,7 @@ def main():
     if a.json:
         print(json.dumps(r, indent=1))
     else:
-        print(f"{a.file}: truncated={r['truncated']}")
+        print(f"{a.file}: {r['messages']} messages, summary={r['summary']}, truncated={r['truncated']}")
         for name, t in sorted(r["topics"].items()):
             rate = f"{t['rate_hz']:.1f} Hz" if t.get("rate_hz") else "-"
             print(f"  {name:28s} {t['schema']:28s} {t['count']:7d}  {rate}")

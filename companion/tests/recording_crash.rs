@@ -1,5 +1,8 @@
-//! MCAP recording: read back with the `mcap` crate (and the Python reader when present),
-//! crash safety under `kill -9`, and a write error that stops only the recording.
+//! MCAP recording: read back with the `mcap` crate and the independent Python reader (required:
+//! scripts/setup.sh installs it), crash safety under `kill -9` checked with that reader in its
+//! default modes, and a write error that stops only the recording.
+
+mod recording_support;
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -103,30 +106,26 @@ fn a_finished_recording_reads_back_with_named_schemas() {
     let decoded = image::load_from_memory(&jpeg).unwrap();
     assert_eq!((decoded.width(), decoded.height()), (160, 120));
 
-    // The independent reader agrees, when the Python package is installed.
-    let script = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/read_mcap.py"));
-    let py = Command::new("python3").arg(script).arg(&path).arg("--json").output();
-    match py {
-        Ok(o) if o.status.success() => {
-            let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-            assert_eq!(v["topics"][topics::POSE]["count"], 100);
-            assert_eq!(v["topics"][topics::IMAGE]["schema"], "foxglove.CompressedImage");
-            assert_eq!(v["truncated"], false);
-        }
-        Ok(o) if String::from_utf8_lossy(&o.stderr).contains("No module named 'mcap'") => {
-            eprintln!("python mcap package not installed: independent reader check skipped");
-        }
-        Ok(o) => panic!("read_mcap.py failed: {}", String::from_utf8_lossy(&o.stderr)),
-        Err(e) => eprintln!("python3 not available ({e}): independent reader check skipped"),
-    }
+    // The independent reader agrees, in its default mode, with the summary.
+    let v = recording_support::read_mcap_py(&path);
+    assert_eq!(v["topics"][topics::POSE]["count"], 100);
+    assert_eq!(v["topics"][topics::IMAGE]["schema"], "foxglove.CompressedImage");
+    assert_eq!(v["truncated"], false);
+    assert_eq!(v["summary"], true);
+    let py = recording_support::python_counts(&path);
+    assert_eq!(py.make_reader, msgs.len() as u64);
+    assert_eq!(py.non_seeking, msgs.len() as u64);
+    assert!(py.has_summary);
 }
 
 #[test]
 fn a_write_error_stops_only_the_recording_with_an_alert() {
-    if !Path::new("/dev/full").exists() {
-        eprintln!("/dev/full missing: skipped");
-        return;
-    }
+    // Linux always has /dev/full (a device whose writes fail with ENOSPC); missing, the
+    // container lacks the standard devices and the test says so.
+    assert!(
+        Path::new("/dev/full").exists(),
+        "/dev/full is missing: this test needs the standard Linux device nodes (mknod -m 666 /dev/full c 1 7)"
+    );
     let opts = RecorderOptions {
         flush_interval_s: 0.05,
         ..RecorderOptions::default()
@@ -156,6 +155,7 @@ const CHILD_ENV: &str = "AIRCAP_RECORDING_CRASH_CHILD";
 /// The child half of the kill -9 test: records at 100 Hz pose + 40 Hz images until killed,
 /// printing the last stamp it has handed to the recorder.
 #[test]
+#[ignore = "the child process of after_kill_9_everything_but_the_last_second_reads_back, which runs it"]
 fn crash_child() {
     let Ok(path) = std::env::var(CHILD_ENV) else { return };
     let opts = RecorderOptions {
@@ -183,7 +183,7 @@ fn after_kill_9_everything_but_the_last_second_reads_back() {
     let path = dir.path().join("crash_mav1.mcap");
     let exe = std::env::current_exe().unwrap();
     let mut child = Command::new(exe)
-        .args(["--exact", "crash_child", "--nocapture", "--test-threads=1"])
+        .args(["--exact", "crash_child", "--ignored", "--nocapture", "--test-threads=1"])
         .env(CHILD_ENV, &path)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -224,6 +224,30 @@ fn after_kill_9_everything_but_the_last_second_reads_back() {
     );
     assert!(first.is_some());
     assert!(msgs.iter().any(|m| m.0 == topics::IMAGE), "images survive too");
+
+    // The independent reader, in both default modes, sees every message the crate sees: the
+    // file ends with the recorder's provisional footer, not a torn chunk.
+    let py = recording_support::python_counts(&path);
+    println!("after kill -9: {} messages ({} poses), python {py:?}", msgs.len(), poses.len());
+    assert_eq!(py.make_reader, msgs.len() as u64, "make_reader(...).iter_messages()");
+    assert_eq!(py.non_seeking, msgs.len() as u64, "NonSeekingReader(...).iter_messages()");
+    assert_eq!(py.poses, poses.len() as u64);
+    assert!(!py.has_summary, "a killed recorder wrote no summary");
+    let v = recording_support::read_mcap_py(&path);
+    assert_eq!(v["messages"], msgs.len() as u64, "read_mcap.py");
+    assert_eq!(v["truncated"], false);
+
+    // Recovery adds the summary and keeps every message.
+    use aircap_companion::recording::recover::{FileState, file_state, recover_file};
+    assert_eq!(file_state(&path).unwrap(), FileState::NoSummary);
+    let r = recover_file(&path).unwrap().expect("an unfinished file is recovered");
+    assert_eq!(r.messages, msgs.len() as u64);
+    assert_eq!(r.stopped_by, None);
+    assert_eq!(file_state(&path).unwrap(), FileState::Finished);
+    let py = recording_support::python_counts(&path);
+    assert!(py.has_summary);
+    assert_eq!(py.make_reader, msgs.len() as u64);
+    assert_eq!(read_back(&path), msgs, "recovery keeps topics, schemas and times");
 }
 
 #[test]

@@ -1,20 +1,54 @@
 //! `aircap-companion --config mav1.toml [--check-config]`: the onboard daemon.
+//! `aircap-companion recover FILE…`: finish recordings a killed recorder left (summary, footer).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use aircap_companion::config::CompanionConfig;
-use clap::Parser;
+use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(name = "aircap-companion", about = "AirCap companion daemon (one per MAV)")]
 struct Args {
     /// The MAV's TOML config.
-    #[arg(long)]
-    config: PathBuf,
+    #[arg(long, required_unless_present = "command")]
+    config: Option<PathBuf>,
     /// Only parse and validate the config, print a summary, exit 0 (valid) or 2 (invalid).
     #[arg(long)]
     check_config: bool,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Finish MCAP recordings that a killed recorder left without a summary, or with a torn
+    /// tail: keep every complete message, write summary and footer (exit 1 if one failed).
+    Recover { files: Vec<PathBuf> },
+}
+
+fn recover(files: &[PathBuf]) -> ExitCode {
+    let mut ok = true;
+    for f in files {
+        match aircap_companion::recording::recover::recover_file(f) {
+            Ok(None) => println!("{}: finished already, left as it is", f.display()),
+            Ok(Some(r)) => println!(
+                "{}: recovered {} messages on {} channels ({:?} before, {} → {} bytes{})",
+                f.display(),
+                r.messages,
+                r.channels,
+                r.before,
+                r.bytes_before,
+                r.bytes_after,
+                r.stopped_by.map(|s| format!("; torn tail dropped: {s}")).unwrap_or_default()
+            ),
+            Err(e) => {
+                eprintln!("{e}");
+                ok = false;
+            }
+        }
+    }
+    if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE }
 }
 
 fn main() -> ExitCode {
@@ -26,17 +60,24 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
-    let cfg = match CompanionConfig::load(&args.config) {
+    if let Some(Command::Recover { files }) = &args.command {
+        return recover(files);
+    }
+    let Some(config) = &args.config else {
+        eprintln!("--config FILE is required");
+        return ExitCode::from(2);
+    };
+    let cfg = match CompanionConfig::load(config) {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("{}: {e}", args.config.display());
+            eprintln!("{}: {e}", config.display());
             return ExitCode::from(2);
         }
     };
     if args.check_config {
         println!(
             "{}: ok (mav {}, fleet {}, autopilot {}, camera {:?})",
-            args.config.display(),
+            config.display(),
             cfg.mav_id,
             cfg.fleet,
             cfg.autopilot.endpoint,

@@ -3,16 +3,21 @@
 //! The control path only ever calls non-blocking [`Recorder`] methods: messages go through
 //! bounded queues to a writer thread (which owns the file) and images through a JPEG
 //! encoder pool. Chunks are zstd-compressed and closed at the configured size or after
-//! `flush_interval_s` of wall time, whichever first, so after `kill -9` everything but
-//! the last open chunk (≤ 1 s) reads back. A write error (disk full) stops the recording
-//! with an alert; it never propagates to the caller.
+//! `flush_interval_s` of wall time, whichever first, and each flush commits them with one
+//! write followed by a provisional footer ([`commit_file`]): after `kill -9` the file is a
+//! complete MCAP holding everything but the last `flush_interval_s`, readable by any reader
+//! in its default mode. The next start (or `aircap-companion recover FILE`) adds the summary
+//! and repairs a tail torn inside that one write ([`recover`]). A write error (disk full)
+//! stops the recording with an alert; it never propagates to the caller.
 //!
 //! Channels (topic → schema): see [`topics`]. Foxglove well-known schemas use JSON
 //! encoding with their published JSON Schemas; our own messages are the protocol structs
 //! serialised as JSON (schema name `aircap.<Type>`, a JSON Schema naming the type and
 //! pointing at `protocol/src/messages.rs`).
 
+pub mod commit_file;
 mod encoder;
+pub mod recover;
 pub mod schemas;
 mod writer;
 
@@ -176,6 +181,13 @@ impl Recorder {
         let (msg_tx, msg_rx) = sync_channel(opts.message_queue_len.max(1));
         let writer = writer::spawn(w, msg_rx, stats.clone(), opts.flush_interval_s, path.to_path_buf());
         let (img_tx, encoders) = encoder::spawn_pool(opts, msg_tx.clone(), stats.clone());
+        // Files a killed recorder left beside this one get their summary back.
+        if let Some(dir) = path.parent() {
+            let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+            if dir.is_dir() {
+                recover::spawn_recover_dir(dir.to_path_buf(), path.to_path_buf());
+            }
+        }
         let rec = Recorder {
             path: path.to_path_buf(),
             msg_tx: Some(msg_tx),

@@ -1,14 +1,15 @@
-//! The writer thread: owns the MCAP file, closes chunks by size or time.
+//! The writer thread: owns the MCAP file, closes chunks by size or time and commits them
+//! (with a provisional trailer, see [`super::commit_file`]) at every flush.
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
+use super::commit_file::CommitFile;
 use super::{RecordMessage, RecorderOptions, RecorderStats};
 
 pub enum WriterMsg {
@@ -17,26 +18,44 @@ pub enum WriterMsg {
     Finish,
 }
 
-pub type McapWriter = mcap::Writer<BufWriter<File>>;
+pub type McapWriter = mcap::Writer<CommitFile>;
 
-pub fn open(path: &Path, opts: &RecorderOptions) -> Result<McapWriter, String> {
+pub fn open(path: &Path, opts: &RecorderOptions) -> Result<(McapWriter, Option<mcap::McapError>), String> {
     if let Some(dir) = path.parent()
         && !dir.as_os_str().is_empty()
     {
         std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
     }
-    let file = File::create(path).map_err(|e| e.to_string())?;
-    mcap::WriteOptions::new()
+    // Not `File::create`: truncating before the lock could cut a file another recorder owns.
+    let file = File::options()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .map_err(|e| e.to_string())?;
+    let sink = CommitFile::new(file).map_err(|e| e.to_string())?;
+    let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .chunk_size(Some(opts.chunk_size_bytes))
         .profile("aircap")
         .library(concat!("aircap-companion ", env!("CARGO_PKG_VERSION")))
-        .create(BufWriter::with_capacity(1 << 20, file))
-        .map_err(|e| e.to_string())
+        .create(sink)
+        .map_err(|e| e.to_string())?;
+    // Commit the header at once: from here on the file on disk is always a readable MCAP. A
+    // failure here (disk already full) is the writer thread's first failure, like any other.
+    let first_error = w.flush().err();
+    Ok((w, first_error))
+}
+
+/// Write the summary and footer and sync the file.
+fn finish(mut w: McapWriter) -> Result<(), mcap::McapError> {
+    w.finish()?;
+    w.into_inner().commit_final()?;
+    Ok(())
 }
 
 pub fn spawn(
-    w: McapWriter,
+    (w, first_error): (McapWriter, Option<mcap::McapError>),
     rx: Receiver<WriterMsg>,
     stats: Arc<RecorderStats>,
     flush_interval_s: f64,
@@ -44,7 +63,12 @@ pub fn spawn(
 ) -> std::thread::JoinHandle<()> {
     std::thread::Builder::new()
         .name("mcap-writer".into())
-        .spawn(move || run(w, rx, &stats, flush_interval_s, &path))
+        .spawn(move || {
+            if let Some(e) = &first_error {
+                fail(&stats, &path, e);
+            }
+            run(w, rx, &stats, flush_interval_s, &path, first_error.is_none())
+        })
         .expect("spawning a thread only fails when the OS is out of resources")
 }
 
@@ -63,14 +87,13 @@ fn fail(stats: &RecorderStats, path: &Path, e: &(dyn std::error::Error + 'static
     stats.failed.store(true, Ordering::Relaxed);
 }
 
-fn run(mut w: McapWriter, rx: Receiver<WriterMsg>, stats: &RecorderStats, flush_interval_s: f64, path: &Path) {
+fn run(mut w: McapWriter, rx: Receiver<WriterMsg>, stats: &RecorderStats, flush_interval_s: f64, path: &Path, mut ok: bool) {
     let mut channels: HashMap<(String, String), u16> = HashMap::new();
     let mut schemas: HashMap<String, u16> = HashMap::new();
     let mut seq: u32 = 0;
     let interval = Duration::from_secs_f64(flush_interval_s);
     let mut last_flush = Instant::now();
     let mut dirty = false;
-    let mut ok = true;
     loop {
         let msg = match rx.recv_timeout(interval) {
             Ok(m) => Some(m),
@@ -79,7 +102,7 @@ fn run(mut w: McapWriter, rx: Receiver<WriterMsg>, stats: &RecorderStats, flush_
         };
         match msg {
             Some(WriterMsg::Finish) => {
-                if ok && let Err(e) = w.finish() {
+                if ok && let Err(e) = finish(w) {
                     fail(stats, path, &e);
                 }
                 return;
