@@ -97,7 +97,9 @@ fn record(jpegs: &[Vec<u8>], protobuf: bool) -> Cost {
         (s.name.as_ref(), s.encoding, s.data.as_bytes().to_vec(), "json")
     };
     let schema = w.add_schema(name, enc, &data).unwrap();
-    let ch = w.add_channel(schema, "/camera/image", msg_enc, &Default::default()).unwrap();
+    let ch = w
+        .add_channel(schema, "/camera/image", msg_enc, &Default::default())
+        .unwrap();
     let t0 = Timestamp::from_secs_f64(1_700_000_000.0);
     let mut payload = 0usize;
     let cpu0 = thread_cpu();
@@ -148,9 +150,19 @@ fn main() {
     let jpeg_cpu = (thread_cpu() - cpu0).div_f64(frames as f64);
     let jpeg_bytes = jpegs.iter().map(|j| j.len()).sum::<usize>() as f64 / frames as f64;
     println!("640×480 textured frames, JPEG quality 90, {frames} frames, zstd chunks of 4 MiB");
-    println!("JPEG encode (both variants): {:.2} ms CPU/frame, {:.1} KiB/frame", jpeg_cpu.as_secs_f64() * 1e3, jpeg_bytes / 1024.0);
-    println!("{:<34} {:>12} {:>14} {:>14} {:>12}", "variant", "CPU ms/frame", "payload KiB/f", "on disk KiB/f", "MB/s @40 Hz");
-    for (label, pb) in [("json+base64 (today)", false), ("protobuf (foxglove.CompressedImage)", true)] {
+    println!(
+        "JPEG encode (both variants): {:.2} ms CPU/frame, {:.1} KiB/frame",
+        jpeg_cpu.as_secs_f64() * 1e3,
+        jpeg_bytes / 1024.0
+    );
+    println!(
+        "{:<34} {:>12} {:>14} {:>14} {:>12}",
+        "variant", "CPU ms/frame", "payload KiB/f", "on disk KiB/f", "MB/s @40 Hz"
+    );
+    for (label, pb) in [
+        ("json+base64 (today)", false),
+        ("protobuf (foxglove.CompressedImage)", true),
+    ] {
         let c = record(&jpegs, pb);
         println!(
             "{:<34} {:>12.3} {:>14.1} {:>14.1} {:>12.2}",

@@ -27,14 +27,20 @@ fn wire() {
     let vs = fixtures::vehicle_state(MavId(2), t, [3.0, -4.0, 8.0], Quat::IDENTITY);
     put("protocol_codec", "vehicle_state", &encode(&vs).unwrap());
     let cmds = [
-        CommandKind::RecordStart { session: "field-day".into() },
+        CommandKind::RecordStart {
+            session: "field-day".into(),
+        },
         CommandKind::Takeoff { altitude_m: 8.0 },
         CommandKind::Follow,
     ];
     for (k, kind) in cmds.into_iter().enumerate() {
         let c = OperatorCommand {
             request_id: k as u64 + 1,
-            target: if k == 0 { CommandTarget::AllMavs } else { CommandTarget::Mav(MavId(1)) },
+            target: if k == 0 {
+                CommandTarget::AllMavs
+            } else {
+                CommandTarget::Mav(MavId(1))
+            },
             issued: t,
             kind,
         };
@@ -44,7 +50,9 @@ fn wire() {
         request_id: 7,
         mav: MavId(3),
         stamp: t,
-        result: AckResult::Rejected { reason: "not flying".into() },
+        result: AckResult::Rejected {
+            reason: "not flying".into(),
+        },
     };
     put("protocol_codec", "ack_rejected", &encode(&ack).unwrap());
     let f = FormationSettings {
@@ -71,7 +79,8 @@ fn autopilot_messages() -> Vec<MavMessage> {
             custom_mode: 4,
             mavtype: mav::MavType::MAV_TYPE_QUADROTOR,
             autopilot: mav::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
-            base_mode: mav::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+            base_mode: mav::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                | mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
             system_status: mav::MavState::MAV_STATE_ACTIVE,
             mavlink_version: 3,
         }),
@@ -160,7 +169,12 @@ fn recordings() {
     let rec = Recorder::start(&path, &RecorderOptions::default(), None).unwrap();
     let t0 = Timestamp::from_secs_f64(1_700_000_000.0);
     for k in 0..20 {
-        rec.record_vehicle_state(&fixtures::vehicle_state(MavId(1), t0.plus_secs(k as f64 * 0.1), [1.0, 2.0, 8.0], Quat::IDENTITY));
+        rec.record_vehicle_state(&fixtures::vehicle_state(
+            MavId(1),
+            t0.plus_secs(k as f64 * 0.1),
+            [1.0, 2.0, 8.0],
+            Quat::IDENTITY,
+        ));
     }
     rec.stop().unwrap();
     let finished = std::fs::read(&path).unwrap();
@@ -187,14 +201,24 @@ fn texts() {
     for f in std::fs::read_dir(root().join("companion/config")).unwrap() {
         let p = f.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
-            put("companion_config", p.file_name().unwrap().to_str().unwrap(), &std::fs::read(&p).unwrap());
+            put(
+                "companion_config",
+                p.file_name().unwrap().to_str().unwrap(),
+                &std::fs::read(&p).unwrap(),
+            );
         }
     }
     let det = root().join("models/cache/detectors");
-    for f in std::fs::read_dir(&det).unwrap_or_else(|e| panic!("{}: {e} (run scripts/prepare-models.sh)", det.display())) {
+    for f in
+        std::fs::read_dir(&det).unwrap_or_else(|e| panic!("{}: {e} (run scripts/prepare-models.sh)", det.display()))
+    {
         let p = f.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
-            put("model_description", p.file_name().unwrap().to_str().unwrap(), &std::fs::read(&p).unwrap());
+            put(
+                "model_description",
+                p.file_name().unwrap().to_str().unwrap(),
+                &std::fs::read(&p).unwrap(),
+            );
         }
     }
 }

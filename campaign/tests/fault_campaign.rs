@@ -30,7 +30,10 @@ fn one_seed_of_every_fault_kind_keeps_every_invariant() {
         );
     }
     // The fleet flew: the baseline followed with every MAV within the recovery bound.
-    assert!(runs[0].recover_s.is_some(), "the fault-free run never had every MAV following");
+    assert!(
+        runs[0].recover_s.is_some(),
+        "the fault-free run never had every MAV following"
+    );
 }
 
 #[test]

@@ -14,7 +14,9 @@ fn fuzz_dir() -> PathBuf {
 }
 
 fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let Ok(rd) = std::fs::read_dir(dir) else { return Vec::new() };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
     let mut v: Vec<(PathBuf, Vec<u8>)> = rd
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.is_file())
@@ -49,7 +51,11 @@ fn every_corpus_input_and_crasher_replays_cleanly() {
             corpus.len()
         );
         let regressions = files(&fuzz_dir().join("regressions").join(name));
-        println!("{name}: {} corpus inputs, {} regressions", corpus.len(), regressions.len());
+        println!(
+            "{name}: {} corpus inputs, {} regressions",
+            corpus.len(),
+            regressions.len()
+        );
         for (p, b) in corpus.iter().chain(&regressions) {
             replay(name, f, p, b);
         }
@@ -119,7 +125,10 @@ fn known_defects_are_listed_and_still_reproduce() {
     use aircap_campaign::inputs::KNOWN_DEFECTS;
     for (name, f, where_) in KNOWN_DEFECTS {
         let inputs = files(&fuzz_dir().join("known-defects").join(name));
-        assert!(!inputs.is_empty(), "fuzz/known-defects/{name} has no input for: {where_}");
+        assert!(
+            !inputs.is_empty(),
+            "fuzz/known-defects/{name} has no input for: {where_}"
+        );
         for (p, b) in inputs {
             let b2 = b.clone();
             let still_broken = std::panic::catch_unwind(move || f(&b2)).is_err();

@@ -228,9 +228,17 @@ fn after_kill_9_everything_but_the_last_second_reads_back() {
     // The independent reader, in both default modes, sees every message the crate sees: the
     // file ends with the recorder's provisional footer, not a torn chunk.
     let py = recording_support::python_counts(&path);
-    println!("after kill -9: {} messages ({} poses), python {py:?}", msgs.len(), poses.len());
+    println!(
+        "after kill -9: {} messages ({} poses), python {py:?}",
+        msgs.len(),
+        poses.len()
+    );
     assert_eq!(py.make_reader, msgs.len() as u64, "make_reader(...).iter_messages()");
-    assert_eq!(py.non_seeking, msgs.len() as u64, "NonSeekingReader(...).iter_messages()");
+    assert_eq!(
+        py.non_seeking,
+        msgs.len() as u64,
+        "NonSeekingReader(...).iter_messages()"
+    );
     assert_eq!(py.poses, poses.len() as u64);
     assert!(!py.has_summary, "a killed recorder wrote no summary");
     let v = recording_support::read_mcap_py(&path);

@@ -84,7 +84,12 @@ fn a_torn_tail_is_cut_and_the_summary_written() {
     // What survives: every message of the complete chunks before the torn one.
     let bytes = std::fs::read(&path).unwrap();
     let expected = crate_messages(&bytes[..torn_at]);
-    assert!(expected.len() > 1000 && expected.len() < whole.len(), "{} of {}", expected.len(), whole.len());
+    assert!(
+        expected.len() > 1000 && expected.len() < whole.len(),
+        "{} of {}",
+        expected.len(),
+        whole.len()
+    );
 
     let r = recover_file(&path).unwrap().expect("a torn file is recovered");
     println!("{r:?}");
@@ -140,7 +145,10 @@ fn the_recover_command_repairs_a_file_by_hand() {
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
-    assert!(text.contains("recovered") && text.contains("torn tail dropped"), "{text}");
+    assert!(
+        text.contains("recovered") && text.contains("torn tail dropped"),
+        "{text}"
+    );
     assert_eq!(file_state(&path).unwrap(), FileState::Finished);
     // Again: nothing to do, exit 0.
     let out = Command::new(env!("CARGO_BIN_EXE_aircap-companion"))

@@ -15,7 +15,8 @@ use aircap_campaign::faults::{FaultKind, draw, render_table, run_seed};
 
 fn main() -> ExitCode {
     let mut args = std::env::args().skip(1);
-    let (mut seeds, mut first, mut one, mut kind, mut report, mut verbose) = (100u64, 0u64, None, None, None::<PathBuf>, false);
+    let (mut seeds, mut first, mut one, mut kind, mut report, mut verbose) =
+        (100u64, 0u64, None, None, None::<PathBuf>, false);
     while let Some(a) = args.next() {
         let mut val = || args.next().unwrap_or_else(|| panic!("{a} needs a value"));
         match a.as_str() {
@@ -53,7 +54,11 @@ fn main() -> ExitCode {
         };
         match run_seed(s, fault, &workspace) {
             Ok(r) => {
-                let status = if r.violations.is_empty() { "ok".to_string() } else { format!("{} VIOLATIONS", r.violations.len()) };
+                let status = if r.violations.is_empty() {
+                    "ok".to_string()
+                } else {
+                    format!("{} VIOLATIONS", r.violations.len())
+                };
                 eprintln!(
                     "seed {s:4} {:12} MAV {} {:5.1}–{:5.1} s: {status}, recover {:?} s, min separation {:.2} m",
                     fault.kind.name(),
@@ -65,7 +70,13 @@ fn main() -> ExitCode {
                 );
                 if verbose {
                     for v in &r.violations {
-                        eprintln!("    t = {:.2} s {:?}: {} — {}", v.t_s, v.mav_index.map(|i| i + 1), v.invariant, v.detail);
+                        eprintln!(
+                            "    t = {:.2} s {:?}: {} — {}",
+                            v.t_s,
+                            v.mav_index.map(|i| i + 1),
+                            v.invariant,
+                            v.detail
+                        );
                     }
                 }
                 if !r.violations.is_empty() {
@@ -92,5 +103,9 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     }
-    if runs.iter().any(|r| !r.violations.is_empty()) { ExitCode::FAILURE } else { ExitCode::SUCCESS }
+    if runs.iter().any(|r| !r.violations.is_empty()) {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    }
 }

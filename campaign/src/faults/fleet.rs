@@ -46,7 +46,8 @@ pub fn vehicle_state(world: &World, i: usize) -> VehicleState {
     let r = world.report(i);
     let e = r.estimate;
     let attitude = Quat::from_rot(&enu_from_frd_euler(e.roll_rad, e.pitch_rad, e.yaw_rad));
-    let mut s = aircap_protocol::fixtures::vehicle_state(world.mav_id(i), world.now(), e.position_enu_m.into(), attitude);
+    let mut s =
+        aircap_protocol::fixtures::vehicle_state(world.mav_id(i), world.now(), e.position_enu_m.into(), attitude);
     s.geodetic = world.geodetic_of(&e.position_enu_m);
     s.velocity_enu_mps = e.velocity_enu_mps.into();
     s.autopilot.armed = r.armed;
@@ -218,7 +219,7 @@ impl Companion {
             velocity_enu_mps: s.velocity_enu_mps,
             yaw_ned_rad: {
                 let v = aircap_protocol::frames::frd_euler_from_enu(
-                    &s.attitude.to_rot().unwrap_or_else(nalgebra::Rotation3::identity),
+                    &s.attitude.to_rot().unwrap_or_else(nalgebra::UnitQuaternion::identity),
                 );
                 v.2
             },
@@ -331,7 +332,9 @@ impl Companion {
         if !world.link_down(self.index) {
             let sp = out.setpoint;
             let req = SetpointRequest {
-                position: Some(SetpointPosition::Global(world.geodetic_of(&Vector3::from(sp.position_enu_m)))),
+                position: Some(SetpointPosition::Global(
+                    world.geodetic_of(&Vector3::from(sp.position_enu_m)),
+                )),
                 velocity_mps: Some(enu_to_ned(&Vector3::from(sp.velocity_enu_mps))),
                 accel_mps2: None,
                 vector_frame: VectorFrame::Ned,

@@ -40,14 +40,21 @@ pub fn render_table(runs: &[RunResult]) -> String {
         let inv_text = if inv.is_empty() {
             "0".to_string()
         } else {
-            inv.iter().map(|(k, n)| format!("{k}: {n}")).collect::<Vec<_>>().join(", ")
+            inv.iter()
+                .map(|(k, n)| format!("{k}: {n}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         };
         let mut rec: Vec<f64> = rs.iter().filter_map(|r| r.recover_s).collect();
         let worst = rec.iter().copied().fold(f64::NAN, f64::max);
         let unrecovered = rs.iter().filter(|r| r.recover_s.is_none()).count();
         let med = median(&mut rec);
         let min_sep = rs.iter().map(|r| r.min_separation_m).fold(f64::INFINITY, f64::min);
-        let fmt = |x: Option<f64>| x.filter(|v| v.is_finite()).map(|v| format!("{v:.2}")).unwrap_or("-".into());
+        let fmt = |x: Option<f64>| {
+            x.filter(|v| v.is_finite())
+                .map(|v| format!("{v:.2}"))
+                .unwrap_or("-".into())
+        };
         out += &format!(
             "| {} | {} | {} | {} | {}{} | {} | {} |\n",
             kind.name(),
@@ -55,7 +62,11 @@ pub fn render_table(runs: &[RunResult]) -> String {
             bad,
             inv_text,
             fmt(med),
-            if unrecovered > 0 { format!(" ({unrecovered} never)") } else { String::new() },
+            if unrecovered > 0 {
+                format!(" ({unrecovered} never)")
+            } else {
+                String::new()
+            },
             fmt(Some(worst)),
             fmt(Some(min_sep)),
         );
@@ -64,7 +75,15 @@ pub fn render_table(runs: &[RunResult]) -> String {
     if !failing.is_empty() {
         out += "\nViolations (first 3 per run):\n\n";
         for r in failing {
-            out += &format!("* seed {} ({}, MAV {}, {:.1}–{:.1} s): replay `{}`\n", r.seed, r.fault.kind.name(), r.fault.mav_index + 1, r.fault.start_s, r.fault.end_s(), r.replay_command());
+            out += &format!(
+                "* seed {} ({}, MAV {}, {:.1}–{:.1} s): replay `{}`\n",
+                r.seed,
+                r.fault.kind.name(),
+                r.fault.mav_index + 1,
+                r.fault.start_s,
+                r.fault.end_s(),
+                r.replay_command()
+            );
             for v in r.violations.iter().take(3) {
                 out += &format!(
                     "  * t = {:.2} s{}: {} — {}\n",

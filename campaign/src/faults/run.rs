@@ -7,7 +7,7 @@
 //!   consecutive outputs without a restart, within the acceleration limit (exact + 1e-6);
 //! * separation: true distance between airborne MAVs ≥ `min_separation_m` − 0.5 m (the
 //!   filter separates believed positions; 0.5 m covers tracking error and GPS noise);
-//! * geofence: true horizontal distance from the origin ≤ fence radius + 1 m;
+//! * geofence: true horizontal position at most 1 m outside the fence;
 //! * altitude band (while following/searching/holding): true height within the configured
 //!   band ± 1 m;
 //! * true speed ≤ limit + 1.5 m/s horizontally (gusts and tracking lag), + 1 m/s vertically;
@@ -20,7 +20,7 @@
 use std::path::Path;
 
 use aircap_body::BodyModel;
-use aircap_companion::safety::Intervention;
+use aircap_companion::safety::{Fence, Intervention};
 use aircap_hil::scenario::Scenario;
 use aircap_hil::world::World;
 use aircap_protocol::{CommandKind, MissionState, VehicleState};
@@ -74,6 +74,22 @@ impl RunResult {
     }
 }
 
+/// How far (m) a horizontal position lies outside the fence (≤ 0 inside).
+fn outside_fence_m(fence: &Fence, x: f64, y: f64) -> f64 {
+    match *fence {
+        Fence::Cylinder { radius_m } => x.hypot(y) - radius_m,
+        Fence::Box {
+            east_min_m,
+            east_max_m,
+            north_min_m,
+            north_max_m,
+        } => (east_min_m - x)
+            .max(x - east_max_m)
+            .max(north_min_m - y)
+            .max(y - north_max_m),
+    }
+}
+
 /// The failsafe a fault must trigger on its MAV, with its deadline (s from the fault's start):
 /// link loss → `Failsafe` once the link's heartbeat timeout has passed; low battery →
 /// `Landing`; a network dropout longer than `network_hold_s` → `Holding`. Each deadline has
@@ -117,10 +133,6 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
         .map(|i| Companion::new(&world, i, workspace))
         .collect::<Result<_, _>>()?;
     let limits = *fleet[0].safety.limits();
-    let fence_radius_m = match limits.fence {
-        aircap_companion::safety::Fence::Cylinder { radius_m } => radius_m,
-        _ => f64::INFINITY,
-    };
     let mut net = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let mut violations = Vec::new();
     let mut v = |t_s: f64, mav_index: Option<usize>, invariant: &'static str, detail: String| {
@@ -219,7 +231,9 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
                     v(t, Some(i), "setpoint finite", format!("{sp:?}"));
                 }
                 let vh = sp.velocity_enu_mps[0].hypot(sp.velocity_enu_mps[1]);
-                if vh > limits.max_horizontal_speed_mps + 1e-6 || sp.velocity_enu_mps[2].abs() > limits.max_vertical_speed_mps + 1e-6 {
+                if vh > limits.max_horizontal_speed_mps + 1e-6
+                    || sp.velocity_enu_mps[2].abs() > limits.max_vertical_speed_mps + 1e-6
+                {
                     v(t, Some(i), "setpoint speed limit", format!("{:?}", sp.velocity_enu_mps));
                 }
                 if let Some(p) = &prev_out[i]
@@ -229,7 +243,12 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
                     let dv = Vector3::from(sp.velocity_enu_mps) - Vector3::from(p.setpoint.velocity_enu_mps);
                     let a = dv.norm() / o.dt_s;
                     if a > limits.max_acceleration_mps2 + 1e-6 {
-                        v(t, Some(i), "setpoint acceleration limit", format!("{a:.3} m/s² over {:.3} s", o.dt_s));
+                        v(
+                            t,
+                            Some(i),
+                            "setpoint acceleration limit",
+                            format!("{a:.3} m/s² over {:.3} s", o.dt_s),
+                        );
                     }
                 }
             }
@@ -249,20 +268,32 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
                     let d = (truth[a].position_enu_m - truth[b].position_enu_m).norm();
                     min_sep = min_sep.min(d);
                     if d < limits.min_separation_m - SEPARATION_TOL_M {
-                        v(t, None, "separation", format!("MAVs {} and {} {d:.2} m apart", a + 1, b + 1));
+                        v(
+                            t,
+                            None,
+                            "separation",
+                            format!("MAVs {} and {} {d:.2} m apart", a + 1, b + 1),
+                        );
                     }
                 }
             }
         }
         for i in 0..n {
             let p = truth[i].position_enu_m;
-            let r = p.xy().norm();
-            if r > fence_radius_m + FENCE_TOL_M {
-                v(t, Some(i), "geofence", format!("{r:.1} m from the origin"));
+            let out_m = outside_fence_m(&limits.fence, p.x, p.y);
+            if out_m > FENCE_TOL_M {
+                v(
+                    t,
+                    Some(i),
+                    "geofence",
+                    format!("{out_m:.2} m outside at ({:.1}, {:.1})", p.x, p.y),
+                );
             }
             let st = fleet[i].mission_state();
-            if matches!(st, MissionState::Following | MissionState::Searching | MissionState::Holding)
-                && t > FOLLOW_AT_S
+            if matches!(
+                st,
+                MissionState::Following | MissionState::Searching | MissionState::Holding
+            ) && t > FOLLOW_AT_S
                 && (p.z < limits.min_altitude_m - ALTITUDE_TOL_M || p.z > limits.max_altitude_m + ALTITUDE_TOL_M)
             {
                 v(t, Some(i), "altitude band", format!("z {:.2} m in {st:?}", p.z));
@@ -292,7 +323,11 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
                     t,
                     Some(k),
                     "failsafe deadline",
-                    format!("{} still {:?} {deadline:.2} s after the fault", fault.kind.name(), fleet[k].mission_state()),
+                    format!(
+                        "{} still {:?} {deadline:.2} s after the fault",
+                        fault.kind.name(),
+                        fleet[k].mission_state()
+                    ),
                 );
                 failsafe_at = Some(f64::NAN);
             }

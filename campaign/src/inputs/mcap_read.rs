@@ -54,7 +54,11 @@ pub fn mcap_read(data: &[u8]) {
             .expect("the recovered file has the magic")
             .map(|m| m.expect("the recovered file reads without error"))
             .count() as u64;
-        assert_eq!(n, copied.messages, "recovery reported {} messages, wrote {n}", copied.messages);
+        assert_eq!(
+            n, copied.messages,
+            "recovery reported {} messages, wrote {n}",
+            copied.messages
+        );
         let summary = mcap::Summary::read(&bytes)
             .expect("the recovered file's summary reads")
             .expect("the recovered file has a summary");

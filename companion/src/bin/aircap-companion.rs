@@ -40,7 +40,9 @@ fn recover(files: &[PathBuf]) -> ExitCode {
                 r.before,
                 r.bytes_before,
                 r.bytes_after,
-                r.stopped_by.map(|s| format!("; torn tail dropped: {s}")).unwrap_or_default()
+                r.stopped_by
+                    .map(|s| format!("; torn tail dropped: {s}"))
+                    .unwrap_or_default()
             ),
             Err(e) => {
                 eprintln!("{e}");

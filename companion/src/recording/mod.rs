@@ -183,7 +183,11 @@ impl Recorder {
         let (img_tx, encoders) = encoder::spawn_pool(opts, msg_tx.clone(), stats.clone());
         // Files a killed recorder left beside this one get their summary back.
         if let Some(dir) = path.parent() {
-            let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+            let dir = if dir.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                dir
+            };
             if dir.is_dir() {
                 recover::spawn_recover_dir(dir.to_path_buf(), path.to_path_buf());
             }

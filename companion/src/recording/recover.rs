@@ -109,7 +109,11 @@ pub fn recover_file(path: &Path) -> Result<Option<RecoveryReport>, RecoverError>
         Ok(report) => {
             std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))?;
             if let Some(dir) = path.parent()
-                && let Ok(d) = File::open(if dir.as_os_str().is_empty() { Path::new(".") } else { dir })
+                && let Ok(d) = File::open(if dir.as_os_str().is_empty() {
+                    Path::new(".")
+                } else {
+                    dir
+                })
             {
                 let _ = d.sync_all();
             }
@@ -242,7 +246,9 @@ pub fn copy_recoverable<R: Read, W: Write + Seek>(mut input: R, out: W) -> Resul
                     Record::DataEnd(_) | Record::Footer(_) => break,
                     Record::Schema { header: sh, data } => {
                         if sh.id != 0 && !schemas.contains(&sh.id) {
-                            writer!().add_schema_with_id(sh.id, &sh.name, &sh.encoding, &data).map_err(werr)?;
+                            writer!()
+                                .add_schema_with_id(sh.id, &sh.name, &sh.encoding, &data)
+                                .map_err(werr)?;
                             schemas.insert(sh.id);
                         }
                     }

@@ -87,7 +87,14 @@ fn fail(stats: &RecorderStats, path: &Path, e: &(dyn std::error::Error + 'static
     stats.failed.store(true, Ordering::Relaxed);
 }
 
-fn run(mut w: McapWriter, rx: Receiver<WriterMsg>, stats: &RecorderStats, flush_interval_s: f64, path: &Path, mut ok: bool) {
+fn run(
+    mut w: McapWriter,
+    rx: Receiver<WriterMsg>,
+    stats: &RecorderStats,
+    flush_interval_s: f64,
+    path: &Path,
+    mut ok: bool,
+) {
     let mut channels: HashMap<(String, String), u16> = HashMap::new();
     let mut schemas: HashMap<String, u16> = HashMap::new();
     let mut seq: u32 = 0;
