@@ -58,9 +58,19 @@ fn feed(b: &mut StateBuilder, origin: &FleetOrigin, msg: &MavMessage, k: u64) {
 /// `encode`) refuses, and whose yaw reaches the mission's snapshot. Fix in
 /// companion/src/autopilot/state.rs: drop ATTITUDE with non-finite fields (as GPS_GLOBAL_ORIGIN
 /// is checked). Filtered here so the fuzzer looks past it; remove the filter with the fix.
+///
+/// Second known defect (same file): SYS_STATUS / BATTERY_STATUS `battery_remaining` above 100 %
+/// becomes `remaining_frac` > 1, which `Validate` refuses. Fix: treat values outside 0..=100 as
+/// unknown.
 pub fn known_defect(msg: &MavMessage) -> bool {
-    matches!(msg, MavMessage::ATTITUDE(a)
-        if ![a.roll, a.pitch, a.yaw, a.rollspeed, a.pitchspeed, a.yawspeed].iter().all(|x| x.is_finite()))
+    match msg {
+        MavMessage::ATTITUDE(a) => ![a.roll, a.pitch, a.yaw, a.rollspeed, a.pitchspeed, a.yawspeed]
+            .iter()
+            .all(|x| x.is_finite()),
+        MavMessage::SYS_STATUS(s) => s.battery_remaining > 100,
+        MavMessage::BATTERY_STATUS(b) => b.battery_remaining > 100,
+        _ => false,
+    }
 }
 
 /// The known defect's input, unfiltered (the known-defect replay in the test suite).

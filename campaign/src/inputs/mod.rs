@@ -31,7 +31,7 @@ pub const KNOWN_DEFECTS: [(&str, fn(&[u8]), &str); 2] = [
     (
         "mavlink_messages",
         mavlink_messages_unfiltered,
-        "companion/src/autopilot/state.rs: a NaN ATTITUDE reaches the published VehicleState",
+        "companion/src/autopilot/state.rs: a NaN ATTITUDE or a battery above 100 % reaches the published VehicleState",
     ),
     (
         "mcap_read",
