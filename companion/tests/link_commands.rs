@@ -151,11 +151,7 @@ async fn fake_autopilot(sock: Arc<UdpSocket>, fake: Arc<Mutex<Fake>>) {
                     MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => f.setpoints.push(Instant::now()),
                     MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
                         let ns = f.boot.unwrap().elapsed().as_nanos() as i64;
-                        replies.push(MavMessage::TIMESYNC(mav::TIMESYNC_DATA {
-                            tc1: ns,
-                            ts1: t.ts1,
-                            ..Default::default()
-                        }));
+                        replies.push(MavMessage::TIMESYNC(mav::TIMESYNC_DATA { tc1: ns, ts1: t.ts1 }));
                     }
                     MavMessage::COMMAND_LONG(c) => {
                         f.commands.push((c.command, c.param1, c.param2, Instant::now()));

@@ -495,11 +495,7 @@ impl AutopilotLink {
             // TIMESYNC request (tc1 = 0, ts1 = ours); the answer refines the clock offset.
             let now = wall_now();
             *lock(&self.sh.timesync_sent) = Some((now.0, now));
-            let ts = MavMessage::TIMESYNC(mav::TIMESYNC_DATA {
-                tc1: 0,
-                ts1: now.0,
-                ..Default::default()
-            });
+            let ts = MavMessage::TIMESYNC(mav::TIMESYNC_DATA { tc1: 0, ts1: now.0 });
             let _ = self.send(&ts).await;
         }
     }

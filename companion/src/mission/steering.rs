@@ -46,16 +46,15 @@ impl Mission {
                 ));
                 self.start_search(here, obs, out);
             }
-            MissionState::Following if !fresh => {
-                if self.coast_hold.is_none() {
-                    out.push(alert(
-                        Severity::Warning,
-                        "mission.person_stale",
-                        "person estimate too old to steer by: holding",
-                    ));
-                    self.coast_hold = here;
-                }
+            MissionState::Following if !fresh && self.coast_hold.is_none() => {
+                out.push(alert(
+                    Severity::Warning,
+                    "mission.person_stale",
+                    "person estimate too old to steer by: holding",
+                ));
+                self.coast_hold = here;
             }
+            MissionState::Following if !fresh => {}
             MissionState::Following => self.coast_hold = None,
             _ => {}
         }
