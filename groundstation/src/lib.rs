@@ -5,6 +5,5 @@
 
 pub mod fit;
 pub mod keypoints2d;
-pub mod offline;
 pub mod operator;
 pub mod tracking_eval;
