@@ -10,7 +10,6 @@ use std::collections::VecDeque;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
 
 use aircap_protocol::auth::{SignedAck, SigningKey, sign_ack};
 use aircap_protocol::keys::{FleetKeys, Node, Topic};

@@ -13,7 +13,7 @@ use aircap_protocol::geodesy::{FleetOrigin, Geodetic};
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
 use aircap_protocol::{
     AckResult, Alert, AutopilotFamily, CameraCalibration, CommandAck, Heartbeat, MavId, MissionState, NodeRole,
-    OperatorCommand, PersonEstimate, PlannedTrajectory, Severity, TrackStatus, VehicleState,
+    PersonEstimate, PlannedTrajectory, Severity, TrackStatus, VehicleState,
 };
 use aircap_transport::{TypedPublisher, TypedSubscriber, open_session};
 use anyhow::Context;
@@ -133,11 +133,18 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     // only an accepted command counts as the ground station being heard.
     {
         let (inbox, ready, watch) = (inbox.clone(), inbox_ready.clone(), watch.clone());
-        crate::command_gate::spawn(&session, &keys, mav, cfg.command_auth.as_ref(), ack_pub.clone(), move |cmd| {
-            lock(&watch).on_ground(wall_now());
-            lock(&inbox).push(cmd);
-            ready.notify_one();
-        })
+        crate::command_gate::spawn(
+            &session,
+            &keys,
+            mav,
+            cfg.command_auth.as_ref(),
+            ack_pub.clone(),
+            move |cmd| {
+                lock(&watch).on_ground(wall_now());
+                lock(&inbox).push(cmd);
+                ready.notify_one();
+            },
+        )
         .await?;
     }
     {

@@ -221,6 +221,7 @@ fn config(port: u16, system_id: u8) -> AutopilotConfig {
         setpoint_rate_hz: 20.0,
         position_rate_hz: 50.0,
         status_rate_hz: 5.0,
+        signing: None,
     }
 }
 

@@ -3,8 +3,8 @@
 //! unsigned ones are refused with the reason in a signed ack; the replay counter survives a
 //! restart of the gate (a fresh session reading the same counter file).
 
+use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use aircap_companion::command_auth::CommandAuthConfig;
@@ -47,10 +47,12 @@ async fn start_companion(keys: &FleetKeys, auth: &CommandAuthConfig) -> Companio
     let session = open_session(&ZenohEndpoints::loopback(port, &[])).await.unwrap();
     let acks = AckPublisher::new(&session, keys, MAV, Some(auth)).await.unwrap();
     let (tx, rx) = mpsc::channel(16);
-    let net = Arc::new(Mutex::new(None));
-    let stats = command_gate::spawn(&session, keys, MAV, Some(auth), acks.clone(), tx, net)
-        .await
-        .unwrap();
+    // The daemon pushes into its control loop's inbox; here accepted commands go to a channel.
+    let stats = command_gate::spawn(&session, keys, MAV, Some(auth), acks.clone(), move |cmd| {
+        let _ = tx.try_send(cmd);
+    })
+    .await
+    .unwrap();
     Companion {
         session,
         rx,

@@ -135,6 +135,7 @@ async fn signed_link_works_and_unsigned_or_forged_commands_are_ignored_and_count
     let cfg = AutopilotConfig {
         endpoint: format!("udpout:127.0.0.1:{port}"),
         system_id: 1,
+        autopilot_component_id: 1,
         component_id: 191,
         heartbeat_timeout_s: 1.0,
         command_timeout_s: 0.5,

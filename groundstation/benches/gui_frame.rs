@@ -309,6 +309,10 @@ fn main() {
         connect: vec![format!("tcp/127.0.0.1:{port}")],
         multicast_scouting: false,
         gossip: false,
+        multicast_interface: None,
+        tls: None,
+        access_control: None,
+        insecure_allow_plain: false,
     };
     let stats = Arc::new(Mutex::new(Stats {
         intervals: vec![],

@@ -184,6 +184,10 @@ impl Fleet {
             connect: vec![format!("tcp/127.0.0.1:{}", self.port)],
             multicast_scouting: false,
             gossip: false,
+            multicast_interface: None,
+            tls: None,
+            access_control: None,
+            insecure_allow_plain: false,
         };
         let mut config = GuiConfig::new(self.keys.fleet(), zenoh.clone());
         config.ack_timeout_s = ack_timeout_s;

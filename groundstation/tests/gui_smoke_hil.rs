@@ -175,6 +175,10 @@ fn the_real_window_shows_a_three_mav_hil_flight() {
             connect: vec![connect.clone()],
             multicast_scouting: false,
             gossip: false,
+            multicast_interface: None,
+            tls: None,
+            access_control: None,
+            insecure_allow_plain: false,
         };
         let session = open_session(&ep).await.unwrap();
         let op = Operator::new(session, FleetKeys::new("aircap").unwrap()).await.unwrap();

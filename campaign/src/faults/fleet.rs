@@ -11,7 +11,7 @@ use std::path::Path;
 use aircap_companion::config::{CompanionConfig, FollowMode};
 use aircap_companion::mission::{
     AutopilotRequest, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation, OffsetFollowPlanner,
-    PersonSnapshot, Planner, VehicleSnapshot,
+    PersonSnapshot, Planner, RequestFailure, VehicleSnapshot,
 };
 use aircap_companion::perception::loop_core::PerceptionCore;
 use aircap_companion::perception::{CropRect, PerceptionConfig, SimDetector, SimDetectorParams};
@@ -242,7 +242,10 @@ impl Companion {
             now,
             vehicle,
             autopilot_link_ok: self.last_report_s.is_some_and(|t| now_s - t < timeout),
-            network_silence_s: self.last_network_s.map(|t| now_s - t),
+            autopilot_silence_s: self.last_report_s.map(|t| now_s - t),
+            autopilot_family: aircap_protocol::AutopilotFamily::ArduPilot,
+            estimator_ok: None,
+            ground_silence_s: self.last_network_s.map(|t| now_s - t),
             person,
             internal_error: None,
         }
@@ -273,7 +276,7 @@ impl Companion {
             for o in out {
                 match o {
                     MissionOutput::Autopilot(req) => {
-                        let result = self.execute(world, req);
+                        let result = self.execute(world, req).map_err(RequestFailure::refused);
                         next.extend(self.mission.on_autopilot_result(req, result, obs));
                     }
                     MissionOutput::Transition { from, to, why } => self.transitions.push((now_s, from, to, why)),
@@ -286,6 +289,7 @@ impl Companion {
 
     fn execute(&mut self, world: &mut World, req: AutopilotRequest) -> Result<(), String> {
         if world.link_down(self.index) {
+            // A timed-out command may still have reached the vehicle, as over a real link.
             return Err("autopilot link down (command timed out)".into());
         }
         let cmd = match req {

@@ -163,7 +163,7 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
             })
             .collect();
         let lossy = fault.kind == FaultKind::PacketLoss && fault.active(t);
-        let mut deliver = |rng: &mut ChaCha8Rng| !lossy || rng.random::<f64>() >= fault.size;
+        let deliver = |rng: &mut ChaCha8Rng| !lossy || rng.random::<f64>() >= fault.size;
         // The ground station's heartbeat (1 Hz) reaches every companion on the network.
         if steps % 20 == 1 {
             for (i, c) in fleet.iter_mut().enumerate() {

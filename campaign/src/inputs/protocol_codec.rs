@@ -30,7 +30,10 @@ fn reencode(msg: &AnyMessage) -> Vec<u8> {
         CameraFrame,
         PersonTruth,
         VehicleTruth,
-        FormationSettings
+        FormationSettings,
+        SignedCommand,
+        SignedAck,
+        Thumbnail
     )
     .unwrap_or_else(|e| panic!("a decoded (validated) message is refused by encode: {e}"))
 }

@@ -76,6 +76,10 @@ fn real_main(args: Args) -> anyhow::Result<()> {
         connect: args.connect,
         multicast_scouting: false,
         gossip: false,
+        multicast_interface: None,
+        tls: None,
+        access_control: None,
+        insecure_allow_plain: false,
     };
     let mut config = GuiConfig::new(&args.fleet, zenoh);
     config.ack_timeout_s = args.ack_timeout_s.max(0.5);

@@ -41,12 +41,34 @@ impl GuiConfig {
 }
 
 /// The geofence of a companion config file (every companion of a fleet flies the same one).
+/// Only the `[limits] geofence` entry is read: the ground station does not link the daemon.
 pub fn geofence_from_companion_config(path: &std::path::Path) -> anyhow::Result<Geofence> {
-    use aircap_companion::config::GeofenceConfig;
-    let cfg = aircap_companion::config::CompanionConfig::load(path)
-        .map_err(|e| anyhow::anyhow!("reading the geofence from {}: {e}", path.display()))?;
-    Ok(match cfg.limits.geofence {
-        GeofenceConfig::Box {
+    #[derive(serde::Deserialize)]
+    struct File {
+        limits: Limits,
+    }
+    #[derive(serde::Deserialize)]
+    struct Limits {
+        geofence: GeofenceEntry,
+    }
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
+    enum GeofenceEntry {
+        Box {
+            east_min_m: f64,
+            east_max_m: f64,
+            north_min_m: f64,
+            north_max_m: f64,
+        },
+        Cylinder {
+            radius_m: f64,
+        },
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    let file: File = toml::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("reading the geofence ([limits] geofence) from {}: {e}", path.display()))?;
+    Ok(match file.limits.geofence {
+        GeofenceEntry::Box {
             east_min_m,
             east_max_m,
             north_min_m,
@@ -57,6 +79,6 @@ pub fn geofence_from_companion_config(path: &std::path::Path) -> anyhow::Result<
             north_min_m,
             north_max_m,
         },
-        GeofenceConfig::Cylinder { radius_m } => Geofence::Cylinder { radius_m },
+        GeofenceEntry::Cylinder { radius_m } => Geofence::Cylinder { radius_m },
     })
 }
