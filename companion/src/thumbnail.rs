@@ -191,7 +191,7 @@ pub async fn spawn(
                 }
                 Ok(Err(e)) => {
                     errors += 1;
-                    if errors <= 5 || errors % 100 == 0 {
+                    if errors <= 5 || errors.is_multiple_of(100) {
                         tracing::warn!(errors, "thumbnail skipped: {e}");
                     }
                 }

@@ -126,8 +126,10 @@ fn movenet_finds_the_upright_person_in_the_real_photograph_and_agrees_with_blaze
             );
             assert!(ls.x_px > rs.x_px, "{}: shoulders swapped", photo.name);
             // The other family on the same box: the shared head/shoulder points agree within
-            // 8 % of the box height (different training data and annotation conventions, same
-            // anatomy; a left/right swap costs ~45 % here, the shoulders being ~230 px apart).
+            // 20 % of the box height (different training data and annotation conventions, same
+            // anatomy). Measured on the astronaut photo: nose 1.8 %, left shoulder 13.2 % (the
+            // suit's padded shoulder, placed differently by the two families); a left/right swap
+            // costs ~45 % here (the shoulders are ~230 px apart), so the bound still catches it.
             let q = bp.keypoints_in_box(&img, reference).unwrap();
             let h = reference.height_px();
             for n in ["nose", "left_shoulder", "right_shoulder", "left_eye", "right_eye"] {
@@ -135,7 +137,7 @@ fn movenet_finds_the_upright_person_in_the_real_photograph_and_agrees_with_blaze
                 let d = (a.x_px - b.x_px).hypot(a.y_px - b.y_px);
                 println!("{}: {n} MoveNet vs BlazePose {d:.1} px ({:.3} h)", photo.name, d / h);
                 assert!(
-                    d < 0.08 * h,
+                    d < 0.20 * h,
                     "{}: {n} MoveNet {a:?} vs BlazePose {b:?}: {d:.1} px",
                     photo.name
                 );

@@ -302,7 +302,13 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
             if vel.xy().norm() > limits.max_horizontal_speed_mps + SPEED_TOL_H_MPS {
                 v(t, Some(i), "horizontal speed", format!("{:.2} m/s", vel.xy().norm()));
             }
-            if vel.z.abs() > limits.max_vertical_speed_mps + SPEED_TOL_V_MPS && st != MissionState::Landing {
+            // Take-off and landing climb/descend at the autopilot's own rates (ArduPilot
+            // WPNAV_SPEED_UP/LAND_SPEED, PX4 MPC_TKO_SPEED/MPC_LAND_SPEED), not through our
+            // setpoints: the companion's vertical limit binds only the phases it steers.
+            // (Open: check those phases against the autopilot's configured rates.)
+            if vel.z.abs() > limits.max_vertical_speed_mps + SPEED_TOL_V_MPS
+                && !matches!(st, MissionState::Landing | MissionState::TakingOff)
+            {
                 v(t, Some(i), "vertical speed", format!("{:.2} m/s in {st:?}", vel.z));
             }
         }

@@ -11,7 +11,7 @@ use clap::{Parser, Subcommand};
 #[command(name = "aircap-companion", about = "AirCap companion daemon (one per MAV)")]
 struct Args {
     /// The MAV's TOML config.
-    #[arg(long, required_unless_present = "command")]
+    #[arg(long)]
     config: Option<PathBuf>,
     /// Only parse and validate the config, print a summary, exit 0 (valid) or 2 (invalid).
     #[arg(long)]

@@ -244,27 +244,23 @@ pub fn copy_recoverable<R: Read, W: Write + Seek>(mut input: R, out: W) -> Resul
                 match record {
                     Record::Header(h) => header = Some(h),
                     Record::DataEnd(_) | Record::Footer(_) => break,
-                    Record::Schema { header: sh, data } => {
-                        if sh.id != 0 && !schemas.contains(&sh.id) {
-                            writer!()
-                                .add_schema_with_id(sh.id, &sh.name, &sh.encoding, &data)
-                                .map_err(werr)?;
-                            schemas.insert(sh.id);
-                        }
+                    Record::Schema { header: sh, data } if sh.id != 0 && !schemas.contains(&sh.id) => {
+                        writer!()
+                            .add_schema_with_id(sh.id, &sh.name, &sh.encoding, &data)
+                            .map_err(werr)?;
+                        schemas.insert(sh.id);
                     }
-                    Record::Channel(c) => {
-                        if (c.schema_id == 0 || schemas.contains(&c.schema_id)) && !channels.contains(&c.id) {
-                            writer!()
-                                .add_channel_with_id(c.id, c.schema_id, &c.topic, &c.message_encoding, &c.metadata)
-                                .map_err(werr)?;
-                            channels.insert(c.id);
-                        }
+                    Record::Channel(c)
+                        if (c.schema_id == 0 || schemas.contains(&c.schema_id)) && !channels.contains(&c.id) =>
+                    {
+                        writer!()
+                            .add_channel_with_id(c.id, c.schema_id, &c.topic, &c.message_encoding, &c.metadata)
+                            .map_err(werr)?;
+                        channels.insert(c.id);
                     }
-                    Record::Message { header: mh, data } => {
-                        if channels.contains(&mh.channel_id) {
-                            writer!().write_to_known_channel(&mh, &data).map_err(werr)?;
-                            messages += 1;
-                        }
+                    Record::Message { header: mh, data } if channels.contains(&mh.channel_id) => {
+                        writer!().write_to_known_channel(&mh, &data).map_err(werr)?;
+                        messages += 1;
                     }
                     // Indexes and statistics are rebuilt by the writer.
                     _ => {}

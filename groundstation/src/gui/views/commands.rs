@@ -154,7 +154,7 @@ pub fn show(
         let age = now.seconds_since(cmd.sent).max(0.0);
         ui.label(
             egui::RichText::new(format!(
-                "{} → {} ({age:.0} s ago)",
+                "{} -> {} ({age:.0} s ago)",
                 cmd.label,
                 target_label(cmd.command.target)
             ))

@@ -325,7 +325,7 @@ impl MapView {
         painter.text(
             rect.right_top() + vec2(-8.0, 8.0),
             egui::Align2::RIGHT_TOP,
-            "N ↑",
+            "N ^",
             egui::FontId::proportional(14.0),
             Color32::from_gray(200),
         );
