@@ -91,12 +91,17 @@ fn record(jpegs: &[Vec<u8>], protobuf: bool) -> Cost {
         .unwrap();
     let (name, enc, data, msg_enc) = if protobuf {
         // The real schema would be the FileDescriptorSet; its size is a one-off per file.
-        ("foxglove.CompressedImage", "protobuf", vec![0u8; 600], "protobuf")
+        (
+            "foxglove.CompressedImage".to_string(),
+            "protobuf",
+            vec![0u8; 600],
+            "protobuf",
+        )
     } else {
         let s = schemas::COMPRESSED_IMAGE;
-        (s.name.as_ref(), s.encoding, s.data.as_bytes().to_vec(), "json")
+        (s.name.to_string(), s.encoding, s.data.as_bytes().to_vec(), "json")
     };
-    let schema = w.add_schema(name, enc, &data).unwrap();
+    let schema = w.add_schema(&name, enc, &data).unwrap();
     let ch = w
         .add_channel(schema, "/camera/image", msg_enc, &Default::default())
         .unwrap();

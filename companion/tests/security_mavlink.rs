@@ -73,7 +73,6 @@ async fn autopilot(port: u16, state: Arc<Mutex<Autopilot>>) {
             let ack = MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA {
                 command: c.command,
                 result: MavResult::MAV_RESULT_ACCEPTED,
-                ..Default::default()
             });
             let raw = signing.lock().unwrap().sign(ap_header(), &ack);
             let _ = conn.send_raw(&raw).await;

@@ -3,7 +3,7 @@
 //! loopback: state 10 Hz, detections 15 Hz, person estimate 15 Hz, plan 10 Hz (15 points),
 //! heartbeat 1 Hz, calibration 1 Hz, thumbnail 2 Hz (240×180 JPEG) per MAV.
 //!
-//! Redraws continuously (no vsync) and reports the frame-to-frame interval (the whole frame:
+//! Redraws continuously and reports the frame-to-frame interval (the whole frame:
 //! egui, tessellation, GL painting, swap) and the time spent in the GUI's own `frame`
 //! (pump + layout), median and p99.
 //!
@@ -322,7 +322,6 @@ fn main() {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size([1440.0, 900.0]),
         renderer: eframe::Renderer::Glow,
-        vsync: false,
         ..Default::default()
     };
     eframe::run_native(

@@ -255,7 +255,7 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
             prev_out[i] = out;
         }
         // Truth invariants.
-        let truth: Vec<_> = (0..n).map(|i| world.truth_state(i).clone()).collect();
+        let truth: Vec<_> = (0..n).map(|i| *world.truth_state(i)).collect();
         let flying: Vec<bool> = (0..n)
             .map(|i| {
                 let p = truth[i].position_enu_m;

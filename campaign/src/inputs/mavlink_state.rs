@@ -43,10 +43,10 @@ fn feed(b: &mut StateBuilder, origin: &FleetOrigin, msg: &MavMessage, k: u64) {
         let _ = interpret_ack(a.command, a, 255, 190);
     }
     let now = Timestamp::from_secs_f64(1_700_000_000.0 + k as f64 * 0.01);
-    if let Some(s) = b.on_message(MavId(1), origin, msg, now, link()) {
-        if let Err(e) = s.validate() {
-            panic!("StateBuilder produced an invalid VehicleState from {msg:?}: {e}\n{s:?}");
-        }
+    if let Some(s) = b.on_message(MavId(1), origin, msg, now, link())
+        && let Err(e) = s.validate()
+    {
+        panic!("StateBuilder produced an invalid VehicleState from {msg:?}: {e}\n{s:?}");
     }
     let _ = b.status();
     let _ = b.local_frame();

@@ -52,7 +52,7 @@ pub fn mcap_read(data: &[u8]) {
         let bytes = out.into_inner();
         let n = mcap::MessageStream::new(&bytes)
             .expect("the recovered file has the magic")
-            .map(|m| m.expect("the recovered file reads without error"))
+            .inspect(|m| assert!(m.is_ok(), "the recovered file reads without error: {m:?}"))
             .count() as u64;
         assert_eq!(
             n, copied.messages,

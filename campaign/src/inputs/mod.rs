@@ -15,8 +15,11 @@ pub use mcap_read::{mcap_read, read_all_records};
 pub use model_description::model_description;
 pub use protocol_codec::protocol_codec;
 
+/// One fuzz entry point: it panics on a defect.
+pub type EntryPoint = fn(&[u8]);
+
 /// Every target by name (the fuzz target, corpus and regression folder names).
-pub const TARGETS: [(&str, fn(&[u8])); 6] = [
+pub const TARGETS: [(&str, EntryPoint); 6] = [
     ("protocol_codec", protocol_codec),
     ("mavlink_frames", mavlink_frames),
     ("mavlink_messages", mavlink_messages),
@@ -27,7 +30,7 @@ pub const TARGETS: [(&str, fn(&[u8])); 6] = [
 
 /// Inputs that expose a defect not fixed yet (`fuzz/known-defects/<name>/`), with the entry
 /// point that still fails on them (unfiltered) and where the fix belongs.
-pub const KNOWN_DEFECTS: [(&str, fn(&[u8]), &str); 2] = [
+pub const KNOWN_DEFECTS: [(&str, EntryPoint, &str); 2] = [
     (
         "mavlink_messages",
         mavlink_messages_unfiltered,

@@ -408,8 +408,10 @@ mod tests {
 
     #[test]
     fn derived_alerts_battery_separation_fence_and_person_lost() {
-        let mut m = FleetModel::default();
-        m.geofence = Some(Geofence::Cylinder { radius_m: 40.0 });
+        let mut m = FleetModel {
+            geofence: Some(Geofence::Cylinder { radius_m: 40.0 }),
+            ..Default::default()
+        };
         let mut a = vehicle_state(MavId(1), t(0.0), [0.0, 0.0, 8.0], Quat::IDENTITY);
         a.battery.remaining_frac = Some(0.2);
         let b = vehicle_state(MavId(2), t(0.0), [1.0, 1.0, 8.0], Quat::IDENTITY);
