@@ -221,8 +221,9 @@ fn wait_until(
     }
 }
 
+/// Some node shows `text` (an alert shows in the banner and in the list: two nodes).
 fn has(h: &Harness<'static, GuiApp>, text: &str) -> bool {
-    h.query_by_label_contains(text).is_some()
+    h.query_all_by_label_contains(text).next().is_some()
 }
 
 fn commands_of(m: &FakeMav) -> Vec<OperatorCommand> {

@@ -79,7 +79,12 @@ fn only_commands_signed_by_the_ground_station_key_are_obeyed() {
         "15",
     ]);
     assert!(out.status.success(), "the signed command failed: {}", stdout(&out));
-    assert!(stdout(&out).contains("mav1: Accepted"), "{}", stdout(&out));
+    // RecordStart answers Completed once the file is open (Accepted while it is not yet).
+    let answer = stdout(&out);
+    assert!(
+        answer.contains("mav1: Accepted") || answer.contains("mav1: Completed"),
+        "{answer}"
+    );
     let counter: u64 = std::fs::read_to_string(rig.dir.path().join("command-counter"))
         .unwrap()
         .trim()

@@ -340,10 +340,17 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
         }
         if t >= fault.end_s().max(FOLLOW_AT_S) && all_following_since_end.is_none() {
             let failsafed = failsafe_expectation(&fault, &fleet[k]).is_some();
-            let all = fleet
-                .iter()
-                .enumerate()
-                .all(|(i, c)| (failsafed && i == k) || c.mission_state() == MissionState::Following);
+            // A GPS loss longer than the autopilot's EKF-failsafe delay lands that MAV (the
+            // ArduPilot-like autopilot switches to LAND without a position): its defined end
+            // state, not a failed re-acquisition. The others must still be following.
+            let ekf_landed = |i: usize, c: &Companion| {
+                i == k
+                    && fault.kind == FaultKind::GpsLoss
+                    && matches!(c.mission_state(), MissionState::Landing | MissionState::Landed)
+            };
+            let all = fleet.iter().enumerate().all(|(i, c)| {
+                (failsafed && i == k) || ekf_landed(i, c) || c.mission_state() == MissionState::Following
+            });
             if all {
                 all_following_since_end = Some(t);
             }
