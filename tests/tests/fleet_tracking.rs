@@ -153,8 +153,8 @@ fn three_companion_processes_track_the_walking_person() {
     // The formation: each MAV's median horizontal distance to the person near the 8 m radius,
     // and the smallest angular gap near 120° most of the time. The formation MPC plans about
     // the fused estimate (0.8 m median, 1.5 m max error here) of a walking person, and the
-    // distance is measured to the true person: medians of 7.5–9.8 m were measured in two runs
-    // (session 3), so 8 ± 2.5 m.
+    // distance is measured to the true person: medians of 7.5–10.0 m were measured in three
+    // runs (session 3, the MAVs sit outside the circle while the person walks), so 8 −2.5/+3 m.
     let formation: Vec<Vec<&str>> = table
         .lines()
         .map(|l| l.split_whitespace().collect::<Vec<_>>())
@@ -164,7 +164,7 @@ fn three_companion_processes_track_the_walking_person() {
     for w in &formation {
         let d: f64 = w[1].parse().unwrap();
         assert!(
-            (5.5..=10.5).contains(&d),
+            (5.5..=11.0).contains(&d),
             "{} flew {d} m from the person:\n{table}",
             w[0]
         );
