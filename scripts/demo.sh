@@ -5,31 +5,40 @@
 # person, rendered cameras over Zenoh), three real companion processes (one per MAV) that
 # track the person with the real ONNX detector and record MCAP files, then, as an operator:
 # take off, start recording, follow, and after the capture stop, land, and print each MAV's
-# tracking error against the simulator's ground truth.
+# tracking error against the simulator's ground truth. Then the offline job (`aircap-gs fit`)
+# turns the session's recordings into the person's 3D motion: report.md with the accuracy
+# against the simulator's truth, motion.bvh, fit.npz / fit.json.
 #
-#   scripts/demo.sh [--capture-s 40] [--keep-logs]
+# Binaries are release builds (what a user runs is what is measured); the first build takes
+# a while on 2 cores.
+#
+#   scripts/demo.sh [--capture-s 40] [--fit-range START..END]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 capture_s=40
+fit_range=()
 while (($#)); do
   case "$1" in
     --capture-s) capture_s="$2"; shift 2 ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    --fit-range) fit_range=(--range "$2"); shift 2 ;;
+    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
     *) echo "demo: unknown argument $1" >&2; exit 2 ;;
   esac
 done
 
 scripts/setup.sh
 export ORT_DYLIB_PATH="${ORT_DYLIB_PATH:-$ROOT/models/cache/onnxruntime/libonnxruntime.so.1.32.0}"
-echo "== building (first time: several minutes on 2 cores)"
-cargo build -q -p aircap-hil -p aircap-companion -p aircap-groundstation --bins
-BIN="${CARGO_TARGET_DIR:-$ROOT/target}/debug"
+echo "== building, release (first time: many minutes on 2 cores)"
+cargo build --release -q -p aircap-hil -p aircap-companion -p aircap-groundstation --bins
+BIN="${CARGO_TARGET_DIR:-$ROOT/target}/release"
 
 session="demo-$(date +%Y%m%d-%H%M%S)"
-logs="$ROOT/recordings/$session/logs"
+sessdir="$ROOT/recordings/$session"
+logs="$sessdir/logs"
 mkdir -p "$logs"
 pids=()
+hil_pid=""
 cleanup() {
   for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
   wait 2>/dev/null || true
@@ -40,8 +49,10 @@ ZENOH_HUB=7447
 body=()
 [[ -n "${AIRCAP_DEMO_BODY:-}" ]] && body=(--body-model "$AIRCAP_DEMO_BODY")
 echo "== world simulator (logs in $logs)"
-"$BIN/aircap-hil" --scenario hil/scenarios/default.toml --zenoh-listen $ZENOH_HUB "${body[@]}" >"$logs/hil.log" 2>&1 &
-pids+=($!)
+"$BIN/aircap-hil" --scenario hil/scenarios/default.toml --zenoh-listen $ZENOH_HUB "${body[@]}" \
+  --truth-record "$sessdir/truth.mcap" >"$logs/hil.log" 2>&1 &
+hil_pid=$!
+pids+=($hil_pid)
 sleep 2
 for i in 1 2 3; do
   echo "== companion mav$i"
@@ -57,10 +68,12 @@ for _ in $(seq 60); do
 done
 "${gcs[@]}" status --duration-s 1 || true
 
+# Recording starts on the ground: the take-off points give the fit its ground height.
+echo "== record $session"
+"${gcs[@]}" cmd record-start "$session"
 echo "== takeoff to 8 m (the autopilots refuse arming until their GPS has a fix)"
 "${gcs[@]}" cmd takeoff 8 --timeout-s 90 --wait completed
-echo "== record $session, follow"
-"${gcs[@]}" cmd record-start "$session"
+echo "== follow"
 "${gcs[@]}" cmd follow
 echo "== capturing for $capture_s s"
 "$BIN/aircap-eval-tracking" --fleet aircap --connect "tcp/127.0.0.1:$ZENOH_HUB" \
@@ -68,6 +81,15 @@ echo "== capturing for $capture_s s"
 echo "== stop recording, land"
 "${gcs[@]}" cmd record-stop
 "${gcs[@]}" cmd land --timeout-s 60 --wait completed || true
+# The simulator closes its truth file on SIGINT.
+kill -INT "$hil_pid" 2>/dev/null || true
+wait "$hil_pid" 2>/dev/null || true
+mv "$ROOT"/recordings/"${session}"_mav*.mcap "$sessdir"/
 echo "== recordings"
-find recordings -name '*.mcap' -newer "$logs/hil.log" -printf '%p  %s bytes\n' | sort
+find "$sessdir" -maxdepth 1 -name '*.mcap' -printf '%p  %s bytes\n' | sort
+echo "== offline job: aircap-gs fit (detector, track smoothing, 2D keypoints, body fit, evaluation)"
+"$BIN/aircap-gs" fit --session "$sessdir" --out "$sessdir/fit" "${fit_range[@]}"
 echo "== done: tracking errors above, logs in $logs"
+echo "   report: $sessdir/fit/report.md"
+echo "   BVH:    $sessdir/fit/motion.bvh"
+echo "   data:   $sessdir/fit/fit.npz, $sessdir/fit/fit.json"

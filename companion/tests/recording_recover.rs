@@ -218,3 +218,40 @@ fn the_next_start_recovers_its_neighbours_but_not_a_live_recording() {
     assert_eq!(recording_support::python_counts(&live_path).make_reader, 200);
     new.stop().unwrap();
 }
+
+#[test]
+fn a_start_recovers_only_its_own_mavs_files() {
+    use aircap_companion::recording::recover::recording_mav;
+    assert_eq!(recording_mav(Path::new("d/s_mav3.mcap")), Some(3));
+    assert_eq!(recording_mav(Path::new("d/s_x_mav12-2.mcap")), Some(12));
+    assert_eq!(recording_mav(Path::new("d/truth.mcap")), None);
+    assert_eq!(recording_mav(Path::new("d/s_mav.mcap")), None);
+    assert_eq!(recording_mav(Path::new("d/s_mav1-x.mcap")), None);
+    let dir = tempfile::tempdir().unwrap();
+    // Torn files a start must not rewrite: another MAV's, and another program's (the hil's
+    // truth recording is an unfinished MCAP while the simulator runs, in the same folder).
+    let other = dir.path().join("old_mav2.mcap");
+    let truth = dir.path().join("truth.mcap");
+    let own = dir.path().join("old_mav1-1.mcap");
+    for p in [&other, &truth, &own] {
+        finished_recording(p, 2000);
+        tear(p);
+    }
+    let other_bytes = std::fs::read(&other).unwrap();
+    let truth_bytes = std::fs::read(&truth).unwrap();
+    let new = Recorder::start(&dir.path().join("new_mav1.mcap"), &RecorderOptions::default(), None).unwrap();
+    wait_for("this MAV's torn file recovered", || {
+        file_state(&own).is_ok_and(|s| s == FileState::Finished)
+    });
+    new.stop().unwrap();
+    assert_eq!(
+        std::fs::read(&other).unwrap(),
+        other_bytes,
+        "another MAV's file was rewritten"
+    );
+    assert_eq!(
+        std::fs::read(&truth).unwrap(),
+        truth_bytes,
+        "a foreign MCAP file was rewritten"
+    );
+}

@@ -7,5 +7,6 @@
 pub mod fit;
 pub mod gui;
 pub mod keypoints2d;
+pub mod offline;
 pub mod operator;
 pub mod tracking_eval;

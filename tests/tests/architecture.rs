@@ -26,6 +26,16 @@ const PURE_CORES: &[&str] = &[
     "companion/src/camera/v4l2/negotiate.rs",
     "groundstation/src/fit",
     "groundstation/src/tracking_eval.rs",
+    // The offline job's pure cores (its shells: mcap_stream, session, images, keypoint_cache,
+    // outputs, report, job).
+    "groundstation/src/offline/fleet_smoother.rs",
+    "groundstation/src/offline/step2.rs",
+    "groundstation/src/offline/step3.rs",
+    "groundstation/src/offline/evaluate.rs",
+    "groundstation/src/offline/bvh.rs",
+    "groundstation/src/offline/range.rs",
+    "groundstation/src/offline/poses.rs",
+    "groundstation/src/offline/channels.rs",
     "hil/src/world",
 ];
 

@@ -281,15 +281,37 @@ pub fn copy_recoverable<R: Read, W: Write + Seek>(mut input: R, out: W) -> Resul
     ))
 }
 
-/// Recover every unfinished `*.mcap` in `dir` except `skip` (the file being started), logging
-/// each result. Files still locked by a running recorder are left alone.
+/// The MAV number in a recorder's file name (`<session>_mav<N>.mcap` or
+/// `<session>_mav<N>-<k>.mcap`, see `session_path`); `None` for any other file.
+pub fn recording_mav(path: &Path) -> Option<u32> {
+    let stem = path.file_name()?.to_str()?.strip_suffix(".mcap")?;
+    let (_, tail) = stem.rsplit_once("_mav")?;
+    let digits = match tail.split_once('-') {
+        Some((n, k)) if !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()) => n,
+        Some(_) => return None,
+        None => tail,
+    };
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    digits.parse().ok()
+}
+
+/// Recover every unfinished recording of the same MAV as `skip` (the file being started) in
+/// `dir`, logging each result. Only this MAV's own files are touched: a shared folder also
+/// holds other MAVs' recordings and other programs' MCAP files (the hil's truth recording,
+/// still being written), which are never rewritten. Files still locked by a running recorder
+/// are left alone.
 pub fn recover_dir(dir: &Path, skip: Option<&Path>) -> Vec<Result<RecoveryReport, RecoverError>> {
+    let Some(own_mav) = skip.and_then(recording_mav) else {
+        return Vec::new();
+    };
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Vec::new();
     };
     let mut files: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "mcap") && Some(p.as_path()) != skip)
+        .filter(|p| Some(p.as_path()) != skip && recording_mav(p) == Some(own_mav))
         .collect();
     files.sort();
     let mut out = Vec::new();

@@ -71,6 +71,8 @@ pub struct Report {
     pub session: PathBuf,
     pub range: String,
     pub detector: String,
+    /// The 2D keypoint families that ran.
+    pub keypoint_families: Vec<String>,
     pub prior: String,
     pub ground_height_m: Option<f64>,
     pub mavs: Vec<MavRow>,
@@ -198,6 +200,7 @@ impl Report {
             session: job.session.clone(),
             range: job.range.to_string(),
             detector: detector.to_string(),
+            keypoint_families: job.keypoints.iter().map(|f| f.label().to_string()).collect(),
             prior: prior.to_string(),
             ground_height_m,
             mavs: mav_rows,
@@ -344,6 +347,7 @@ impl Report {
             "total_s": self.total_s,
             "skipped": self.skipped,
             "keypoint_cache": {"hits": self.cache.0, "computed": self.cache.1},
+            "keypoint_families": self.keypoint_families,
             "ground_height_m": self.ground_height_m,
         })
     }
@@ -414,16 +418,17 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
     let _ = writeln!(s, "- session: `{}`, range `{}`", r.session.display(), r.range);
     let _ = writeln!(
         s,
-        "- person detector: {}; 2D keypoints: BlazePose full (MediaPipe-33)",
-        r.detector
+        "- person detector: {}; 2D keypoints: {}",
+        r.detector,
+        r.keypoint_families.join(" + ")
     );
     let _ = writeln!(s, "- pose prior: {}", r.prior);
     let _ = writeln!(
         s,
         "- ground height (ENU up): {}",
         r.ground_height_m
-            .map(|g| format!("{g:.3} m (take-off points)"))
-            .unwrap_or_else(|| "unknown (no take-off in the recordings; no ground term)".into())
+            .map(|g| format!("{g:.3} m (--ground)"))
+            .unwrap_or_else(|| "none (no ground term; see --ground)".into())
     );
     let _ = writeln!(
         s,

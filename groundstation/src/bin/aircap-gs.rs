@@ -47,9 +47,14 @@ struct FitArgs {
     /// Other cameras join a reference-camera frame within this many seconds.
     #[arg(long, default_value_t = 0.1)]
     max_offset_s: f64,
-    /// Ground height, ENU up, metres (default: the MAVs' take-off height, when recorded).
-    #[arg(long)]
-    ground_height_m: Option<f64>,
+    /// Ground term: `none` (default; right for sloped or hilly ground), a level ground's height
+    /// (ENU up, metres), `takeoff` (the MAVs' mean take-off point less 0.25 m of landing gear)
+    /// or `takeoff:<landing gear m>`.
+    #[arg(long, default_value = "none")]
+    ground: offline::Ground,
+    /// 2D keypoint families, comma-separated (each adds its own observations to the fit).
+    #[arg(long, value_delimiter = ',', default_value = "blazepose_full,movenet_thunder")]
+    keypoints: Vec<offline::KeypointFamily>,
     /// BVH frame rate.
     #[arg(long, default_value_t = 25.0)]
     bvh_fps: f64,
@@ -79,7 +84,8 @@ fn main() -> ExitCode {
                 models_dir: a.models_dir.unwrap_or_else(offline::job::default_models_dir),
                 cache_dir: a.cache_dir,
                 max_offset_s: a.max_offset_s,
-                ground_height_m: a.ground_height_m,
+                ground: a.ground,
+                keypoints: a.keypoints,
                 progress: !a.quiet,
                 bvh_fps: a.bvh_fps,
             };

@@ -2,7 +2,6 @@
 //! the time of each (throughput in the report). The stages are the pure cores in the sibling
 //! modules; this file only moves data between them, the files and the models.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -10,21 +9,18 @@ use aircap_body::{BodyModel, Shape};
 use aircap_perception::cdt::CdtParams;
 use aircap_perception::projection::PersonModel;
 use aircap_perception::{CropRect, DetectorConfig, OnnxDetector, RgbImage};
-use aircap_protocol::{CameraCalibration, PixelRect, Timestamp};
+use aircap_protocol::{CameraCalibration, Timestamp};
 use indicatif::{ProgressBar, ProgressStyle};
-use nalgebra::Vector2;
 
-use crate::fit::observation::{Detection, Keypoint2d};
 use crate::fit::prior::GaussianPosePrior;
 use crate::fit::{FitConfig, FrameObservation};
-use crate::keypoints2d::{BlazePose, KeypointConfig, ModelFiles};
-use aircap_body::keypoints::KeypointLayout;
+use crate::keypoints2d::ModelFiles;
 
 use super::bvh::{TimedPose, resample, write_bvh};
 use super::error::OfflineError;
 use super::evaluate;
 use super::images::for_each_image;
-use super::keypoint_cache::{CachedKeypoints, KeypointCache};
+use super::keypoints_stage::{self, KeypointFamily};
 use super::mcap_stream::for_each_message;
 use super::outputs::{frames_out, write_json, write_npz};
 use super::poses::camera_pose_at;
@@ -33,7 +29,45 @@ use super::reference::Reference;
 use super::report::{Report, StageTime, write_report};
 use super::session::{index_session, session_files};
 use super::step2::{DetectedImage, refine};
-use super::step3::{Extrinsics, ImageKeypoints, camera_streams, fit_variants, frames};
+use super::step3::{Extrinsics, camera_streams, fit_variants, frames};
+
+/// Where the fit puts the ground plane (ENU up), if anywhere.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Ground {
+    /// No ground term: the default, since a level plane is wrong on sloped or hilly ground and
+    /// the MAVs' GPS heights (their take-off points) scatter by metres.
+    None,
+    /// A level ground at this height (a surveyed flat field).
+    Height(f64),
+    /// The mean take-off point of the MAVs (recorded from the ground up) minus the height of
+    /// their reference point above the ground when landed (landing gear).
+    Takeoff { landing_gear_m: f64 },
+}
+
+impl std::str::FromStr for Ground {
+    type Err = String;
+    /// `none`, `takeoff`, `takeoff:<landing gear m>` or a height in metres.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(Ground::None),
+            "takeoff" => Ok(Ground::Takeoff { landing_gear_m: 0.25 }),
+            _ => {
+                if let Some(g) = s.strip_prefix("takeoff:") {
+                    return match g.parse::<f64>() {
+                        Ok(v) if v.is_finite() && (0.0..5.0).contains(&v) => Ok(Ground::Takeoff { landing_gear_m: v }),
+                        _ => Err(format!("landing gear height {g:?} is not a number of metres in [0, 5)")),
+                    };
+                }
+                match s.parse::<f64>() {
+                    Ok(h) if h.is_finite() => Ok(Ground::Height(h)),
+                    _ => Err(format!(
+                        "ground {s:?}: expected none, takeoff, takeoff:<m> or a height in metres"
+                    )),
+                }
+            }
+        }
+    }
+}
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -49,8 +83,10 @@ pub struct FitJob {
     pub cache_dir: Option<PathBuf>,
     /// Other cameras join a reference-camera frame within this many seconds.
     pub max_offset_s: f64,
-    /// Ground height (ENU up); default: the mean take-off height of the MAVs.
-    pub ground_height_m: Option<f64>,
+    /// The ground term of the fit (feet on a level plane); see [`Ground`].
+    pub ground: Ground,
+    /// The 2D keypoint families run on every crop; each adds its own observations.
+    pub keypoints: Vec<KeypointFamily>,
     pub progress: bool,
     /// BVH frame rate.
     pub bvh_fps: f64,
@@ -217,106 +253,20 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         t.elapsed().as_secs_f64(),
     ));
 
-    // --- 2D keypoints on the ROI crops (cached)
+    // --- 2D keypoints on the ROI crops (cached per frame and family)
     let t = Instant::now();
     let cache_dir = job.cache_dir.clone().unwrap_or_else(|| job.session.join("cache"));
-    let mut blaze: Option<BlazePose> = None;
-    let detector_id = "blazepose_full";
-    let layout = KeypointLayout::MediaPipe33;
-    let mut keypoints: ImageKeypoints = BTreeMap::new();
     let with_box: usize = step2.images.iter().filter(|i| i.person_box.is_some()).count();
     let pb = bar(job.progress, with_box as u64, "keypoints");
-    let (mut hits, mut misses) = (0, 0);
-    for (mi, m) in mavs.iter().enumerate() {
-        let mut cache = KeypointCache::open(&cache_dir, m.mav, detector_id, layout.id());
-        let boxes: BTreeMap<Timestamp, PixelRect> = step2
-            .images
-            .iter()
-            .filter(|i| i.mav_index == mi)
-            .filter_map(|i| i.person_box.filter(|b| b.area_px2() >= 16.0).map(|b| (i.stamp, b)))
-            .collect();
-        let mut results: BTreeMap<Timestamp, CachedKeypoints> = BTreeMap::new();
-        let mut todo = Vec::new();
-        for (stamp, b) in &boxes {
-            match cache.get(*stamp, b) {
-                Some(k) => {
-                    results.insert(*stamp, k);
-                    pb.inc(1);
-                }
-                None => todo.push(*stamp),
-            }
-        }
-        if !todo.is_empty() {
-            if blaze.is_none() {
-                blaze = Some(
-                    BlazePose::load(
-                        &files_m,
-                        KeypointConfig {
-                            intra_threads: 2,
-                            ..KeypointConfig::default()
-                        },
-                    )
-                    .map_err(|e| OfflineError::Models(e.to_string()))?,
-                );
-            }
-            let model = blaze.as_mut().expect("loaded above");
-            let want: std::collections::BTreeSet<Timestamp> = todo.iter().copied().collect();
-            let s = for_each_image(
-                &m.file,
-                &range,
-                |t| want.contains(&t),
-                |img| {
-                    pb.inc(1);
-                    let Some(b) = boxes.get(&img.stamp) else { return };
-                    let Ok(rgb) = RgbImage::new(img.width_px, img.height_px, &img.rgb) else {
-                        return;
-                    };
-                    let entry = match model.keypoints_in_box(&rgb, b) {
-                        Ok(p) => CachedKeypoints {
-                            person_box: [b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px],
-                            keypoints: p.keypoints.iter().map(|k| [k.x_px, k.y_px, k.confidence]).collect(),
-                            presence: p.presence,
-                        },
-                        Err(_) => CachedKeypoints {
-                            person_box: [b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px],
-                            keypoints: Vec::new(),
-                            presence: 0.0,
-                        },
-                    };
-                    cache.put(img.stamp, b, entry.clone());
-                    results.insert(img.stamp, entry);
-                },
-            )?;
-            skipped.extend(s);
-        }
-        hits += cache.hits;
-        misses += cache.misses;
-        cache.save()?;
-        for (stamp, k) in results {
-            if k.presence < 0.5 || k.keypoints.len() != layout.len() {
-                continue;
-            }
-            let det = Detection {
-                layout,
-                keypoints: k
-                    .keypoints
-                    .iter()
-                    .map(|p| {
-                        Some(Keypoint2d {
-                            pixel_px: Vector2::new(p[0], p[1]),
-                            confidence: p[2],
-                        })
-                    })
-                    .collect(),
-            };
-            keypoints.entry((mi, stamp)).or_default().push(det);
-        }
-    }
+    let kp = keypoints_stage::run(&job.keypoints, &mavs, &step2.images, &range, &cache_dir, &files_m, &pb)?;
     pb.finish_and_clear();
+    skipped.extend(kp.skipped.iter().cloned());
+    let (hits, misses) = (kp.hits, kp.computed);
+    let keypoints = kp.keypoints;
     stages.push(StageTime::new(
         "keypoints",
-        with_box,
-        "frames",
+        with_box * job.keypoints.len(),
+        "crops",
         t.elapsed().as_secs_f64(),
     ));
 
@@ -332,9 +282,11 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         .filter_map(|m| m.takeoff_point_enu_m())
         .map(|p| p.z)
         .collect();
-    let ground = job
-        .ground_height_m
-        .or_else(|| (!takeoff.is_empty()).then(|| evaluate::mean(&takeoff)));
+    let ground = match job.ground {
+        Ground::None => None,
+        Ground::Height(h) => Some(h),
+        Ground::Takeoff { landing_gear_m } => (!takeoff.is_empty()).then(|| evaluate::mean(&takeoff) - landing_gear_m),
+    };
     let base = FitConfig {
         ground_height_enu_m: ground,
         ..FitConfig::default()
@@ -472,4 +424,27 @@ pub fn is_session_dir(p: &Path) -> bool {
 /// Range helper for callers that already have absolute times.
 pub fn whole_session() -> TimeRange {
     TimeRange::ALL
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Ground;
+
+    #[test]
+    fn ground_choices_parse_and_bad_ones_are_named() {
+        assert_eq!("none".parse::<Ground>(), Ok(Ground::None));
+        assert_eq!(
+            "takeoff".parse::<Ground>(),
+            Ok(Ground::Takeoff { landing_gear_m: 0.25 })
+        );
+        assert_eq!(
+            "takeoff:0.4".parse::<Ground>(),
+            Ok(Ground::Takeoff { landing_gear_m: 0.4 })
+        );
+        assert_eq!("-1.5".parse::<Ground>(), Ok(Ground::Height(-1.5)));
+        for bad in ["flat", "NaN", "takeoff:-1", "takeoff:x", "inf"] {
+            let e = bad.parse::<Ground>().unwrap_err();
+            assert!(e.contains(bad.trim_start_matches("takeoff:")), "{bad}: {e}");
+        }
+    }
 }

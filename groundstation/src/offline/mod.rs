@@ -15,6 +15,7 @@ pub mod fleet_smoother;
 pub mod images;
 pub mod job;
 pub mod keypoint_cache;
+pub mod keypoints_stage;
 pub mod mcap_stream;
 pub mod outputs;
 pub mod poses;
@@ -26,5 +27,6 @@ pub mod step2;
 pub mod step3;
 
 pub use error::OfflineError;
-pub use job::{FitJob, JobSummary, run};
+pub use job::{FitJob, Ground, JobSummary, run};
+pub use keypoints_stage::{DEFAULT_FAMILIES, KeypointFamily};
 pub use range::{RelativeRange, TimeRange};

@@ -156,8 +156,12 @@ pub fn index_recording(path: &Path, range: &TimeRange) -> Result<(MavRecording, 
     let mut skipped = Vec::new();
     let mut state_mav: Option<MavId> = None;
     let end = for_each_message(path, |m| {
-        rec.first = Some(rec.first.map_or(m.log_time, |t| t.min(m.log_time)));
-        rec.last = Some(rec.last.map_or(m.log_time, |t| t.max(m.log_time)));
+        // Calibrations are latched (the recorder writes them at log time 0, valid for the whole
+        // file): they do not count for the span.
+        if m.topic != topics::CALIBRATION && m.topic != topics::CAMERA_MOUNT {
+            rec.first = Some(rec.first.map_or(m.log_time, |t| t.min(m.log_time)));
+            rec.last = Some(rec.last.map_or(m.log_time, |t| t.max(m.log_time)));
+        }
         if m.topic == topics::IMAGE {
             // The stamp is the log time (the recorder logs images at their capture time); the
             // payload is decoded in the image pass only.

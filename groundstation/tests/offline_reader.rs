@@ -84,9 +84,10 @@ fn write_recording(path: &Path, mav: u16, seconds: usize, with_mount: bool, bad_
         "timestamp": {"sec": T0 / 1_000_000_000, "nsec": 0}, "frame_id": "cam0",
         "width": i.width_px, "height": i.height_px, "distortion_model": "plumb_bob",
         "D": i.distortion, "K": [i.fx_px, 0.0, i.cx_px, 0.0, i.fy_px, i.cy_px, 0.0, 0.0, 1.0],
-        "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], "P": [0.0; 12],
+        "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], "P": vec![0.0_f64; 12],
     });
-    put(&mut w, topics::CALIBRATION, T0, &serde_json::to_vec(&fox).unwrap());
+    // Log time 0, as the companion's recorder writes its latched calibrations.
+    put(&mut w, topics::CALIBRATION, 0, &serde_json::to_vec(&fox).unwrap());
     if with_mount {
         let c = CameraCalibration {
             mav: MavId(mav),
@@ -94,7 +95,7 @@ fn write_recording(path: &Path, mav: u16, seconds: usize, with_mount: bool, bad_
             intrinsics: i,
             mount: mount(),
         };
-        put(&mut w, topics::CAMERA_MOUNT, T0, &serde_json::to_vec(&c).unwrap());
+        put(&mut w, topics::CAMERA_MOUNT, 0, &serde_json::to_vec(&c).unwrap());
     }
     let img = base64::engine::general_purpose::STANDARD.encode(jpeg());
     for k in 0..seconds * 50 {
@@ -134,6 +135,12 @@ fn a_whole_recording_is_indexed_with_its_calibration_poses_and_image_times() {
     let c = rec.calibration().unwrap();
     assert_eq!(c.intrinsics, intrinsics());
     assert_eq!(c.mount, mount());
+    // The span is the data's, not the latched calibrations' (log time 0).
+    assert_eq!(
+        rec.first.unwrap().as_nanos(),
+        T0,
+        "span starts at the first data message"
+    );
 }
 
 #[test]

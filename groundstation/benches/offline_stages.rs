@@ -29,7 +29,8 @@ fn main() {
             models_dir: offline::job::default_models_dir(),
             cache_dir: Some(tmp.path().join("cache")),
             max_offset_s: 0.1,
-            ground_height_m: None,
+            ground: offline::Ground::None,
+            keypoints: offline::DEFAULT_FAMILIES.to_vec(),
             progress: false,
             bvh_fps: 25.0,
         };
