@@ -137,6 +137,24 @@ pub fn fit_sequence(fitter: &FrameFitter, frames: &[FrameObservation], seq: &Seq
         return fits;
     }
     let mut states: Vec<FrameState> = fits.iter().map(|f| f.state.clone()).collect();
+    // A frame the per-frame pass could not fit (nothing to triangulate from, no history) holds
+    // the rest pose at the origin: start it from its fitted neighbours instead, or a sweep
+    // fits it from metres away (seen: a 12 m root error on a one-view frame).
+    let fitted: Vec<usize> = (0..fits.len()).filter(|&t| fits[t].cost.is_finite()).collect();
+    if !fitted.is_empty() {
+        for t in 0..fits.len() {
+            if fits[t].cost.is_finite() {
+                continue;
+            }
+            let k = fitted.partition_point(|&u| u < t);
+            states[t] = match (k.checked_sub(1).map(|i| fitted[i]), fitted.get(k).copied()) {
+                (Some(a), Some(b)) => combine(&states[a], &states[b], (t - a) as f64 / (b - a) as f64),
+                (Some(a), None) => states[a].clone(),
+                (None, Some(b)) => states[b].clone(),
+                (None, None) => continue,
+            };
+        }
+    }
     // Shared β: start from the confidence-weighted mean of the per-frame estimates.
     let ns = fitter.layout.num_shape;
     let good: Vec<&FrameFit> = fits

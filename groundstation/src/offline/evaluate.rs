@@ -9,8 +9,11 @@ use aircap_protocol::{PersonEstimate, Timestamp, TrackStatus};
 use crate::fit::FrameFit;
 use crate::fit::eval::{FrameErrors, frame_errors};
 
+use super::poses::state_at;
 use super::reference::Reference;
+use super::session::MavRecording;
 use super::step2::RefinedImage;
+use nalgebra::Vector3;
 
 /// Reference samples farther than this from a frame leave it unevaluated.
 pub const MAX_REFERENCE_GAP_S: f64 = 0.1;
@@ -118,4 +121,81 @@ pub fn reference_model_mismatch_m(model: &BodyModel, reference: &Reference) -> O
             .map(|(a, b)| (e * a - b).norm())
             .fold(0.0, f64::max),
     )
+}
+
+/// The fleet's common self-localisation error at `t`: the mean over MAVs of believed − true
+/// position of their GPS reference points. No image can show it (moving every camera and the
+/// person together changes no pixel), so the root errors are also reported with it removed:
+/// what is left is what the method could reduce. `None` without vehicle truth near `t`.
+pub fn fleet_shift_enu_m(reference: &Reference, mavs: &[MavRecording], t: Timestamp) -> Option<Vector3<f64>> {
+    let mut sum = Vector3::zeros();
+    let mut n = 0usize;
+    for m in mavs {
+        let (Some(believed), Some(truth)) = (state_at(&m.states, t), reference.vehicles.get(&m.mav)) else {
+            continue;
+        };
+        let i = truth.partition_point(|v| v.stamp <= t);
+        let near = [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|k| truth.get(k))
+            .min_by(|a, b| {
+                t.seconds_since(a.stamp)
+                    .abs()
+                    .total_cmp(&t.seconds_since(b.stamp).abs())
+            });
+        if let Some(v) = near.filter(|v| t.seconds_since(v.stamp).abs() <= MAX_REFERENCE_GAP_S) {
+            sum += believed.position_enu_m - Vector3::from(v.position_enu_m);
+            n += 1;
+        }
+    }
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// Step 2's smoothed track against the truth moved by the fleet's common error.
+pub fn step2_errors_less_shift(images: &[RefinedImage], reference: &Reference, mavs: &[MavRecording]) -> TrackErrors {
+    let mut out = TrackErrors::default();
+    for im in images {
+        let (Some(s), Some(truth), Some(shift)) = (
+            &im.smoothed,
+            reference.at(im.stamp, MAX_REFERENCE_GAP_S),
+            fleet_shift_enu_m(reference, mavs, im.stamp),
+        ) else {
+            continue;
+        };
+        if !im.filtered.as_ref().is_some_and(|f| f.supported) {
+            continue;
+        }
+        let d = s.position_enu_m - (truth.root_enu_m + shift);
+        out.errors_m.push(d.norm());
+        out.horizontal_m.push(d.xy().norm());
+    }
+    out
+}
+
+/// Step 3's root (pelvis) errors against the truth moved by the fleet's common error.
+pub fn fit_root_errors_less_shift(
+    model: &BodyModel,
+    times: &[Timestamp],
+    fits: &[FrameFit],
+    reference: &Reference,
+    mavs: &[MavRecording],
+) -> Vec<f64> {
+    let e = enu_from_body_model();
+    times
+        .iter()
+        .zip(fits)
+        .filter(|(_, f)| f.cost.is_finite())
+        .filter_map(|(t, f)| {
+            let truth = reference.at(*t, MAX_REFERENCE_GAP_S)?;
+            let shift = fleet_shift_enu_m(reference, mavs, *t)?;
+            let shape = Shape(truth.shape.clone());
+            if shape.0.len() != model.num_shape() {
+                return None;
+            }
+            let fitted = e * model.joints(&f.state.pose, &f.state.shape)[0];
+            let true_root = e * model.joints(&truth.pose, &shape)[0];
+            Some((fitted - (true_root + shift)).norm())
+        })
+        .collect()
 }

@@ -62,6 +62,8 @@ pub struct MavRow {
 pub struct VariantRow {
     pub name: &'static str,
     pub frames: usize,
+    /// Mean root error with the fleet's common self-localisation error removed (hil only).
+    pub root_less_shift_m: Option<f64>,
     pub summary: Option<SequenceSummary>,
     pub errors: Vec<FrameErrors>,
 }
@@ -81,6 +83,10 @@ pub struct Report {
     pub step1: Option<TrackErrors>,
     pub step2_forward: Option<TrackErrors>,
     pub step2_smoothed: Option<TrackErrors>,
+    /// Step 2 smoothed against the truth moved by the fleet's common GPS error.
+    pub step2_less_shift: Option<TrackErrors>,
+    /// Mean norm of the fleet's common GPS error over the images (hil only).
+    pub fleet_shift_mean_m: Option<f64>,
     pub step2_counts: (usize, usize, usize),
     pub variants: Vec<VariantRow>,
     pub skipped: Vec<String>,
@@ -175,22 +181,35 @@ impl Report {
             }
             None => (None, None, None),
         };
+        let step2_less_shift = reference
+            .map(|r| evaluate::step2_errors_less_shift(&step2.images, r, mavs))
+            .filter(|t| !t.errors_m.is_empty());
+        let fleet_shift_mean_m = reference.and_then(|r| {
+            let v: Vec<f64> = step2
+                .images
+                .iter()
+                .filter_map(|im| evaluate::fleet_shift_enu_m(r, mavs, im.stamp).map(|d| d.norm()))
+                .collect();
+            (!v.is_empty()).then(|| evaluate::mean(&v))
+        });
         let variants = fitted
             .iter()
             .map(|(v, frames, fits)| {
+                let times: Vec<Timestamp> = frames.iter().map(|f| f.timestamp).collect();
                 let errors: Vec<FrameErrors> = match reference {
-                    Some(r) => {
-                        let times: Vec<Timestamp> = frames.iter().map(|f| f.timestamp).collect();
-                        evaluate::fit_errors(model, &times, fits, r)
-                            .into_iter()
-                            .map(|e| e.1)
-                            .collect()
-                    }
+                    Some(r) => evaluate::fit_errors(model, &times, fits, r)
+                        .into_iter()
+                        .map(|e| e.1)
+                        .collect(),
                     None => Vec::new(),
                 };
+                let less_shift = reference
+                    .map(|r| evaluate::fit_root_errors_less_shift(model, &times, fits, r, mavs))
+                    .unwrap_or_default();
                 VariantRow {
                     name: v.name,
                     frames: frames.len(),
+                    root_less_shift_m: (!less_shift.is_empty()).then(|| evaluate::mean(&less_shift)),
                     summary: (!errors.is_empty()).then(|| summarize(&errors)),
                     errors,
                 }
@@ -209,6 +228,8 @@ impl Report {
             step1,
             step2_forward: f2,
             step2_smoothed: s2,
+            step2_less_shift,
+            fleet_shift_mean_m,
             step2_counts: (step2.measurements, step2.accepted, step2.gated),
             variants,
             skipped: skipped.iter().map(|s| s.to_string()).collect(),
@@ -222,14 +243,14 @@ impl Report {
     /// The accuracy table (markdown).
     pub fn accuracy_table(&self) -> String {
         let mut s = String::from(
-            "| method | frames | evaluated | MPJPE m | PA-MPJPE m | root mean m | root median m | root vert m |\n|---|---|---|---|---|---|---|---|\n",
+            "| method | frames | evaluated | MPJPE m | PA-MPJPE m | root mean m | root median m | root vert m | root less fleet GPS error m |\n|---|---|---|---|---|---|---|---|---|\n",
         );
         for v in &self.variants {
             match &v.summary {
                 Some(m) => {
                     let _ = writeln!(
                         s,
-                        "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                        "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
                         v.name,
                         v.frames,
                         m.frames,
@@ -237,11 +258,12 @@ impl Report {
                         m.pa_mpjpe_mean_m,
                         m.root_error_mean_m,
                         m.root_error_median_m,
-                        m.root_error_vertical_mean_m
+                        m.root_error_vertical_mean_m,
+                        v.root_less_shift_m.map_or_else(|| "–".into(), |x| format!("{x:.3}"))
                     );
                 }
                 None => {
-                    let _ = writeln!(s, "| {} | {} | 0 | – | – | – | – | – |", v.name, v.frames);
+                    let _ = writeln!(s, "| {} | {} | 0 | – | – | – | – | – | – |", v.name, v.frames);
                 }
             }
         }
@@ -256,6 +278,10 @@ impl Report {
             ("Step 1: online estimates (as recorded)", &self.step1),
             ("Step 2: offline forward filter", &self.step2_forward),
             ("Step 2: offline RTS-smoothed", &self.step2_smoothed),
+            (
+                "Step 2 smoothed, less the fleet's common GPS error",
+                &self.step2_less_shift,
+            ),
         ] {
             if let Some(t) = t {
                 let _ = writeln!(
@@ -333,6 +359,8 @@ impl Report {
             "step1_online": track(&self.step1),
             "step2_forward": track(&self.step2_forward),
             "step2_smoothed": track(&self.step2_smoothed),
+            "step2_less_fleet_shift": track(&self.step2_less_shift),
+            "fleet_shift_mean_m": self.fleet_shift_mean_m,
             "variants": self.variants.iter().map(|v| serde_json::json!({
                 "name": v.name, "frames": v.frames,
                 "evaluated": v.summary.as_ref().map(|m| m.frames),
@@ -340,6 +368,7 @@ impl Report {
                 "pa_mpjpe_m": v.summary.as_ref().map(|m| m.pa_mpjpe_mean_m),
                 "root_mean_m": v.summary.as_ref().map(|m| m.root_error_mean_m),
                 "root_vertical_m": v.summary.as_ref().map(|m| m.root_error_vertical_mean_m),
+                "root_less_fleet_shift_m": v.root_less_shift_m,
             })).collect::<Vec<_>>(),
             "stages": self.stages.iter().map(|s| serde_json::json!({
                 "stage": s.stage, "items": s.items, "unit": s.unit, "seconds": s.seconds, "per_s": s.per_s(),
@@ -454,6 +483,15 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
         "## Person track: Step 1 vs Step 2\n\n{m} box measurements, {a} accepted, {g} gated.\n\n{}",
         r.track_table()
     );
+    if let Some(d) = r.fleet_shift_mean_m {
+        let _ = writeln!(
+            s,
+            "The fleet's common GPS error (the mean of all MAVs' believed − true positions) averaged \
+             {d:.3} m. No image can show it — moving every camera and the person together changes no \
+             pixel — so the rows and the column \"less the fleet's common GPS error\" show what the \
+             method itself leaves.\n"
+        );
+    }
     let _ = writeln!(
         s,
         "## Body fit (Step 3) against the reference (Step 4)\n\n{}",
