@@ -31,6 +31,7 @@ fn main() {
             max_offset_s: 0.1,
             ground: offline::Ground::None,
             keypoints: offline::DEFAULT_FAMILIES.to_vec(),
+            overlays: 8,
             progress: false,
             bvh_fps: 25.0,
         };

@@ -193,6 +193,21 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
         let md = std::fs::metadata(out.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert!(md.len() > 100, "{file} is {} bytes", md.len());
     }
+    // Overlays: the fitted skeleton over the cameras' frames, valid PNGs.
+    let overlays: Vec<PathBuf> = std::fs::read_dir(out.join("overlays"))
+        .expect("overlays/ written")
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert!(overlays.len() >= 3, "{overlays:?}");
+    for p in &overlays {
+        let bytes = std::fs::read(p).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG"), "{} is not a PNG", p.display());
+    }
+    // Times are seconds since the session's start (not since 1970: calibrations are latched
+    // at log time 0 and must not start the session).
+    let fit_json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
+    let t_first = f(&fit_json["frames"][0], &["time_s"]);
+    assert!((0.0..120.0).contains(&t_first), "first fitted frame at {t_first} s");
     // Every MAV's images made it into the recordings and the fit.
     for m in s["mavs"].as_array().unwrap() {
         assert!(f(m, &["images"]) >= 20.0, "{m}");

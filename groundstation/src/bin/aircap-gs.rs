@@ -55,6 +55,10 @@ struct FitArgs {
     /// 2D keypoint families, comma-separated (each adds its own observations to the fit).
     #[arg(long, value_delimiter = ',', default_value = "blazepose_full,movenet_thunder")]
     keypoints: Vec<offline::KeypointFamily>,
+    /// Overlay images (the fitted skeleton over every camera's frame) for this many evenly
+    /// spaced fitted frames; 0 for none.
+    #[arg(long, default_value_t = 8)]
+    overlays: usize,
     /// BVH frame rate.
     #[arg(long, default_value_t = 25.0)]
     bvh_fps: f64,
@@ -86,6 +90,7 @@ fn main() -> ExitCode {
                 max_offset_s: a.max_offset_s,
                 ground: a.ground,
                 keypoints: a.keypoints,
+                overlays: a.overlays,
                 progress: !a.quiet,
                 bvh_fps: a.bvh_fps,
             };

@@ -23,6 +23,7 @@ use super::images::for_each_image;
 use super::keypoints_stage::{self, KeypointFamily};
 use super::mcap_stream::for_each_message;
 use super::outputs::{frames_out, write_json, write_npz};
+use super::overlay_images::write_overlays;
 use super::poses::camera_pose_at;
 use super::range::{RelativeRange, TimeRange};
 use super::reference::Reference;
@@ -87,6 +88,8 @@ pub struct FitJob {
     pub ground: Ground,
     /// The 2D keypoint families run on every crop; each adds its own observations.
     pub keypoints: Vec<KeypointFamily>,
+    /// How many evenly spaced fitted frames get overlay images (every camera of the frame).
+    pub overlays: usize,
     pub progress: bool,
     /// BVH frame rate.
     pub bvh_fps: f64,
@@ -124,6 +127,9 @@ fn session_start(files: &[PathBuf]) -> Option<Timestamp> {
         .filter_map(|f| {
             let mut first = None;
             for_each_message(f, |m| {
+                if super::session::is_latched(&m.topic) {
+                    return std::ops::ControlFlow::Continue(());
+                }
                 first = Some(m.log_time);
                 std::ops::ControlFlow::Break(())
             })
@@ -365,6 +371,26 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         "write",
         out_frames.len(),
         "frames",
+        t.elapsed().as_secs_f64(),
+    ));
+
+    // --- overlays: the fitted skeleton over the cameras' frames (paper Fig. 3)
+    let t = Instant::now();
+    let (overlays, s) = write_overlays(
+        &job.out.join("overlays"),
+        &model,
+        &mavs,
+        start,
+        main_frames,
+        main_fits,
+        job.overlays,
+        &range,
+    )?;
+    skipped.extend(s);
+    stages.push(StageTime::new(
+        "overlays",
+        overlays.len(),
+        "images",
         t.elapsed().as_secs_f64(),
     ));
 

@@ -18,6 +18,8 @@ pub mod keypoint_cache;
 pub mod keypoints_stage;
 pub mod mcap_stream;
 pub mod outputs;
+pub mod overlay;
+pub mod overlay_images;
 pub mod poses;
 pub mod range;
 pub mod reference;

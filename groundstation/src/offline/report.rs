@@ -546,6 +546,22 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
             let _ = writeln!(s, "- `{f}`: {} bytes", md.len());
         }
     }
+    let mut overlays: Vec<String> = std::fs::read_dir(out.join("overlays"))
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.ends_with(".png"))
+                .collect()
+        })
+        .unwrap_or_default();
+    overlays.sort();
+    if let Some(first) = overlays.first() {
+        let _ = writeln!(
+            s,
+            "- `overlays/`: {} images (fitted skeleton red, BlazePose keypoints cyan, MoveNet yellow)\n\n![overlay](overlays/{first})",
+            overlays.len()
+        );
+    }
     let _ = writeln!(s, "\n## Skipped input\n");
     if r.skipped.is_empty() {
         let _ = writeln!(s, "Nothing.");

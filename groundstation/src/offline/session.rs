@@ -88,6 +88,12 @@ pub struct SessionIndex {
     pub skipped: Vec<Skipped>,
 }
 
+/// Calibrations are latched: the recorder writes them at log time 0, valid for the whole file,
+/// so they count neither for a file's span nor for the session's start.
+pub fn is_latched(topic: &str) -> bool {
+    topic == topics::CALIBRATION || topic == topics::CAMERA_MOUNT
+}
+
 impl SessionIndex {
     /// Time span covered by the MAV recordings.
     pub fn span(&self) -> Option<(Timestamp, Timestamp)> {
@@ -158,7 +164,7 @@ pub fn index_recording(path: &Path, range: &TimeRange) -> Result<(MavRecording, 
     let end = for_each_message(path, |m| {
         // Calibrations are latched (the recorder writes them at log time 0, valid for the whole
         // file): they do not count for the span.
-        if m.topic != topics::CALIBRATION && m.topic != topics::CAMERA_MOUNT {
+        if !is_latched(&m.topic) {
             rec.first = Some(rec.first.map_or(m.log_time, |t| t.min(m.log_time)));
             rec.last = Some(rec.last.map_or(m.log_time, |t| t.max(m.log_time)));
         }
