@@ -151,7 +151,7 @@ impl CameraMount {
 }
 
 /// A camera's pose in the world frame, the form every algorithm uses.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CameraPose {
     /// Optical centre, world ENU, metres.
     pub position_enu_m: Vector3<f64>,
@@ -169,6 +169,29 @@ impl CameraPose {
     /// Optical frame point → world.
     pub fn optical_to_world(&self, p_optical_m: &Vector3<f64>) -> Vector3<f64> {
         self.position_enu_m + self.enu_from_optical * p_optical_m
+    }
+
+    /// From an OpenCV extrinsic calibration (world → camera: `x_cam = R·x_world + t`, camera axes
+    /// x right, y down, z forward, as the optical frame here). `None` when `R` is not a rotation
+    /// (orthonormality or determinant off by more than 1e-6) or a value is not finite.
+    pub fn from_opencv(r_cam_from_world: &Matrix3<f64>, t_m: &Vector3<f64>) -> Option<Self> {
+        let finite = r_cam_from_world.iter().chain(t_m.iter()).all(|v| v.is_finite());
+        let ortho = (r_cam_from_world * r_cam_from_world.transpose() - Matrix3::identity()).amax() < 1e-6;
+        if !finite || !ortho || (r_cam_from_world.determinant() - 1.0).abs() > 1e-6 {
+            return None;
+        }
+        let enu_from_optical =
+            Rot::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r_cam_from_world.transpose()));
+        Some(CameraPose {
+            position_enu_m: -(r_cam_from_world.transpose() * t_m),
+            enu_from_optical,
+        })
+    }
+
+    /// The OpenCV extrinsics `(R, t)` (world → camera) of this pose; inverse of [`Self::from_opencv`].
+    pub fn to_opencv(&self) -> (Matrix3<f64>, Vector3<f64>) {
+        let r = self.enu_from_optical.inverse().to_rotation_matrix().into_inner();
+        (r, -(r * self.position_enu_m))
     }
 
     pub fn to_wire(&self) -> WirePose {

@@ -1,5 +1,19 @@
 //! Weights and scales of the objective (defaults follow the original code where it has them).
 
+use super::observation::PoseAccuracy;
+
+/// Form of the camera-extrinsic prior.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraPriorModel {
+    /// The original code's: a bounded Geman–McClure term on the norm of each correction, fixed
+    /// weights (`weight_camera_*`, `sigma_camera_*`). Kept to reproduce the old behaviour.
+    GemanMcClure,
+    /// A Gaussian (quadratic) prior per camera from its reported accuracy (`View::accuracy`, else
+    /// `default_camera_accuracy`), in the reprojection term's units (see `keypoint_noise_px`) and
+    /// grown with the camera's keypoint count beyond `camera_prior_reference_keypoints`.
+    Gaussian,
+}
+
 /// Parameters of the per-frame objective and the solvers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitConfig {
@@ -48,6 +62,43 @@ pub struct FitConfig {
     /// Geman–McClure scale σ (metres).
     pub weight_ground: f64,
     pub sigma_ground_m: f64,
+    /// Which camera prior (see [`CameraPriorModel`]).
+    pub camera_prior: CameraPriorModel,
+    /// Accuracy assumed for a view that reports none (1-σ per axis).
+    pub default_camera_accuracy: PoseAccuracy,
+    /// Detector error the Gaussian camera prior is balanced against (pixels, 1-σ per coordinate):
+    /// the prior of `(δ/σ)²` gets weight `weight_2d · noise² / sigma_2d²`, the same units as the
+    /// reprojection term near zero, i.e. a MAP estimate for that noise.
+    pub keypoint_noise_px: f64,
+    /// Detector errors are mostly systematic (the same bias in every detector, frame and
+    /// keypoint set), so a camera's evidence does not grow with redundant keypoints: its prior is
+    /// multiplied by `max(1, keypoints of the camera / this)`. 0 turns the growth off.
+    pub camera_prior_reference_keypoints: f64,
+    /// Gauge on the rig's scale: the mean distance of the refined cameras from their centroid is
+    /// held at the logged rig's (the images cannot see a scale change of rig and body together;
+    /// without it the scale follows the body model's landmark offsets). Off when `known_shape` is
+    /// set: a body of known size shows the scale.
+    pub rig_scale_gauge: bool,
+    /// Weight of the rig-scale gauge per (relative scale change)².
+    pub weight_rig_scale: f64,
+    /// Sequence mode: the shared β's prior is counted once per frame (as in per-frame mode)
+    /// instead of once against all frames' data.
+    pub shape_prior_per_frame: bool,
+    /// A known body shape (e.g. from a scan or a previous session): β is held at it.
+    pub known_shape: Option<Vec<f64>>,
+}
+
+impl FitConfig {
+    /// The camera prior and gauges before issue 12 (bounded prior, no scale gauge, β prior once
+    /// per sequence): what the regression tests compare against.
+    pub fn legacy_camera_prior() -> Self {
+        FitConfig {
+            camera_prior: CameraPriorModel::GemanMcClure,
+            rig_scale_gauge: false,
+            shape_prior_per_frame: false,
+            ..Default::default()
+        }
+    }
 }
 
 impl Default for FitConfig {
@@ -75,6 +126,17 @@ impl Default for FitConfig {
             ground_height_enu_m: None,
             weight_ground: 50.0,
             sigma_ground_m: 0.1,
+            camera_prior: CameraPriorModel::Gaussian,
+            default_camera_accuracy: PoseAccuracy {
+                position_sigma_m: 0.3,
+                rotation_sigma_rad: 0.02,
+            },
+            keypoint_noise_px: 4.0,
+            camera_prior_reference_keypoints: 17.0,
+            rig_scale_gauge: true,
+            weight_rig_scale: 1e7,
+            shape_prior_per_frame: true,
+            known_shape: None,
         }
     }
 }

@@ -37,6 +37,7 @@ pub struct FrameFit {
 }
 
 /// Fits frames one after another, each warm-started from the previous one.
+#[derive(Clone)]
 pub struct FrameFitter<'a> {
     pub model: &'a BodyModel,
     pub config: FitConfig,
@@ -89,7 +90,14 @@ impl<'a> FrameFitter<'a> {
         pose.root_translation_m = root_body_m;
         FrameState {
             pose,
-            shape: Shape::zeros(self.layout.num_shape),
+            shape: match &self.config.known_shape {
+                Some(b) => Shape(
+                    (0..self.layout.num_shape)
+                        .map(|k| b.get(k).copied().unwrap_or(0.0))
+                        .collect(),
+                ),
+                None => Shape::zeros(self.layout.num_shape),
+            },
             cameras: vec![CameraCorrection::default(); self.layout.num_cameras],
             latent: Vec::new(),
         }

@@ -11,10 +11,13 @@
 //! See docs/fitting.md for the method, parameters and measured accuracy/speed.
 
 pub mod adam;
+pub mod camera_prior;
 pub mod config;
 pub mod eval;
+pub mod external;
 pub mod frame_fit;
 pub mod ground;
+pub mod holdout;
 pub mod init;
 pub mod kinematics;
 pub mod latent;
@@ -24,12 +27,13 @@ pub mod objective;
 pub mod observation;
 pub mod params;
 pub mod prior;
+pub mod reprojection;
 pub mod robust;
 pub mod sequence;
 pub mod sync;
 pub mod synthetic;
 
-pub use config::FitConfig;
+pub use config::{CameraPriorModel, FitConfig};
 pub use frame_fit::{FrameFit, FrameFitter, Solver};
-pub use observation::{Detection, FrameObservation, Keypoint2d, View};
+pub use observation::{Detection, FrameObservation, Keypoint2d, PoseAccuracy, View};
 pub use params::{CameraCorrection, FrameState, Layout};

@@ -11,7 +11,7 @@ use aircap_body::BodyModel;
 use aircap_body::rotation::so3_left_jacobian;
 use nalgebra::{DVector, Matrix2x3, Vector3};
 
-use super::config::FitConfig;
+use super::config::{CameraPriorModel, FitConfig};
 use super::ground::{GroundWeights, SolePoints, add_ground_contact};
 use super::kinematics::Kinematics;
 use super::normal_equations::NormalEquations;
@@ -111,7 +111,7 @@ impl<'a> FrameProblem<'a> {
         layout: Layout,
     ) -> Self {
         let mut fixed = vec![false; layout.len()];
-        if !config.estimate_shape {
+        if !config.estimate_shape || config.known_shape.is_some() {
             for k in 0..layout.num_shape {
                 fixed[layout.shape() + k] = true;
             }
@@ -245,6 +245,14 @@ impl<'a> FrameProblem<'a> {
 
     fn add_camera_prior(&self, s: &FrameState, ne: &mut NormalEquations) {
         let cfg = self.config;
+        // A known body size lets the images see the scale: no gauge then.
+        if cfg.rig_scale_gauge && cfg.known_shape.is_none() {
+            super::camera_prior::add_rig_scale_gauge(self, s, ne);
+        }
+        if cfg.camera_prior == CameraPriorModel::Gaussian {
+            super::camera_prior::add_gaussian_camera_prior(self, s, ne);
+            return;
+        }
         let l = &self.layout;
         for (c, corr) in s.cameras.iter().enumerate().take(l.num_cameras) {
             if self.fixed[l.camera(c)] {

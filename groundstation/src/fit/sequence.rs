@@ -106,8 +106,14 @@ fn refine_shared_shape(fitter: &FrameFitter, frames: &[FrameObservation], states
     let mut h = DMatrix::zeros(ns, ns);
     let mut g = DVector::zeros(ns);
     let mut cfg = fitter.config.clone();
-    // The shape prior is counted once for the sequence, not once per frame.
-    let prior_weight = cfg.weight_shape;
+    // Per-frame balance (`shape_prior_per_frame`): the prior counts once per frame, as in the
+    // per-frame fit; the detector errors that β would absorb repeat in every frame, so they do not
+    // average down with the sequence length. Legacy: once against all frames.
+    let prior_weight = if cfg.shape_prior_per_frame {
+        cfg.weight_shape * frames.len() as f64
+    } else {
+        cfg.weight_shape
+    };
     cfg.weight_shape = 0.0;
     for (obs, s) in frames.iter().zip(states.iter()) {
         let problem = FrameProblem::new(fitter.model, obs, &cfg, fitter.prior, l);
@@ -162,8 +168,11 @@ pub fn fit_sequence(fitter: &FrameFitter, frames: &[FrameObservation], seq: &Seq
         solver: fitter.solver,
         vposer: fitter.vposer,
     };
+    let shape_free = fitter.config.estimate_shape && fitter.config.known_shape.is_none();
     for _ in 0..seq.sweeps {
-        refine_shared_shape(&sub, frames, &mut states);
+        if shape_free {
+            refine_shared_shape(&sub, frames, &mut states);
+        }
         let order: Vec<usize> = (0..frames.len()).chain((0..frames.len()).rev()).collect();
         for t in order {
             let no_data =

@@ -97,6 +97,7 @@ pub fn assemble_frames(streams: &[CameraStream], reference: usize, max_offset_s:
                         intrinsics: s.intrinsics,
                         logged_pose,
                         detections: nearest.detections.clone(),
+                        accuracy: None,
                     })
                 })
                 .collect();

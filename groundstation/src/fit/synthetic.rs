@@ -4,7 +4,7 @@
 //! the logged camera poses.
 
 use aircap_body::frames::enu_from_body_model;
-use aircap_body::keypoints::KeypointLayout;
+use aircap_body::keypoints::{KeypointLayout, KeypointSource};
 use aircap_body::{BodyModel, BodyPose, MotionClip, Playback, Shape};
 use aircap_protocol::Timestamp;
 use aircap_protocol::camera::Intrinsics;
@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::observation::{Detection, FrameObservation, Keypoint2d, View};
+use super::observation::{Detection, FrameObservation, Keypoint2d, PoseAccuracy, View};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct SyntheticConfig {
@@ -41,6 +41,15 @@ pub struct SyntheticConfig {
     pub shape_std: f64,
     /// The motion to film; `None`: the procedural walk at `walk_speed_mps`.
     pub motion: Option<MotionClip>,
+    /// Detector bias: standard deviation (pixels, per coordinate) of a constant 2D offset per
+    /// detector and keypoint, the same in every view and frame (a detector's systematic error).
+    pub keypoint_bias_px: f64,
+    /// The filmed person's landmark offsets (nose, eyes, ears, toes, … from their joint) are the
+    /// model's times this factor: the body the detector sees is not the model's (1 = the model).
+    pub landmark_offset_scale: f64,
+    /// Views carry the logged-pose accuracy (`View::accuracy`: the error magnitudes above per
+    /// axis); false: `None`, the fit's default.
+    pub report_camera_accuracy: bool,
 }
 
 impl Default for SyntheticConfig {
@@ -63,6 +72,9 @@ impl Default for SyntheticConfig {
             detectors: vec![KeypointLayout::Halpe26, KeypointLayout::Body25],
             shape_std: 0.7,
             motion: None,
+            keypoint_bias_px: 0.0,
+            landmark_offset_scale: 1.0,
+            report_camera_accuracy: true,
         }
     }
 }
@@ -130,6 +142,38 @@ pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
         p
     };
     let to_world = |p_body: &Vector3<f64>| origin + world_from_body * p_body;
+    // The detected person's keypoints: the model's, with scaled landmark offsets.
+    let sources: Vec<Vec<KeypointSource>> = cfg
+        .detectors
+        .iter()
+        .map(|layout| {
+            model
+                .keypoint_sources(*layout)
+                .into_iter()
+                .map(|src| match src {
+                    KeypointSource::Landmark { joint, offset_m } => KeypointSource::Landmark {
+                        joint,
+                        offset_m: offset_m * cfg.landmark_offset_scale,
+                    },
+                    j => j,
+                })
+                .collect()
+        })
+        .collect();
+    // Detector bias, from its own stream so that the other draws do not change with it.
+    let mut bias_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x00b1_a5ed);
+    let biases: Vec<Vec<Vector2<f64>>> = sources
+        .iter()
+        .map(|srcs| {
+            srcs.iter()
+                .map(|_| Vector2::new(n(&mut bias_rng), n(&mut bias_rng)) * cfg.keypoint_bias_px)
+                .collect()
+        })
+        .collect();
+    let accuracy = cfg.report_camera_accuracy.then(|| PoseAccuracy {
+        position_sigma_m: (cfg.camera_translation_error_m / 3f64.sqrt()).max(1e-3),
+        rotation_sigma_rad: (cfg.camera_rotation_error_rad / 3f64.sqrt()).max(1e-4),
+    });
     let mut frames = Vec::with_capacity(cfg.num_frames);
     let mut truth = Vec::with_capacity(cfg.num_frames);
     for f in 0..cfg.num_frames {
@@ -162,14 +206,15 @@ pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
             let mut detections = Vec::new();
             if !dropped {
                 let sk = model.skeleton(&pose_c, &shape);
-                for layout in &cfg.detectors {
-                    // The same model-aware sources the objective fits, so the truth is reachable.
-                    let keypoints = model
-                        .keypoint_sources(*layout)
+                for (d, layout) in cfg.detectors.iter().enumerate() {
+                    // The model-aware sources the objective fits (landmarks scaled by
+                    // `landmark_offset_scale`), plus the detector's bias.
+                    let keypoints = sources[d]
                         .iter()
-                        .map(|src| {
+                        .zip(&biases[d])
+                        .map(|(src, bias)| {
                             let x = to_world(&src.position(&sk));
-                            let px = intr.project_world(&true_pose, &x)?;
+                            let px = intr.project_world(&true_pose, &x)? + bias;
                             if rng.random_bool(cfg.outlier_fraction.clamp(0.0, 1.0)) {
                                 let jump =
                                     Vector2::new(rng.random_range(-150.0..150.0), rng.random_range(-150.0..150.0));
@@ -197,6 +242,7 @@ pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
                 intrinsics: intr,
                 logged_pose: logged,
                 detections,
+                accuracy,
             });
         }
         let pose0 = body_at(t0);
