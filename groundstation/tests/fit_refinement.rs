@@ -472,3 +472,52 @@ fn probe_root() {
         sum_l / seeds as f64
     );
 }
+
+/// The held-out check keeps the fixed refinement on a poor rig and leaves a good rig good. It is
+/// no guard against the gauge failures: on the good rig it accepts the legacy refinement, whose
+/// rig grew 6.5 % (global MPJPE 2.6 → 12 cm) while the held-out pixels improved (13.4 → 13.0 px
+/// median), since a scale change of rig and body is invisible in every image. Hence the gauge.
+#[test]
+fn held_out_reprojection_gates_refinement() {
+    use aircap_groundstation::fit::holdout::fit_with_holdout_check;
+    let m = BodyModel::embedded_default();
+    let p = prior(&m);
+    let good = generate(
+        &m,
+        &SyntheticConfig {
+            camera_translation_error_m: 0.02,
+            camera_rotation_error_rad: 0.2f64.to_radians(),
+            ..real_like(1, vec![KeypointLayout::MediaPipe33, KeypointLayout::Halpe26], 8.0)
+        },
+    );
+    let poor = generate(&m, &real_like(1, vec![KeypointLayout::MediaPipe33], 4.0));
+    for (name, seq, cfg) in [
+        ("good rig, legacy", &good, FitConfig::legacy_camera_prior()),
+        ("good rig, fixed", &good, FitConfig::default()),
+        ("poor rig, fixed", &poor, FitConfig::default()),
+    ] {
+        let fitter = FrameFitter::new(&m, &p, cfg, 4, Solver::LevenbergMarquardt);
+        let (fits, d) = fit_with_holdout_check(&fitter, &seq.frames, 5, None);
+        let (logged, o) = outcome(&m, seq, &fits);
+        eprintln!(
+            "{name}: held-out median {:.2} px refined vs {:.2} px logged, accepted {}",
+            d.refined_px, d.logged_px, d.refinement_accepted
+        );
+        show(name, &o);
+        match name {
+            "poor rig, fixed" => {
+                assert!(d.refinement_accepted, "{name}");
+                assert!(
+                    o.rig.relative_position_scale_free_rms_m < 0.5 * logged.relative_position_scale_free_rms_m,
+                    "{name}"
+                );
+            }
+            // Within 5 mm of the good calibration's fit (2.6 cm without refinement, seed 1).
+            "good rig, fixed" => assert!(o.global_mpjpe_m < 0.031, "{name}: {}", o.global_mpjpe_m),
+            _ => assert!(
+                d.refinement_accepted && o.global_mpjpe_m > 0.05,
+                "the limit above moved: {d:?}"
+            ),
+        }
+    }
+}
