@@ -174,7 +174,7 @@ fn refinement_pins_rig_scale_and_improves_relative_poses() {
 }
 
 /// (a) with a known body: the images then see the scale, and refinement moves the rig's scale
-/// toward the truth (clean detections; measured 1.064 → 1.019, 1.016 → 1.002, 1.079 → 1.020).
+/// toward the truth (clean detections; measured 1.064 → 1.011, 1.016 → 1.001, 1.079 → 1.012).
 #[test]
 fn a_known_shape_corrects_the_rig_scale() {
     let m = BodyModel::embedded_default();
@@ -201,7 +201,7 @@ fn a_known_shape_corrects_the_rig_scale() {
             after < 0.5 * before || after < 0.005,
             "seed {seed}: scale error {after} vs logged {before}"
         );
-        assert!(after < 0.025, "seed {seed}: scale error {after}");
+        assert!(after < 0.015, "seed {seed}: scale error {after}");
         assert!(
             fixed.rig.relative_position_rms_m < 0.5 * logged.relative_position_rms_m,
             "seed {seed}"

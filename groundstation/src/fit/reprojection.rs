@@ -21,7 +21,10 @@ pub fn pixel_errors(model: &BodyModel, state: &FrameState, obs: &FrameObservatio
         for det in &view.detections {
             for (kp, src) in det.keypoints.iter().zip(model.keypoint_sources(det.layout)) {
                 let Some(kp) = kp else { continue };
-                if !(kp.confidence > min_confidence) || !kp.pixel_px.iter().all(|v| v.is_finite()) {
+                if kp.confidence.is_nan()
+                    || kp.confidence <= min_confidence
+                    || !kp.pixel_px.iter().all(|v| v.is_finite())
+                {
                     continue;
                 }
                 if let Some(px) = view.intrinsics.project_world(&pose, &(e * src.position(&sk))) {
