@@ -521,3 +521,52 @@ fn held_out_reprojection_gates_refinement() {
         }
     }
 }
+
+/// Not a check: per-frame LM time on the bench's data (seed 21, 3 cameras, Halpe-26 + BODY_25,
+/// ground known) in this test profile, `PROBE_FRAMES` frames (default 30).
+#[test]
+#[ignore]
+fn probe_speed() {
+    let env = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
+    let m = BodyModel::embedded_default();
+    let p = prior(&m);
+    let frames = env("PROBE_FRAMES", 30.0) as usize;
+    let seq = generate(
+        &m,
+        &SyntheticConfig {
+            num_frames: frames,
+            seed: 21,
+            ..Default::default()
+        },
+    );
+    let cfg = FitConfig {
+        ground_height_enu_m: Some(0.0),
+        ..Default::default()
+    };
+    let fitter = FrameFitter::new(&m, &p, cfg, 3, Solver::LevenbergMarquardt);
+    let first = fitter.fit(&seq.frames[0], None, Vec::new());
+    let t0 = std::time::Instant::now();
+    let mut fits = vec![first];
+    let mut iterations = 0;
+    for obs in &seq.frames[1..] {
+        let prev = fits.iter().rev().find(|x| x.cost.is_finite()).map(|x| x.state.clone());
+        let f = fitter.fit(obs, prev.as_ref(), Vec::new());
+        iterations += f.iterations;
+        fits.push(f);
+    }
+    let later = t0.elapsed().as_secs_f64() / (frames - 1) as f64;
+    let errs: Vec<_> = fits
+        .iter()
+        .zip(&seq.truth)
+        .map(|(f, t)| aircap_groundstation::fit::eval::frame_errors(&m, &f.state, &t.pose, &seq.shape, 0, false))
+        .collect();
+    let s = aircap_groundstation::fit::eval::summarize(&errs);
+    eprintln!(
+        "later frames: {:.2} ms/frame ({:.0} frames/s), {:.1} LM iterations/frame, MPJPE {:.4} m, root {:.3} m",
+        1e3 * later,
+        1.0 / later,
+        iterations as f64 / (frames - 1) as f64,
+        s.mpjpe_mean_m,
+        s.root_error_mean_m
+    );
+}

@@ -29,8 +29,8 @@ pub struct Kinematics {
     joints_m: Vec<Vector3<f64>>,
     /// A_j per joint (body frame).
     a: Vec<Matrix3<f64>>,
-    /// ∂P_j/∂β per joint (body frame).
-    d_joint_shape: Vec<Matrix3xX<f64>>,
+    /// ∂P_j/∂β per joint (world frame: `world_from_body · ∂P_j/∂β_body`).
+    d_joint_shape_world: Vec<Matrix3xX<f64>>,
     parents: Vec<Option<usize>>,
     world_from_body: Matrix3<f64>,
 }
@@ -61,11 +61,12 @@ impl Kinematics {
             }
         }
         let world_from_body = enu_from_body_model().to_rotation_matrix().into_inner();
+        let d_joint_shape_world = d_joint_shape.iter().map(|d| world_from_body * d).collect();
         Kinematics {
             global_rotation: sk.global_rotation,
             joints_m: sk.joints_m,
             a,
-            d_joint_shape,
+            d_joint_shape_world,
             parents,
             world_from_body,
         }
@@ -110,7 +111,7 @@ impl Kinematics {
             position_enu_m: e * x,
             d_root: *e,
             d_pose,
-            d_shape: e * &self.d_joint_shape[carrier],
+            d_shape: self.d_joint_shape_world[carrier].clone(),
         }
     }
 }

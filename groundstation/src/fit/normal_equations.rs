@@ -28,8 +28,9 @@ impl NormalEquations {
         }
     }
 
-    /// One residual row: `r` with sparse Jacobian `(cols[i], jac[i])` and IRLS weight `w`.
-    /// The cost is added separately by the caller (robust terms are not `w·r²`).
+    /// One residual row: `r` with sparse Jacobian `(cols[i], jac[i])` (distinct columns) and
+    /// IRLS weight `w`. The cost is added separately by the caller (robust terms are not `w·r²`).
+    /// Only the upper triangle of `H` is accumulated; [`Self::symmetrize`] completes it.
     pub fn add_row(&mut self, cols: &[usize], jac: &[f64], r: f64, w: f64) {
         if w == 0.0 {
             return;
@@ -39,8 +40,38 @@ impl NormalEquations {
             self.g[ca] += ja * r;
             if self.with_hessian {
                 for (b, &cb) in cols.iter().enumerate() {
-                    self.h[(ca, cb)] += ja * jac[b];
+                    if ca <= cb {
+                        self.h[(ca, cb)] += ja * jac[b];
+                    }
                 }
+            }
+        }
+    }
+
+    /// Two rows on the same columns (a keypoint's u and v), in one pass over `H`.
+    pub fn add_row_pair(&mut self, cols: &[usize], jx: &[f64], jy: &[f64], r: (f64, f64), w: (f64, f64)) {
+        for (a, &ca) in cols.iter().enumerate() {
+            let (xa, ya) = (w.0 * jx[a], w.1 * jy[a]);
+            self.g[ca] += xa * r.0 + ya * r.1;
+            if self.with_hessian {
+                for (b, &cb) in cols.iter().enumerate() {
+                    if ca <= cb {
+                        self.h[(ca, cb)] += xa * jx[b] + ya * jy[b];
+                    }
+                }
+            }
+        }
+    }
+
+    /// Copies the accumulated upper triangle of `H` into the lower one.
+    pub fn symmetrize(&mut self) {
+        if !self.with_hessian {
+            return;
+        }
+        let n = self.h.nrows();
+        for j in 0..n {
+            for i in j + 1..n {
+                self.h[(i, j)] = self.h[(j, i)];
             }
         }
     }

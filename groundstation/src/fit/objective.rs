@@ -8,6 +8,7 @@
 //! ρ is Geman–McClure, applied per pixel coordinate as in the original code.
 
 use aircap_body::BodyModel;
+use aircap_body::keypoints::KeypointSource;
 use aircap_body::rotation::so3_left_jacobian;
 use nalgebra::{DVector, Matrix2x3, Vector3};
 
@@ -15,7 +16,7 @@ use super::config::{CameraPriorModel, FitConfig};
 use super::ground::{GroundWeights, SolePoints, add_ground_contact};
 use super::kinematics::Kinematics;
 use super::normal_equations::NormalEquations;
-use super::observation::FrameObservation;
+use super::observation::{FrameObservation, Keypoint2d};
 use super::params::{FrameState, Layout};
 use super::prior::GaussianPosePrior;
 use super::robust::{geman_mcclure, geman_mcclure_weight};
@@ -100,6 +101,8 @@ pub struct FrameProblem<'a> {
     pub skip_pose_prior_joints: std::ops::Range<usize>,
     /// Sole points of the ground-contact term (empty: no term).
     pub soles: SolePoints,
+    /// Keypoint sources of each layout in the observation, on this model.
+    sources: Vec<(aircap_body::keypoints::KeypointLayout, Vec<KeypointSource>)>,
 }
 
 impl<'a> FrameProblem<'a> {
@@ -139,6 +142,16 @@ impl<'a> FrameProblem<'a> {
             } else {
                 SolePoints { points: Vec::new() }
             },
+            sources: {
+                let mut layouts: Vec<_> = obs
+                    .views
+                    .iter()
+                    .flat_map(|v| v.detections.iter().map(|d| d.layout))
+                    .collect();
+                layouts.sort_by_key(|l| l.id());
+                layouts.dedup();
+                layouts.into_iter().map(|l| (l, model.keypoint_sources(l))).collect()
+            },
         }
     }
 
@@ -155,9 +168,17 @@ impl<'a> FrameProblem<'a> {
         }
     }
 
-    /// Cost only (no derivatives).
+    /// Cost only: the reprojection term without its Jacobians (the other terms are cheap).
     pub fn cost(&self, x: &DVector<f64>) -> f64 {
-        self.evaluate(x, false).cost
+        let l = &self.layout;
+        let s = l.unpack(x);
+        let mut ne = NormalEquations::new(l.len(), false);
+        ne.cost += self.reprojection_cost(&s);
+        if self.ground_active() {
+            self.add_ground(&Kinematics::new(self.model, &s.pose, &s.shape), &mut ne);
+        }
+        self.add_other_terms(&s, &mut ne);
+        ne.cost
     }
 
     /// Cost, gradient half `g` and, when asked, the Gauss–Newton matrix `H` at `x`.
@@ -165,19 +186,70 @@ impl<'a> FrameProblem<'a> {
         let l = &self.layout;
         let s = l.unpack(x);
         let mut ne = NormalEquations::new(l.len(), with_hessian);
-        self.add_reprojection(&s, &mut ne);
-        self.add_ground(&s, &mut ne);
-        self.add_camera_prior(&s, &mut ne);
-        self.add_pose_prior(&s, &mut ne);
-        self.add_shape_prior(&s, &mut ne);
-        self.add_anchors(&s, &mut ne);
+        let kin = Kinematics::new(self.model, &s.pose, &s.shape);
+        self.add_reprojection(&s, &kin, &mut ne);
+        if self.ground_active() {
+            self.add_ground(&kin, &mut ne);
+        }
+        self.add_other_terms(&s, &mut ne);
+        ne.symmetrize();
         ne
     }
 
-    fn add_reprojection(&self, s: &FrameState, ne: &mut NormalEquations) {
+    fn add_other_terms(&self, s: &FrameState, ne: &mut NormalEquations) {
+        self.add_camera_prior(s, ne);
+        self.add_pose_prior(s, ne);
+        self.add_shape_prior(s, ne);
+        self.add_anchors(s, ne);
+    }
+
+    /// The layout's keypoint sources on this model (computed once per problem).
+    fn sources(&self, layout: aircap_body::keypoints::KeypointLayout) -> std::borrow::Cow<'_, [KeypointSource]> {
+        match self.sources.iter().find(|(l, _)| *l == layout) {
+            Some((_, v)) => std::borrow::Cow::Borrowed(v.as_slice()),
+            None => std::borrow::Cow::Owned(self.model.keypoint_sources(layout)),
+        }
+    }
+
+    /// Whether a detected keypoint takes part in the fit.
+    fn usable(&self, kp: &Keypoint2d) -> bool {
+        !(kp.confidence.is_nan()
+            || kp.confidence <= self.config.min_confidence
+            || !kp.pixel_px.iter().all(|v| v.is_finite()))
+    }
+
+    fn reprojection_cost(&self, s: &FrameState) -> f64 {
+        let cfg = self.config;
+        let sk = self.model.skeleton(&s.pose, &s.shape);
+        let e = aircap_body::frames::enu_from_body_model();
+        let mut cost = 0.0;
+        for view in &self.obs.views {
+            let corr = s.cameras.get(view.camera).copied().unwrap_or_default();
+            let pose = corr.apply(&view.logged_pose);
+            for det in &view.detections {
+                let sources = self.sources(det.layout);
+                for (kp, src) in det.keypoints.iter().zip(sources.iter()) {
+                    let Some(kp) = kp else { continue };
+                    if !self.usable(kp) {
+                        continue;
+                    }
+                    let Some(px) = view.intrinsics.project_world(&pose, &(e * src.position(&sk))) else {
+                        continue;
+                    };
+                    let r = px - kp.pixel_px;
+                    let lam = cfg.weight_2d * kp.confidence.min(1.0);
+                    cost +=
+                        lam * (geman_mcclure(r.x * r.x, cfg.sigma_2d_px) + geman_mcclure(r.y * r.y, cfg.sigma_2d_px));
+                }
+            }
+        }
+        cost
+    }
+
+    fn add_reprojection(&self, s: &FrameState, kin: &Kinematics, ne: &mut NormalEquations) {
         let cfg = self.config;
         let l = &self.layout;
-        let kin = Kinematics::new(self.model, &s.pose, &s.shape);
+
         let ns = l.num_shape;
         for view in &self.obs.views {
             let corr = s.cameras.get(view.camera).copied().unwrap_or_default();
@@ -185,13 +257,10 @@ impl<'a> FrameProblem<'a> {
             let jl_cam = so3_left_jacobian(&corr.rotation_rad);
             for det in &view.detections {
                 // The model's own landmarks (mesh-regressed where it has them), as in the data.
-                let sources = self.model.keypoint_sources(det.layout);
-                for (kp, src) in det.keypoints.iter().zip(&sources) {
+                let sources = self.sources(det.layout);
+                for (kp, src) in det.keypoints.iter().zip(sources.iter()) {
                     let Some(kp) = kp else { continue };
-                    if kp.confidence.is_nan()
-                        || kp.confidence <= cfg.min_confidence
-                        || !kp.pixel_px.iter().all(|v| v.is_finite())
-                    {
+                    if !self.usable(kp) {
                         continue;
                     }
                     let pj = kin.point_jacobian(src);
@@ -206,9 +275,9 @@ impl<'a> FrameProblem<'a> {
                     for (j, d) in &pj.d_pose {
                         row.push3(l.pose(*j), &(j_point * d));
                     }
-                    let dshape = j_point * &pj.d_shape;
                     for k in 0..ns {
-                        row.push(l.shape() + k, dshape[(0, k)], dshape[(1, k)]);
+                        let d = j_point * pj.d_shape.column(k);
+                        row.push(l.shape() + k, d.x, d.y);
                     }
                     if view.camera < l.num_cameras {
                         let jr: Matrix2x3<f64> = j_pose.fixed_view::<2, 3>(0, 0) * jl_cam;
@@ -217,30 +286,32 @@ impl<'a> FrameProblem<'a> {
                         row.push3(l.camera(view.camera) + 3, &jt);
                     }
                     let lam = cfg.weight_2d * kp.confidence.min(1.0);
-                    for (r, jrow) in [(e.x, &row.jx), (e.y, &row.jy)] {
-                        let e2 = r * r;
-                        ne.cost += lam * geman_mcclure(e2, cfg.sigma_2d_px);
-                        ne.add_row(&row.cols, jrow, r, lam * geman_mcclure_weight(e2, cfg.sigma_2d_px));
-                    }
+                    let (ex2, ey2) = (e.x * e.x, e.y * e.y);
+                    ne.cost += lam * (geman_mcclure(ex2, cfg.sigma_2d_px) + geman_mcclure(ey2, cfg.sigma_2d_px));
+                    let w = (
+                        lam * geman_mcclure_weight(ex2, cfg.sigma_2d_px),
+                        lam * geman_mcclure_weight(ey2, cfg.sigma_2d_px),
+                    );
+                    ne.add_row_pair(&row.cols, &row.jx, &row.jy, (e.x, e.y), w);
                 }
             }
         }
     }
 
-    fn add_ground(&self, s: &FrameState, ne: &mut NormalEquations) {
+    fn ground_active(&self) -> bool {
+        self.config.ground_height_enu_m.is_some() && !self.soles.points.is_empty() && self.config.weight_ground != 0.0
+    }
+
+    fn add_ground(&self, kin: &Kinematics, ne: &mut NormalEquations) {
         let cfg = self.config;
         let Some(ground_m) = cfg.ground_height_enu_m else {
             return;
         };
-        if self.soles.points.is_empty() || cfg.weight_ground == 0.0 {
-            return;
-        }
-        let kin = Kinematics::new(self.model, &s.pose, &s.shape);
         let w = GroundWeights {
             weight: cfg.weight_ground,
             sigma_m: cfg.sigma_ground_m,
         };
-        add_ground_contact(&self.soles, &kin, ground_m, w, &self.layout, ne);
+        add_ground_contact(&self.soles, kin, ground_m, w, &self.layout, ne);
     }
 
     fn add_camera_prior(&self, s: &FrameState, ne: &mut NormalEquations) {
