@@ -36,6 +36,12 @@ impl RowPair {
         self.jy.push(dy);
     }
 
+    fn clear(&mut self) {
+        self.cols.clear();
+        self.jx.clear();
+        self.jy.clear();
+    }
+
     fn push3(&mut self, c0: usize, m: &Matrix2x3<f64>) {
         for k in 0..3 {
             self.push(c0 + k, m[(0, k)], m[(1, k)]);
@@ -251,6 +257,8 @@ impl<'a> FrameProblem<'a> {
         let l = &self.layout;
 
         let ns = l.num_shape;
+        // One row buffer for every keypoint (no allocation per keypoint).
+        let mut row = RowPair::default();
         for view in &self.obs.views {
             let corr = s.cameras.get(view.camera).copied().unwrap_or_default();
             let pose = corr.apply(&view.logged_pose);
@@ -270,7 +278,7 @@ impl<'a> FrameProblem<'a> {
                         continue;
                     };
                     let e = px - kp.pixel_px;
-                    let mut row = RowPair::default();
+                    row.clear();
                     row.push3(Layout::ROOT, &(j_point * pj.d_root));
                     for (j, d) in &pj.d_pose {
                         row.push3(l.pose(*j), &(j_point * d));
