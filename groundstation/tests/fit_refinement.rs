@@ -475,7 +475,7 @@ fn probe_root() {
 
 /// The held-out check keeps the fixed refinement on a poor rig and leaves a good rig good. It is
 /// no guard against the gauge failures: on the good rig it accepts the legacy refinement, whose
-/// rig grew 6.5 % (global MPJPE 2.6 → 12 cm) while the held-out pixels improved (13.4 → 13.0 px
+/// rig grew 6.6 % (global MPJPE 2.6 → 12.5 cm) while the held-out pixels improved (13.4 → 13.1 px
 /// median), since a scale change of rig and body is invisible in every image. Hence the gauge.
 #[test]
 fn held_out_reprojection_gates_refinement() {
@@ -541,6 +541,7 @@ fn probe_speed() {
     );
     let cfg = FitConfig {
         ground_height_enu_m: Some(0.0),
+        lm_relative_tolerance: env("PROBE_TOL", FitConfig::default().lm_relative_tolerance),
         ..Default::default()
     };
     let fitter = FrameFitter::new(&m, &p, cfg, 3, Solver::LevenbergMarquardt);

@@ -44,6 +44,8 @@ pub struct FitConfig {
     /// Levenberg–Marquardt iterations per frame (first frame / later frames).
     pub lm_iterations_first: usize,
     pub lm_iterations: usize,
+    /// LM stops when a step lowers the cost by less than this fraction.
+    pub lm_relative_tolerance: f64,
     /// Temporal weights used when a frame is stabilised by its neighbours (sequence mode, or a
     /// weak view count in per-frame mode): per radian of joint rotation, per metre of root, per
     /// unit of camera correction, per frame.
@@ -119,6 +121,7 @@ impl Default for FitConfig {
             min_keypoints_per_view: 6,
             lm_iterations_first: 60,
             lm_iterations: 15,
+            lm_relative_tolerance: super::lm::DEFAULT_RELATIVE_TOLERANCE,
             weight_temporal_pose: 20.0,
             weight_temporal_root: 200.0,
             weight_temporal_camera: 200.0,

@@ -8,7 +8,7 @@ use super::adam::{AdamSchedule, adam};
 use super::config::FitConfig;
 use super::init::triangulate_pelvis_enu;
 use super::latent::{LatentPose, LatentProblem};
-use super::lm::{SolveReport, levenberg_marquardt};
+use super::lm::{SolveReport, levenberg_marquardt_tol};
 use super::objective::{FrameProblem, Objective, TemporalAnchor};
 use super::observation::FrameObservation;
 use super::params::{CameraCorrection, FrameState, Layout};
@@ -123,7 +123,7 @@ impl<'a> FrameFitter<'a> {
                 } else {
                     self.config.lm_iterations
                 };
-                levenberg_marquardt(problem, x0, iters)
+                levenberg_marquardt_tol(problem, x0, iters, self.config.lm_relative_tolerance)
             }
             Solver::Adam(s) => {
                 let (iters, lr) = if first {

@@ -25,7 +25,20 @@ pub(crate) fn mask(h: &mut nalgebra::DMatrix<f64>, g: &mut DVector<f64>, fixed: 
     }
 }
 
+/// Stops when a step lowers the cost by less than this fraction.
+pub const DEFAULT_RELATIVE_TOLERANCE: f64 = 1e-4;
+
 pub fn levenberg_marquardt(problem: &impl Objective, x0: &DVector<f64>, max_iterations: usize) -> SolveReport {
+    levenberg_marquardt_tol(problem, x0, max_iterations, DEFAULT_RELATIVE_TOLERANCE)
+}
+
+/// [`levenberg_marquardt`] with the relative-improvement stop `tolerance`.
+pub fn levenberg_marquardt_tol(
+    problem: &impl Objective,
+    x0: &DVector<f64>,
+    max_iterations: usize,
+    tolerance: f64,
+) -> SolveReport {
     let mut x = x0.clone();
     let mut lambda = 1e-3;
     let mut evaluations = 0;
@@ -58,7 +71,7 @@ pub fn levenberg_marquardt(problem: &impl Objective, x0: &DVector<f64>, max_iter
                 cost = c;
                 lambda = (lambda / 3.0).max(1e-9);
                 accepted = true;
-                if improvement < 1e-7 || step.amax() < 1e-9 {
+                if improvement < tolerance || step.amax() < 1e-9 {
                     return SolveReport {
                         x,
                         cost,
