@@ -330,6 +330,45 @@ fn sequence_shape_prior_counts_per_frame() {
     assert!(res[1].max_abs_beta < res[0].max_abs_beta);
 }
 
+/// A known height (the person's, measured) also shows the scale: the rig's scale error falls
+/// and the fitted body has that height.
+#[test]
+fn a_known_height_corrects_the_rig_scale() {
+    use aircap_groundstation::fit::height::rest_height_m;
+    let m = BodyModel::embedded_default();
+    let p = prior(&m);
+    for seed in SEEDS {
+        let seq = generate(
+            &m,
+            &SyntheticConfig {
+                landmark_offset_scale: 1.0,
+                ..real_like(seed, vec![KeypointLayout::MediaPipe33], 0.0)
+            },
+        );
+        let height = rest_height_m(&m, &seq.shape);
+        let cfg = FitConfig {
+            known_height_m: Some(height),
+            ..Default::default()
+        };
+        let fits = FrameFitter::new(&m, &p, cfg, 4, Solver::LevenbergMarquardt).fit_sequence(&seq.frames);
+        let (logged, o) = outcome(&m, &seq, &fits);
+        let fitted = fits.iter().map(|f| rest_height_m(&m, &f.state.shape)).sum::<f64>() / fits.len() as f64;
+        eprintln!("seed {seed}: true height {height:.3} m, fitted {fitted:.3} m");
+        show_logged(&logged);
+        show("known height", &o);
+        let before = (logged.scale_ratio - 1.0).abs();
+        let after = (o.rig.scale_ratio - 1.0).abs();
+        assert!(
+            (fitted - height).abs() < 0.02,
+            "seed {seed}: height {fitted} vs {height}"
+        );
+        assert!(
+            after < 0.5 * before || after < 0.005,
+            "seed {seed}: scale error {after} vs logged {before}"
+        );
+    }
+}
+
 /// A known shape is held; an OpenCV extrinsic round-trips through `CameraPose`.
 #[test]
 fn known_shape_is_held_and_opencv_extrinsics_round_trip() {

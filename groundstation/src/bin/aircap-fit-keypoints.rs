@@ -50,6 +50,9 @@ struct Args {
     /// Known shape coefficients β, comma separated (held fixed).
     #[arg(long, value_delimiter = ',')]
     known_shape: Option<Vec<f64>>,
+    /// Known standing height of the person (metres): a prior on the shape.
+    #[arg(long)]
+    known_height_m: Option<f64>,
     /// The prepared models cache (for the DeepMimic-fitted pose prior).
     #[arg(long, default_value = "models/cache")]
     models_cache: PathBuf,
@@ -71,6 +74,7 @@ fn main() -> anyhow::Result<()> {
         refine_cameras: !args.no_refine,
         ground_height_enu_m: args.ground_height_m,
         known_shape: args.known_shape.clone(),
+        known_height_m: args.known_height_m,
         ..Default::default()
     };
     let min_confidence = config.min_confidence;

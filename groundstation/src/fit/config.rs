@@ -78,8 +78,8 @@ pub struct FitConfig {
     pub camera_prior_reference_keypoints: f64,
     /// Gauge on the rig's scale: the mean distance of the refined cameras from their centroid is
     /// held at the logged rig's (the images cannot see a scale change of rig and body together;
-    /// without it the scale follows the body model's landmark offsets). Off when `known_shape` is
-    /// set: a body of known size shows the scale.
+    /// without it the scale follows the body model's landmark offsets). Off when `known_shape` or
+    /// `known_height_m` is set: a body of known size shows the scale.
     pub rig_scale_gauge: bool,
     /// Weight of the rig-scale gauge per (relative scale change)².
     pub weight_rig_scale: f64,
@@ -88,6 +88,11 @@ pub struct FitConfig {
     pub shape_prior_per_frame: bool,
     /// A known body shape (e.g. from a scan or a previous session): β is held at it.
     pub known_shape: Option<Vec<f64>>,
+    /// A known standing height (rest mesh, head top to soles, metres): a prior on β (`height.rs`)
+    /// with 1-σ `sigma_known_height_m` and weight `weight_known_height`; turns the scale gauge off.
+    pub known_height_m: Option<f64>,
+    pub sigma_known_height_m: f64,
+    pub weight_known_height: f64,
 }
 
 impl FitConfig {
@@ -140,6 +145,9 @@ impl Default for FitConfig {
             weight_rig_scale: 1e7,
             shape_prior_per_frame: true,
             known_shape: None,
+            known_height_m: None,
+            sigma_known_height_m: 0.01,
+            weight_known_height: 10.0,
         }
     }
 }

@@ -17,6 +17,7 @@ pub mod eval;
 pub mod external;
 pub mod frame_fit;
 pub mod ground;
+pub mod height;
 pub mod holdout;
 pub mod init;
 pub mod kinematics;

@@ -325,7 +325,7 @@ impl<'a> FrameProblem<'a> {
     fn add_camera_prior(&self, s: &FrameState, ne: &mut NormalEquations) {
         let cfg = self.config;
         // A known body size lets the images see the scale: no gauge then.
-        if cfg.rig_scale_gauge && cfg.known_shape.is_none() {
+        if cfg.rig_scale_gauge && cfg.known_shape.is_none() && cfg.known_height_m.is_none() {
             super::camera_prior::add_rig_scale_gauge(self, s, ne);
         }
         if cfg.camera_prior == CameraPriorModel::Gaussian {
@@ -395,6 +395,18 @@ impl<'a> FrameProblem<'a> {
 
     fn add_shape_prior(&self, s: &FrameState, ne: &mut NormalEquations) {
         let l = &self.layout;
+        if let Some(h) = self.config.known_height_m {
+            let cfg = self.config;
+            super::height::add_known_height(
+                self.model,
+                s,
+                l,
+                h,
+                cfg.sigma_known_height_m,
+                cfg.weight_known_height,
+                ne,
+            );
+        }
         for k in 0..l.num_shape {
             let b = s.shape.0.get(k).copied().unwrap_or(0.0);
             ne.add_quadratic(&[l.shape() + k], &[1.0], b, self.config.weight_shape);
