@@ -309,6 +309,7 @@ fn sequence_shape_prior_counts_per_frame() {
     let seq_cfg = SequenceConfig {
         sweeps: 2,
         iterations_per_sweep: 4,
+        ..Default::default()
     };
     let mut res = Vec::new();
     for (name, cfg) in [
@@ -609,4 +610,48 @@ fn probe_speed() {
         s.mpjpe_mean_m,
         s.root_error_mean_m
     );
+}
+
+/// Sequence mode's three-colour parallel sweeps: deterministic, and as accurate as the
+/// sequential forward/backward sweeps.
+#[test]
+fn parallel_sequence_sweeps_match_the_sequential_ones() {
+    use aircap_groundstation::fit::eval::{frame_errors, summarize};
+    let m = BodyModel::embedded_default();
+    let p = prior(&m);
+    let seq = generate(
+        &m,
+        &SyntheticConfig {
+            num_frames: 12,
+            seed: 9,
+            ..Default::default()
+        },
+    );
+    let fitter = FrameFitter::new(&m, &p, FitConfig::default(), 3, Solver::LevenbergMarquardt);
+    let mpjpe = |fits: &[FrameFit]| {
+        let errs: Vec<_> = fits
+            .iter()
+            .zip(&seq.truth)
+            .map(|(f, t)| frame_errors(&m, &f.state, &t.pose, &seq.shape, f.keypoints, f.low_confidence))
+            .collect();
+        summarize(&errs).mpjpe_mean_m
+    };
+    let par = SequenceConfig {
+        parallel: true,
+        ..Default::default()
+    };
+    let t0 = std::time::Instant::now();
+    let a = fit_sequence(&fitter, &seq.frames, &SequenceConfig::default());
+    let t1 = std::time::Instant::now();
+    let b = fit_sequence(&fitter, &seq.frames, &par);
+    let t2 = std::time::Instant::now();
+    let c = fit_sequence(&fitter, &seq.frames, &par);
+    let (ea, eb) = (mpjpe(&a), mpjpe(&b));
+    eprintln!(
+        "sequence MPJPE sequential {ea:.4} m ({:.0} ms), parallel {eb:.4} m ({:.0} ms)",
+        1e3 * (t1 - t0).as_secs_f64(),
+        1e3 * (t2 - t1).as_secs_f64()
+    );
+    assert_eq!(b, c, "parallel sweeps are deterministic");
+    assert!(eb < ea + 0.002, "parallel {eb} vs sequential {ea}");
 }

@@ -7,6 +7,7 @@
 
 use aircap_body::Shape;
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
 use super::frame_fit::{FrameFit, FrameFitter};
 use super::objective::{FrameProblem, TemporalAnchor};
@@ -19,6 +20,9 @@ pub struct SequenceConfig {
     pub sweeps: usize,
     /// LM iterations per frame per sweep.
     pub iterations_per_sweep: usize,
+    /// Sweep in three colours (t mod 3: frames of one colour share no term, so they are solved
+    /// in parallel with rayon, deterministically) instead of frame by frame forward and back.
+    pub parallel: bool,
 }
 
 impl Default for SequenceConfig {
@@ -26,6 +30,7 @@ impl Default for SequenceConfig {
         SequenceConfig {
             sweeps: 3,
             iterations_per_sweep: 6,
+            parallel: false,
         }
     }
 }
@@ -136,6 +141,31 @@ fn refine_shared_shape(fitter: &FrameFitter, frames: &[FrameObservation], states
     }
 }
 
+/// Frame `t` given its neighbours: a re-fit, or (nothing seen, inside the sequence) the
+/// neighbours' interpolation.
+fn update(
+    sub: &FrameFitter,
+    frames: &[FrameObservation],
+    states: &[FrameState],
+    t: usize,
+) -> (FrameState, Option<FrameFit>) {
+    let no_data = frames[t].informative_views(sub.config.min_keypoints_per_view, sub.config.min_confidence) == 0;
+    if no_data && t >= 1 && t + 1 < frames.len() {
+        // Nothing seen: interpolate the neighbours instead of holding a stale pose.
+        return (combine(&states[t - 1], &states[t + 1], 0.5), None);
+    }
+    let fit = sub.fit(&frames[t], Some(&states[t]), anchors_for(states, t));
+    (fit.state.clone(), Some(fit))
+}
+
+fn apply(states: &mut [FrameState], fits: &mut [FrameFit], t: usize, s: FrameState, f: Option<FrameFit>) {
+    match f {
+        Some(f) => fits[t] = f,
+        None => fits[t].state = s.clone(),
+    }
+    states[t] = s;
+}
+
 /// Fits a whole sequence: per-frame initialisation, then shared β and temporal sweeps.
 pub fn fit_sequence(fitter: &FrameFitter, frames: &[FrameObservation], seq: &SequenceConfig) -> Vec<FrameFit> {
     let mut fits = fitter.fit_sequence(frames);
@@ -173,20 +203,26 @@ pub fn fit_sequence(fitter: &FrameFitter, frames: &[FrameObservation], seq: &Seq
         if shape_free {
             refine_shared_shape(&sub, frames, &mut states);
         }
-        let order: Vec<usize> = (0..frames.len()).chain((0..frames.len()).rev()).collect();
-        for t in order {
-            let no_data =
-                frames[t].informative_views(sub.config.min_keypoints_per_view, sub.config.min_confidence) == 0;
-            if no_data && t >= 1 && t + 1 < frames.len() {
-                // Nothing seen: interpolate the neighbours instead of holding a stale pose.
-                states[t] = combine(&states[t - 1], &states[t + 1], 0.5);
-                fits[t].state = states[t].clone();
-                continue;
+        if seq.parallel {
+            for colour in [0usize, 1, 2, 2, 1, 0] {
+                let ts: Vec<usize> = (colour..frames.len()).step_by(3).collect();
+                let updates: Vec<(usize, FrameState, Option<FrameFit>)> = ts
+                    .par_iter()
+                    .map(|&t| {
+                        let (s, f) = update(&sub, frames, &states, t);
+                        (t, s, f)
+                    })
+                    .collect();
+                for (t, s, f) in updates {
+                    apply(&mut states, &mut fits, t, s, f);
+                }
             }
-            let anchors = anchors_for(&states, t);
-            let fit = sub.fit(&frames[t], Some(&states[t]), anchors);
-            states[t] = fit.state.clone();
-            fits[t] = fit;
+        } else {
+            let order: Vec<usize> = (0..frames.len()).chain((0..frames.len()).rev()).collect();
+            for t in order {
+                let (s, f) = update(&sub, frames, &states, t);
+                apply(&mut states, &mut fits, t, s, f);
+            }
         }
     }
     fits
