@@ -8,7 +8,7 @@ use super::adam::{AdamSchedule, adam};
 use super::config::FitConfig;
 use super::init::triangulate_pelvis_enu;
 use super::latent::{LatentPose, LatentProblem};
-use super::lm::{SolveReport, levenberg_marquardt};
+use super::lm::{SolveReport, levenberg_marquardt_tol};
 use super::objective::{FrameProblem, Objective, TemporalAnchor};
 use super::observation::FrameObservation;
 use super::params::{CameraCorrection, FrameState, Layout};
@@ -37,6 +37,7 @@ pub struct FrameFit {
 }
 
 /// Fits frames one after another, each warm-started from the previous one.
+#[derive(Clone)]
 pub struct FrameFitter<'a> {
     pub model: &'a BodyModel,
     pub config: FitConfig,
@@ -89,7 +90,14 @@ impl<'a> FrameFitter<'a> {
         pose.root_translation_m = root_body_m;
         FrameState {
             pose,
-            shape: Shape::zeros(self.layout.num_shape),
+            shape: match &self.config.known_shape {
+                Some(b) => Shape(
+                    (0..self.layout.num_shape)
+                        .map(|k| b.get(k).copied().unwrap_or(0.0))
+                        .collect(),
+                ),
+                None => Shape::zeros(self.layout.num_shape),
+            },
             cameras: vec![CameraCorrection::default(); self.layout.num_cameras],
             latent: Vec::new(),
         }
@@ -115,7 +123,7 @@ impl<'a> FrameFitter<'a> {
                 } else {
                     self.config.lm_iterations
                 };
-                levenberg_marquardt(problem, x0, iters)
+                levenberg_marquardt_tol(problem, x0, iters, self.config.lm_relative_tolerance)
             }
             Solver::Adam(s) => {
                 let (iters, lr) = if first {

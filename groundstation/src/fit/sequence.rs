@@ -7,6 +7,7 @@
 
 use aircap_body::Shape;
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
 use super::frame_fit::{FrameFit, FrameFitter};
 use super::objective::{FrameProblem, TemporalAnchor};
@@ -19,6 +20,9 @@ pub struct SequenceConfig {
     pub sweeps: usize,
     /// LM iterations per frame per sweep.
     pub iterations_per_sweep: usize,
+    /// Sweep in three colours (t mod 3: frames of one colour share no term, so they are solved
+    /// in parallel with rayon, deterministically) instead of frame by frame forward and back.
+    pub parallel: bool,
 }
 
 impl Default for SequenceConfig {
@@ -26,6 +30,7 @@ impl Default for SequenceConfig {
         SequenceConfig {
             sweeps: 3,
             iterations_per_sweep: 6,
+            parallel: false,
         }
     }
 }
@@ -106,8 +111,14 @@ fn refine_shared_shape(fitter: &FrameFitter, frames: &[FrameObservation], states
     let mut h = DMatrix::zeros(ns, ns);
     let mut g = DVector::zeros(ns);
     let mut cfg = fitter.config.clone();
-    // The shape prior is counted once for the sequence, not once per frame.
-    let prior_weight = cfg.weight_shape;
+    // Per-frame balance (`shape_prior_per_frame`): the prior counts once per frame, as in the
+    // per-frame fit; the detector errors that β would absorb repeat in every frame, so they do not
+    // average down with the sequence length. Legacy: once against all frames.
+    let prior_weight = if cfg.shape_prior_per_frame {
+        cfg.weight_shape * frames.len() as f64
+    } else {
+        cfg.weight_shape
+    };
     cfg.weight_shape = 0.0;
     for (obs, s) in frames.iter().zip(states.iter()) {
         let problem = FrameProblem::new(fitter.model, obs, &cfg, fitter.prior, l);
@@ -128,6 +139,31 @@ fn refine_shared_shape(fitter: &FrameFitter, frames: &[FrameObservation], states
             s.shape = new_beta.clone();
         }
     }
+}
+
+/// Frame `t` given its neighbours: a re-fit, or (nothing seen, inside the sequence) the
+/// neighbours' interpolation.
+fn update(
+    sub: &FrameFitter,
+    frames: &[FrameObservation],
+    states: &[FrameState],
+    t: usize,
+) -> (FrameState, Option<FrameFit>) {
+    let no_data = frames[t].informative_views(sub.config.min_keypoints_per_view, sub.config.min_confidence) == 0;
+    if no_data && t >= 1 && t + 1 < frames.len() {
+        // Nothing seen: interpolate the neighbours instead of holding a stale pose.
+        return (combine(&states[t - 1], &states[t + 1], 0.5), None);
+    }
+    let fit = sub.fit(&frames[t], Some(&states[t]), anchors_for(states, t));
+    (fit.state.clone(), Some(fit))
+}
+
+fn apply(states: &mut [FrameState], fits: &mut [FrameFit], t: usize, s: FrameState, f: Option<FrameFit>) {
+    match f {
+        Some(f) => fits[t] = f,
+        None => fits[t].state = s.clone(),
+    }
+    states[t] = s;
 }
 
 /// Fits a whole sequence: per-frame initialisation, then shared β and temporal sweeps.
@@ -180,22 +216,31 @@ pub fn fit_sequence(fitter: &FrameFitter, frames: &[FrameObservation], seq: &Seq
         solver: fitter.solver,
         vposer: fitter.vposer,
     };
+    let shape_free = fitter.config.estimate_shape && fitter.config.known_shape.is_none();
     for _ in 0..seq.sweeps {
-        refine_shared_shape(&sub, frames, &mut states);
-        let order: Vec<usize> = (0..frames.len()).chain((0..frames.len()).rev()).collect();
-        for t in order {
-            let no_data =
-                frames[t].informative_views(sub.config.min_keypoints_per_view, sub.config.min_confidence) == 0;
-            if no_data && t >= 1 && t + 1 < frames.len() {
-                // Nothing seen: interpolate the neighbours instead of holding a stale pose.
-                states[t] = combine(&states[t - 1], &states[t + 1], 0.5);
-                fits[t].state = states[t].clone();
-                continue;
+        if shape_free {
+            refine_shared_shape(&sub, frames, &mut states);
+        }
+        if seq.parallel {
+            for colour in [0usize, 1, 2, 2, 1, 0] {
+                let ts: Vec<usize> = (colour..frames.len()).step_by(3).collect();
+                let updates: Vec<(usize, FrameState, Option<FrameFit>)> = ts
+                    .par_iter()
+                    .map(|&t| {
+                        let (s, f) = update(&sub, frames, &states, t);
+                        (t, s, f)
+                    })
+                    .collect();
+                for (t, s, f) in updates {
+                    apply(&mut states, &mut fits, t, s, f);
+                }
             }
-            let anchors = anchors_for(&states, t);
-            let fit = sub.fit(&frames[t], Some(&states[t]), anchors);
-            states[t] = fit.state.clone();
-            fits[t] = fit;
+        } else {
+            let order: Vec<usize> = (0..frames.len()).chain((0..frames.len()).rev()).collect();
+            for t in order {
+                let (s, f) = update(&sub, frames, &states, t);
+                apply(&mut states, &mut fits, t, s, f);
+            }
         }
     }
     fits
