@@ -1,4 +1,6 @@
 //! The command receive path's shell: subscribes to this MAV's and the broadcast command keys,
+//! sorts each payload by kind before any check ([`crate::command_intake`]: Land/Abort/RTL
+//! lossless and first, ordinary traffic rate-limited per source and shed under a flood),
 //! checks each command ([`crate::command_auth`]), persists the replay counter, forwards
 //! accepted commands to the daemon and answers refusals with a `Rejected` ack. The
 //! [`AckPublisher`] signs every ack with this MAV's key when `[command_auth]` is configured.
@@ -17,9 +19,9 @@ use aircap_protocol::{AckResult, AnyMessage, CommandAck, MavId, OperatorCommand,
 use aircap_transport::durable::{read_counter, write_counter};
 use aircap_transport::keyfile::{load_public_key, load_signing_key};
 use aircap_transport::{TransportError, TypedPublisher};
-use tokio::sync::mpsc;
 
 use crate::command_auth::{CommandAuthConfig, CommandChecker, Rejection, Verdict};
+use crate::command_intake::{Channel, Intake, Item, Pushed, SAFETY_CAPACITY};
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
@@ -108,6 +110,8 @@ pub struct GateStats {
     pub accepted: AtomicU64,
     pub rejected: AtomicU64,
     pub undecodable: AtomicU64,
+    /// Ordinary traffic shed before the checks (per-source rate limit, full ordinary lane).
+    pub shed: AtomicU64,
 }
 
 struct Checked {
@@ -143,15 +147,35 @@ pub async fn spawn(
         tracing::warn!("no [command_auth]: unsigned operator commands are obeyed (never do this in the field)");
     }
     let stats = Arc::new(GateStats::default());
-    let (raw_tx, mut raw_rx) = mpsc::channel::<Vec<u8>>(64);
+    // The callback decodes and sorts (safety lane / ordinary lane, per-source rate limit);
+    // the task below checks signatures in that order. No bounded channel in between.
+    let intake = Arc::new(Mutex::new(Intake::new(checked.is_some())));
+    let wake = Arc::new(tokio::sync::Notify::new());
+    let started = std::time::Instant::now();
     let mut subscribers = Vec::new();
-    for key in [keys.mav(mav, Topic::Cmd), keys.key(Node::AllMavs, Topic::Cmd)] {
-        let raw_tx = raw_tx.clone();
+    for (key, channel) in [
+        (keys.mav(mav, Topic::Cmd), Channel::ThisMav),
+        (keys.key(Node::AllMavs, Topic::Cmd), Channel::Broadcast),
+    ] {
+        let (intake, wake, st) = (intake.clone(), wake.clone(), stats.clone());
         let s = session
             .declare_subscriber(key.clone())
             .callback(move |sample: zenoh::sample::Sample| {
-                // Full queue: a flood; dropping is right (the operator resends).
-                let _ = raw_tx.try_send(sample.payload().to_bytes().into_owned());
+                let message = decode_any(&sample.payload().to_bytes());
+                let now_s = started.elapsed().as_secs_f64();
+                match lock(&intake).push(channel, message, now_s) {
+                    Pushed::Safety | Pushed::Ordinary => {}
+                    Pushed::ShedRate | Pushed::ShedFull => {
+                        let n = st.shed.fetch_add(1, Ordering::Relaxed) + 1;
+                        if n == 1 || n.is_multiple_of(1000) {
+                            tracing::warn!(shed = n, "command flood: ordinary traffic shed before the checks");
+                        }
+                    }
+                    Pushed::SafetyOverflow => {
+                        tracing::error!("safety-command lane over {SAFETY_CAPACITY}: a forged flood? oldest dropped")
+                    }
+                }
+                wake.notify_one();
             })
             .await
             .map_err(|e| TransportError::Declare {
@@ -166,7 +190,12 @@ pub async fn spawn(
         // Request ids accepted recently: a replay of one is dropped without an ack, so a
         // captured copy cannot turn the operator's "accepted" into "rejected".
         let mut recent: VecDeque<u64> = VecDeque::new();
-        while let Some(bytes) = raw_rx.recv().await {
+        loop {
+            let next = lock(&intake).pop();
+            let Some(Item { message, .. }) = next else {
+                wake.notified().await;
+                continue;
+            };
             let reject = |request_id: u64, counter: u64, reason: Rejection| {
                 st.rejected.fetch_add(1, Ordering::Relaxed);
                 tracing::warn!(request_id, counter, %reason, "operator command refused");
@@ -181,7 +210,7 @@ pub async fn spawn(
                     },
                 }
             };
-            let (verdict, ack) = match (decode_any(&bytes), checked.as_mut()) {
+            let (verdict, ack) = match (message, checked.as_mut()) {
                 (Ok(AnyMessage::OperatorCommand(c)), None) => (Some(c), None),
                 (Ok(AnyMessage::SignedCommand(s)), None) => (Some(s.command), None),
                 (Ok(AnyMessage::OperatorCommand(c)), Some(_)) => {

@@ -9,6 +9,7 @@ pub mod autopilot;
 pub mod camera;
 pub mod command_auth;
 pub mod command_gate;
+pub mod command_intake;
 pub mod config;
 pub mod control;
 pub mod daemon;

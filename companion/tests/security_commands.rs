@@ -246,3 +246,149 @@ async fn forged_replayed_stale_and_unsigned_commands_are_refused_and_the_counter
     op.session.close().await.unwrap();
     c.session.close().await.unwrap();
 }
+
+/// B1 (flight review): a flood of ordinary commands — unsigned ones (each refused with a
+/// signed ack) and validly signed ones (each persisting its counter) — arrives faster than
+/// the gate can check them; a signed Land sent right after must still reach the mission.
+/// Before: a 64-slot `try_send` channel in front of the checks dropped whatever came while
+/// it was full, the Land included.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_land_after_a_command_flood_is_delivered() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    generate_key_pair(dir, "gcs").unwrap();
+    generate_key_pair(dir, "mav1").unwrap();
+    let gcs = load_signing_key(&key_paths(dir, "gcs").0).unwrap();
+    let auth = CommandAuthConfig {
+        gcs_public_key: key_paths(dir, "gcs").1,
+        signing_key: key_paths(dir, "mav1").0,
+        counter_file: dir.join("command-counter"),
+        max_age_s: 30.0,
+        max_future_s: 5.0,
+    };
+    let keys = FleetKeys::new("f").unwrap();
+    let port = free_loopback_port();
+    let session = open_session(&ZenohEndpoints::loopback(port, &[])).await.unwrap();
+    let acks = AckPublisher::new(&session, &keys, MAV, Some(&auth)).await.unwrap();
+    // Unbounded here: the daemon's inbox never drops a Land either.
+    let (tx, mut rx) = mpsc::unbounded_channel();
+    let stats = command_gate::spawn(&session, &keys, MAV, Some(&auth), acks, move |cmd| {
+        let _ = tx.send(cmd);
+    })
+    .await
+    .unwrap();
+    let op = start_operator(&keys, port).await;
+    // Wait for the route: a valid Hold gets through.
+    let mut counter = 1u64;
+    let mut routed = false;
+    for _ in 0..100 {
+        counter += 1;
+        op.signed
+            .put(&sign_command(&gcs, "f", cmd(counter, now()), counter))
+            .await
+            .unwrap();
+        if tokio::time::timeout(Duration::from_millis(200), rx.recv()).await.is_ok() {
+            routed = true;
+            break;
+        }
+    }
+    assert!(routed, "no signed command passed the gate");
+    while rx.try_recv().is_ok() {}
+
+    const FLOOD: u64 = 3000;
+    for k in 0..FLOOD {
+        op.plain.put(&cmd(100_000 + k, now())).await.unwrap();
+        counter += 1;
+        op.signed
+            .put(&sign_command(&gcs, "f", cmd(counter, now()), counter))
+            .await
+            .unwrap();
+    }
+    counter += 1;
+    let land = OperatorCommand {
+        request_id: 999_999,
+        target: CommandTarget::Mav(MAV),
+        issued: now(),
+        kind: CommandKind::Land,
+    };
+    op.signed
+        .put(&sign_command(&gcs, "f", land.clone(), counter))
+        .await
+        .unwrap();
+    let got_land = tokio::time::timeout(Duration::from_secs(20), async {
+        while let Some(c) = rx.recv().await {
+            if c.kind == CommandKind::Land {
+                return Some(c);
+            }
+        }
+        None
+    })
+    .await;
+    let shed = stats.shed.load(Ordering::Relaxed);
+    assert_eq!(
+        got_land.ok().flatten().map(|c| c.request_id),
+        Some(999_999),
+        "the Land after a flood of {} ordinary commands was dropped (shed {shed})",
+        2 * FLOOD
+    );
+    assert!(shed > 0, "the flood was shed (rate limit / ordinary lane), not queued without bound");
+    op.session.close().await.unwrap();
+    session.close().await.unwrap();
+}
+
+/// B1, the intake alone (pure, time as data): 10 000 ordinary payloads from one source in
+/// one second then a Land — the Land comes out first, the ordinary flood is rate-limited
+/// and bounded, and another source keeps its own budget.
+#[test]
+fn the_intake_serves_a_land_first_and_sheds_only_ordinary_traffic() {
+    use aircap_companion::command_intake::{Channel, Intake, ORDINARY_CAPACITY, Pushed};
+    use aircap_protocol::AnyMessage;
+    let mut intake = Intake::new(true);
+    let signed = |id: u64, kind: CommandKind| {
+        Ok(AnyMessage::SignedCommand(SignedCommand {
+            command: OperatorCommand {
+                request_id: id,
+                target: CommandTarget::Mav(MAV),
+                issued: now(),
+                kind,
+            },
+            counter: id,
+            signature: vec![0; 64],
+        }))
+    };
+    let mut shed = 0;
+    for k in 0..10_000u64 {
+        let t = k as f64 * 1e-4;
+        let unsigned = Ok(AnyMessage::OperatorCommand(cmd(k, now())));
+        for (ch, m) in [(Channel::ThisMav, unsigned), (Channel::ThisMav, signed(k, CommandKind::Hold))] {
+            if matches!(intake.push(ch, m, t), Pushed::ShedRate | Pushed::ShedFull) {
+                shed += 1;
+            }
+        }
+    }
+    assert!(shed > 19_000, "the flood is shed, {shed}");
+    assert!(intake.len() <= ORDINARY_CAPACITY);
+    // An unsigned Land is refused anyway when commands must be signed: ordinary traffic.
+    let unsigned_land = Ok(AnyMessage::OperatorCommand(OperatorCommand {
+        kind: CommandKind::Land,
+        ..cmd(1, now())
+    }));
+    assert!(matches!(
+        intake.push(Channel::ThisMav, unsigned_land, 1.0),
+        Pushed::ShedRate | Pushed::ShedFull
+    ));
+    assert_eq!(intake.push(Channel::ThisMav, signed(77_777, CommandKind::Land), 1.0), Pushed::Safety);
+    assert_eq!(intake.push(Channel::Broadcast, signed(77_778, CommandKind::Abort), 1.0), Pushed::Safety);
+    let first = intake.pop().unwrap();
+    match first.message {
+        Ok(AnyMessage::SignedCommand(s)) => assert_eq!(s.command.kind, CommandKind::Land),
+        other => panic!("a Land first, got {other:?}"),
+    }
+    match intake.pop().unwrap().message {
+        Ok(AnyMessage::SignedCommand(s)) => assert_eq!(s.command.kind, CommandKind::Abort),
+        other => panic!("the Abort second, got {other:?}"),
+    }
+    // After a quiet second the rate budget is back (the lane drained).
+    while intake.pop().is_some() {}
+    assert_eq!(intake.push(Channel::ThisMav, signed(5, CommandKind::Hold), 3.0), Pushed::Ordinary);
+}

@@ -52,45 +52,6 @@ fn feed(b: &mut StateBuilder, origin: &FleetOrigin, msg: &MavMessage, k: u64) {
     let _ = b.local_frame();
 }
 
-/// Known defect (found by this target, `fuzz/known-defects/mavlink_messages/`): an ATTITUDE
-/// with a non-finite angle (NaN from a faulty autopilot) is kept by `StateBuilder` and the next
-/// position update publishes a `VehicleState` with a NaN attitude, which `Validate` (and so
-/// `encode`) refuses, and whose yaw reaches the mission's snapshot. Fix in
-/// companion/src/autopilot/state.rs: drop ATTITUDE with non-finite fields (as GPS_GLOBAL_ORIGIN
-/// is checked). Filtered here so the fuzzer looks past it; remove the filter with the fix.
-///
-/// Second known defect (same file): SYS_STATUS / BATTERY_STATUS `battery_remaining` above 100 %
-/// becomes `remaining_frac` > 1, which `Validate` refuses. Fix: treat values outside 0..=100 as
-/// unknown.
-pub fn known_defect(msg: &MavMessage) -> bool {
-    match msg {
-        MavMessage::ATTITUDE(a) => ![a.roll, a.pitch, a.yaw, a.rollspeed, a.pitchspeed, a.yawspeed]
-            .iter()
-            .all(|x| x.is_finite()),
-        MavMessage::SYS_STATUS(s) => s.battery_remaining > 100,
-        MavMessage::BATTERY_STATUS(b) => b.battery_remaining > 100,
-        _ => false,
-    }
-}
-
-/// The known defect's input, unfiltered (the known-defect replay in the test suite).
-pub fn mavlink_messages_unfiltered(data: &[u8]) {
-    let mut b = StateBuilder::new();
-    let o = origin();
-    let mut rest = data;
-    let mut k = 0u64;
-    while rest.len() >= 2 {
-        let id = HANDLED[rest[0] as usize % HANDLED.len()];
-        let len = (rest[1] as usize).min(rest.len() - 2);
-        let payload = &rest[2..2 + len];
-        rest = &rest[2 + len..];
-        if let Ok(msg) = MavMessage::parse(MavlinkVersion::V2, id, payload) {
-            feed(&mut b, &o, &msg, k);
-        }
-        k += 1;
-    }
-}
-
 /// Raw bytes as a stream from the link: every CRC-valid frame the decoder finds is fed on.
 pub fn mavlink_frames(data: &[u8]) {
     let mut reader = mavlink::MavlinkReader::new(data);
@@ -98,8 +59,7 @@ pub fn mavlink_frames(data: &[u8]) {
     let o = origin();
     for k in 0..10_000u64 {
         match reader.read_any_message::<MavMessage>() {
-            Ok((_, msg)) if !known_defect(&msg) => feed(&mut b, &o, &msg, k),
-            Ok(_) => {}
+            Ok((_, msg)) => feed(&mut b, &o, &msg, k),
             Err(mavlink::error::MessageReadError::Io(_)) => return, // end of the bytes
             Err(_) => {}
         }
@@ -120,9 +80,7 @@ pub fn mavlink_messages(data: &[u8]) {
         let len = (rest[1] as usize).min(rest.len() - 2);
         let payload = &rest[2..2 + len];
         rest = &rest[2 + len..];
-        if let Ok(msg) = MavMessage::parse(MavlinkVersion::V2, id, payload)
-            && !known_defect(&msg)
-        {
+        if let Ok(msg) = MavMessage::parse(MavlinkVersion::V2, id, payload) {
             feed(&mut b, &o, &msg, k);
         }
         k += 1;

@@ -10,7 +10,7 @@ mod model_description;
 mod protocol_codec;
 
 pub use config::companion_config;
-pub use mavlink_state::{mavlink_frames, mavlink_messages, mavlink_messages_unfiltered};
+pub use mavlink_state::{mavlink_frames, mavlink_messages};
 pub use mcap_read::{mcap_read, read_all_records};
 pub use model_description::model_description;
 pub use protocol_codec::protocol_codec;
@@ -30,12 +30,9 @@ pub const TARGETS: [(&str, EntryPoint); 6] = [
 
 /// Inputs that expose a defect not fixed yet (`fuzz/known-defects/<name>/`), with the entry
 /// point that still fails on them (unfiltered) and where the fix belongs.
-pub const KNOWN_DEFECTS: [(&str, EntryPoint, &str); 2] = [
-    (
-        "mavlink_messages",
-        mavlink_messages_unfiltered,
-        "companion/src/autopilot/state.rs: a NaN ATTITUDE or a battery above 100 % reaches the published VehicleState",
-    ),
+/// (The NaN ATTITUDE and battery > 100 % inputs of `mavlink_messages` were fixed in
+/// companion/src/autopilot/state.rs; they replay from fuzz/regressions/mavlink_messages/.)
+pub const KNOWN_DEFECTS: [(&str, EntryPoint, &str); 1] = [
     (
         "mcap_read",
         mcap_message_stream,

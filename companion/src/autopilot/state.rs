@@ -36,6 +36,15 @@ pub struct StateBuilder {
     local: Option<mav::LOCAL_POSITION_NED_DATA>,
     local_frame: Option<LocalFrame>,
     estimator: Option<EstimatorHealth>,
+    /// Messages refused as physically impossible (NaN angles, …): count and the last why.
+    rejected: u64,
+    last_rejection: Option<String>,
+}
+
+/// SYS_STATUS / BATTERY_STATUS `battery_remaining` (percent, -1 = unknown) as a fraction;
+/// anything outside 0..=100 is a faulty report and means "unknown", never > 100 %.
+pub fn battery_remaining_frac(percent: i8) -> Option<f64> {
+    (0..=100).contains(&percent).then(|| percent as f64 / 100.0)
 }
 
 /// What the autopilot's estimator says about the position we would steer by
@@ -116,6 +125,19 @@ impl StateBuilder {
         self.estimator.as_ref()
     }
 
+    /// How many messages were refused as impossible, and why the last one was.
+    pub fn rejected(&self) -> (u64, Option<&str>) {
+        (self.rejected, self.last_rejection.as_deref())
+    }
+
+    fn reject(&mut self, why: String) {
+        self.rejected += 1;
+        if self.rejected <= 5 || self.rejected.is_multiple_of(100) {
+            tracing::warn!(rejected = self.rejected, "autopilot message ignored: {why}");
+        }
+        self.last_rejection = Some(why);
+    }
+
     pub fn local_frame(&self) -> Option<LocalFrame> {
         self.local_frame
     }
@@ -136,7 +158,21 @@ impl StateBuilder {
     ) -> Option<VehicleState> {
         match msg {
             MavMessage::HEARTBEAT(h) => self.heartbeat = Some(h.clone()),
-            MavMessage::ATTITUDE(a) => self.attitude = Some(a.clone()),
+            MavMessage::ATTITUDE(a) => {
+                let v = [a.roll, a.pitch, a.yaw, a.rollspeed, a.pitchspeed, a.yawspeed];
+                if v.iter().all(|x| x.is_finite()) {
+                    self.attitude = Some(a.clone());
+                } else {
+                    // Keep the last good attitude: a NaN yaw must not reach the mission.
+                    self.reject(format!(
+                        "ATTITUDE with a non-finite angle or rate (roll {}, pitch {}, yaw {}, rates {:?})",
+                        a.roll,
+                        a.pitch,
+                        a.yaw,
+                        &v[3..]
+                    ));
+                }
+            }
             MavMessage::GPS_RAW_INT(g) => self.gps = Some(g.clone()),
             MavMessage::SYS_STATUS(s) => self.sys = Some(s.clone()),
             MavMessage::BATTERY_STATUS(b) if b.id == 0 => self.battery = Some(b.clone()),
@@ -248,7 +284,7 @@ impl StateBuilder {
         let battery = match (&self.battery, &self.sys) {
             (Some(b), _) if b.voltages[0] != u16::MAX => BatteryStatus {
                 voltage_v: b.voltages[0] as f64 * 1e-3,
-                remaining_frac: (b.battery_remaining >= 0).then(|| b.battery_remaining as f64 / 100.0),
+                remaining_frac: battery_remaining_frac(b.battery_remaining),
             },
             (_, Some(s)) => BatteryStatus {
                 voltage_v: if s.voltage_battery == u16::MAX {
@@ -256,7 +292,7 @@ impl StateBuilder {
                 } else {
                     s.voltage_battery as f64 * 1e-3
                 },
-                remaining_frac: (s.battery_remaining >= 0).then(|| s.battery_remaining as f64 / 100.0),
+                remaining_frac: battery_remaining_frac(s.battery_remaining),
             },
             _ => BatteryStatus {
                 voltage_v: 0.0,
