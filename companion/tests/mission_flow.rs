@@ -769,3 +769,226 @@ fn a_stale_person_estimate_is_held_on_not_followed() {
     let sp = s.m.desired_setpoint(&s.obs).unwrap();
     assert_eq!(sp.position_enu_m, [0.0, -8.0, 8.0], "the planner's viewpoint again");
 }
+
+/// Up to NAV_TAKEOFF on ArduPilot with its answer lost (the vehicle may be climbing).
+fn takeoff_sent_answer_lost(s: &mut Sim) -> u64 {
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Guided));
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    assert_eq!(s.m.state(), MissionState::Armed);
+    s.ap(
+        AutopilotRequest::Takeoff { altitude_m: 8.0 },
+        Err(RequestFailure::unknown("no COMMAND_ACK")),
+    );
+    id
+}
+
+/// B2 (flight review): an Abort while a NAV_TAKEOFF's answer is lost (the vehicle may be
+/// climbing) lands; it is not a plain disarm (refused in the air) followed by `Idle`.
+#[test]
+fn abort_during_an_unconfirmed_takeoff_lands_instead_of_disarming() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let takeoff = takeoff_sent_answer_lost(&mut s);
+    s.obs.vehicle = Some(vehicle(0.3, true, FlightMode::Guided));
+    s.tick(0.2);
+    let abort = s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land], "LAND, not DISARM");
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert_eq!(s.acks(abort), vec![AckResult::Accepted]);
+    assert!(matches!(&s.acks(takeoff)[..], [AckResult::Failed { .. }]));
+    // The vehicle lands and disarms: the abort completes.
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Land));
+    s.tick(3.5);
+    assert_eq!(s.m.state(), MissionState::Landed);
+    assert_eq!(s.acks(abort), vec![AckResult::Completed]);
+}
+
+/// B2: a disarm refused while the vehicle reports armed (ArduCopter/PX4 refuse it in the
+/// air) becomes a LAND; so does a disarm the vehicle keeps ignoring.
+#[test]
+fn a_refused_disarm_of_an_armed_vehicle_becomes_a_land() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+    assert_eq!(s.m.state(), MissionState::Idle);
+    s.obs.vehicle = Some(vehicle(2.0, true, FlightMode::Guided));
+    s.ap(
+        AutopilotRequest::Disarm,
+        Err(RequestFailure::refused("MAV_RESULT_DENIED")),
+    );
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert!(s.alert_codes().contains(&"mission.disarm_refused".to_string()));
+
+    // Ignored (no answer) three times while armed: then a LAND too.
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.cmd(CommandKind::Abort);
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    let mut sent = vec![];
+    for _ in 0..5 {
+        s.tick(1.05);
+        sent.extend(s.requests());
+    }
+    assert_eq!(
+        sent,
+        vec![
+            AutopilotRequest::Disarm,
+            AutopilotRequest::Disarm,
+            AutopilotRequest::Disarm,
+            AutopilotRequest::Land
+        ]
+    );
+    assert_eq!(s.m.state(), MissionState::Landing);
+}
+
+/// B2: Land/RTL and the battery and ground-link failsafes act whenever the vehicle is armed
+/// and not known landed — also when the mission believes it is `Idle` (a takeoff judged
+/// failed while the vehicle climbed). Before: Land/RTL were rejected "not flying" and the
+/// failsafes, gated on the mission's own "airborne" belief, were dead.
+#[test]
+fn land_and_failsafes_act_whenever_the_vehicle_is_armed() {
+    let idle_but_flying = || {
+        let mut s = Sim::new(NetworkLostAction::Land);
+        let id = takeoff_sent_answer_lost(&mut s);
+        s.tick(3.5); // no climb seen within the watch window: failed, disarm sent
+        assert!(matches!(&s.acks(id)[..], [AckResult::Failed { .. }]));
+        assert_eq!(s.m.state(), MissionState::Idle);
+        // … but it climbs after all.
+        s.obs.vehicle = Some(vehicle(4.0, true, FlightMode::Guided));
+        s
+    };
+    let mut s = idle_but_flying();
+    let land = s.cmd(CommandKind::Land);
+    assert_eq!(s.acks(land), vec![AckResult::Accepted]);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    assert_eq!(s.m.state(), MissionState::Landing);
+
+    let mut s = idle_but_flying();
+    let rtl = s.cmd(CommandKind::ReturnToLaunch);
+    assert_eq!(s.acks(rtl), vec![AckResult::Accepted]);
+    assert_eq!(s.requests(), vec![AutopilotRequest::ReturnToLaunch]);
+
+    let mut s = idle_but_flying();
+    let mut v = s.obs.vehicle.unwrap();
+    v.battery_frac = Some(0.1);
+    s.obs.vehicle = Some(v);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert!(s.requests().contains(&AutopilotRequest::Land));
+
+    let mut s = idle_but_flying();
+    s.obs.ground_silence_s = Some(25.0);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert!(s.requests().contains(&AutopilotRequest::Land));
+    assert!(s.alert_codes().contains(&"failsafe.network_land".to_string()));
+
+    // Disarmed on the ground in Idle: still "not flying".
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = s.cmd(CommandKind::Land);
+    assert!(matches!(&s.acks(id)[..], [AckResult::Rejected { .. }]));
+}
+
+/// B2: a PX4 NAV_TAKEOFF with no clear answer is watched 6 s (spool-up + MPC_TKO_RAMP_T)
+/// before the takeoff is failed. Before: 3 s, and a slow PX4 climb was "failed".
+#[test]
+fn a_px4_takeoff_is_watched_six_seconds_for_its_climb() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.autopilot_family = AutopilotFamily::Px4;
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(
+        AutopilotRequest::Takeoff { altitude_m: 8.0 },
+        Err(RequestFailure::unknown("no COMMAND_ACK")),
+    );
+    s.obs.vehicle = Some(vehicle(0.1, true, FlightMode::Auto));
+    s.tick(4.5);
+    assert!(s.acks(id).is_empty(), "still watched at 4.5 s");
+    assert!(!s.requests().contains(&AutopilotRequest::Disarm));
+    s.obs.vehicle = Some(vehicle(0.8, true, FlightMode::Auto));
+    s.tick(1.0);
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    assert!(s.alert_codes().contains(&"mission.judged_by_state".to_string()));
+}
+
+/// M1 (flight review): once LAND was obeyed, a pilot's switch to LOITER is a handover (the
+/// companion stops ordering LAND); the autopilot's own RTL→LAND is followed.
+#[test]
+fn a_pilot_mode_switch_after_land_was_obeyed_is_a_handover() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    let id = s.cmd(CommandKind::Land);
+    s.ap(AutopilotRequest::Land, Ok(()));
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    set_mode(&mut s, FlightMode::Loiter);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { .. }]));
+    for _ in 0..10 {
+        s.tick(1.0);
+        assert!(s.requests().is_empty(), "LAND is not re-sent over the pilot");
+    }
+
+    // RTL obeyed, then the autopilot itself lands: still landing, not a handover.
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::ReturnToLaunch);
+    s.ap(AutopilotRequest::ReturnToLaunch, Ok(()));
+    set_mode(&mut s, FlightMode::Rtl);
+    s.tick(0.05);
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    s.tick(5.0);
+    assert!(s.requests().is_empty());
+}
+
+/// M3 (flight review): an autopilot-link blip during a battery landing that the vehicle had
+/// not yet obeyed keeps the landing: when the link is back the LAND is re-sent. Before: the
+/// failsafe erased the order, and the vehicle in GUIDED was held there.
+#[test]
+fn a_link_blip_during_a_battery_landing_keeps_landing() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    let mut v = s.obs.vehicle.unwrap();
+    v.battery_frac = Some(0.1);
+    s.obs.vehicle = Some(v);
+    s.tick(0.05);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    s.obs.autopilot_link_ok = false;
+    s.obs.autopilot_silence_s = Some(3.5);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+    s.obs.autopilot_link_ok = true;
+    s.obs.autopilot_silence_s = Some(0.1);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing, "still in GUIDED: landing goes on");
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land], "re-sent at once");
+    assert!(s.m.wants_setpoints(), "held meanwhile, not left without setpoints");
+
+    // Same with a ground-link (T2) landing and the mode already LAND: no re-send needed.
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    let id = s.cmd(CommandKind::Land);
+    s.obs.autopilot_link_ok = false;
+    s.obs.autopilot_silence_s = Some(3.5);
+    s.tick(0.05);
+    assert!(s.acks(id).is_empty(), "the pending Land is not failed by the blip");
+    s.obs.autopilot_link_ok = true;
+    s.obs.autopilot_silence_s = Some(0.1);
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Land));
+    s.tick(3.5);
+    assert_eq!(s.acks(id), vec![AckResult::Completed]);
+}

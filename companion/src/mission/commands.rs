@@ -2,7 +2,7 @@
 
 use aircap_protocol::{AckResult, CommandKind, MissionState, OperatorCommand};
 
-use super::machine::{ABORT_DISARM_WATCH_S, FailsafeCause, Mission, Pending, PendingKind, airborne, steering};
+use super::machine::{FailsafeCause, Mission, Pending, PendingKind, airborne, steering};
 use super::types::{AutopilotRequest, MissionOutput, Observation};
 
 impl Mission {
@@ -97,43 +97,55 @@ impl Mission {
                 } else {
                     "land"
                 };
-                if s == MissionState::Armed || (self.takeoff.is_some() && !airborne(s)) {
-                    // Still on the ground in the takeoff sequence: stop it and disarm; an arm
-                    // still in flight is cancelled by the shell's disarm, and a late one is
-                    // disarmed again (disarm watch).
+                let v = obs.vehicle.as_ref();
+                let flying = self.may_be_flying(v);
+                if !flying && (s == MissionState::Armed || self.takeoff.is_some()) {
+                    // On the ground in the takeoff sequence (no NAV_TAKEOFF out, no climb):
+                    // stop it and disarm; an arm still in flight is cancelled by the shell's
+                    // disarm, a late one is disarmed again (disarm watch), and a disarm the
+                    // vehicle keeps refusing becomes a LAND.
                     self.supersede(what, &mut out);
                     out.push(ack(AckResult::Accepted));
-                    out.push(MissionOutput::Autopilot(AutopilotRequest::Disarm));
-                    self.disarm_watch = Some((obs.now.plus_secs(ABORT_DISARM_WATCH_S), obs.now.plus_secs(1.0)));
+                    self.disarm_and_watch(obs.now, &mut out);
                     self.go(MissionState::Idle, what, &mut out);
                     out.push(ack(AckResult::Completed));
-                } else if airborne(s) {
+                } else if flying {
+                    // Armed and not known landed (also during an unconfirmed takeoff, or
+                    // while we believed Idle): LAND, never a plain disarm in the air.
                     self.supersede(what, &mut out);
                     out.push(ack(AckResult::Accepted));
                     self.pending = Some(Pending {
                         request_id: id,
                         kind: PendingKind::Land,
                     });
-                    self.hold_here(obs.vehicle.as_ref());
+                    if !airborne(s) {
+                        self.takeoff_since = obs.now;
+                    }
+                    self.disarm_watch = None;
+                    self.hold_here(v);
                     self.go(MissionState::Landing, what, &mut out);
                     self.order_land(AutopilotRequest::Land, obs.now, &mut out);
                 } else {
-                    out.push(reject(&format!("not flying (state {s:?})")));
+                    out.push(reject(&format!("not flying (state {s:?}, vehicle disarmed)")));
                 }
             }
             CommandKind::ReturnToLaunch => {
-                if airborne(s) {
+                if self.may_be_flying(obs.vehicle.as_ref()) {
                     self.supersede("rtl", &mut out);
                     out.push(ack(AckResult::Accepted));
                     self.pending = Some(Pending {
                         request_id: id,
                         kind: PendingKind::Rtl,
                     });
+                    if !airborne(s) {
+                        self.takeoff_since = obs.now;
+                    }
+                    self.disarm_watch = None;
                     self.hold_here(obs.vehicle.as_ref());
                     self.go(MissionState::ReturningToLaunch, "operator rtl", &mut out);
                     self.order_land(AutopilotRequest::ReturnToLaunch, obs.now, &mut out);
                 } else {
-                    out.push(reject(&format!("not flying (state {s:?})")));
+                    out.push(reject(&format!("not flying (state {s:?}, vehicle disarmed)")));
                 }
             }
             CommandKind::GoTo {

@@ -43,7 +43,54 @@ impl Mission {
     }
 
     /// After a failsafe that took our control away: who flies now decides the state.
+    /// Entering the link/estimator failsafe during a landing: remember it (`resume`).
+    pub(super) fn keep_landing_intent(&mut self) {
+        if let (Some(order), MissionState::Landing | MissionState::ReturningToLaunch) = (self.land, self.state) {
+            self.landing_intent = Some((self.state, order));
+        }
+    }
+
+    /// Like `supersede`, but a pending Land/RTL stays pending while its landing is kept.
+    pub(super) fn supersede_unless_landing(&mut self, by: &str, out: &mut Vec<MissionOutput>) {
+        let landing = matches!(
+            self.pending,
+            Some(super::machine::Pending {
+                kind: super::machine::PendingKind::Land | super::machine::PendingKind::Rtl,
+                ..
+            })
+        );
+        if landing && self.landing_intent.is_some() {
+            self.takeoff = None;
+        } else {
+            self.supersede(by, out);
+        }
+    }
+
     pub(super) fn resume(&mut self, v: Option<VehicleSnapshot>, why: &str, out: &mut Vec<MissionOutput>) {
+        if let Some((state, order)) = self.landing_intent.take() {
+            match v {
+                Some(v) if v.armed => {
+                    // The landing goes on: re-sent at once unless the vehicle shows it.
+                    let obeyed = v.mode == super::landing::target_mode(order.req);
+                    if !obeyed {
+                        self.hold_here(Some(&v));
+                    }
+                    self.go(state, why, out);
+                    self.land = Some(super::landing::LandOrder {
+                        awaiting: false,
+                        next_at: self.last_now,
+                        obeyed,
+                        ..order
+                    });
+                    self.control = super::handover::Control::Off;
+                }
+                _ => {
+                    self.finish_pending(AckResult::Completed, out);
+                    self.go(MissionState::Landed, why, out);
+                }
+            }
+            return;
+        }
         match v {
             Some(v) if v.armed && v.mode == FlightMode::Land => self.go(MissionState::Landing, why, out),
             Some(v) if v.armed && v.mode == FlightMode::Rtl => self.go(MissionState::ReturningToLaunch, why, out),
@@ -62,8 +109,9 @@ fn autopilot_link(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutpu
     let limit = m.settings.failsafe.autopilot_link_lost_s;
     let lost = obs.autopilot_silence_s.map_or(!obs.autopilot_link_ok, |s| s >= limit);
     if lost {
-        if m.cause != Some(FailsafeCause::AutopilotLink) && airborne(m.state) {
-            m.supersede("autopilot link lost", out);
+        if m.cause != Some(FailsafeCause::AutopilotLink) && m.may_be_flying(obs.vehicle.as_ref()) {
+            m.keep_landing_intent();
+            m.supersede_unless_landing("autopilot link lost", out);
             out.push(alert(
                 Severity::Critical,
                 "failsafe.autopilot_link",
@@ -111,7 +159,8 @@ fn landed(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> C
 fn estimator(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> ControlFlow<()> {
     let bad = obs.estimator_ok == Some(false);
     if bad && m.cause != Some(FailsafeCause::Estimator) && (steering(m.state) || m.state == MissionState::Failsafe) {
-        m.supersede("estimator failure", out);
+        m.keep_landing_intent();
+        m.supersede_unless_landing("estimator failure", out);
         out.push(alert(
             Severity::Critical,
             "failsafe.estimator",
@@ -137,7 +186,7 @@ fn battery(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> 
     };
     let low = v.battery_frac.is_some_and(|b| b <= f.battery_land_frac)
         || (f.battery_land_v > 0.0 && v.battery_v > 0.0 && v.battery_v <= f.battery_land_v);
-    if !low || m.battery_failsafe || !airborne(m.state) || m.state == MissionState::Landing {
+    if !low || m.battery_failsafe || !m.may_be_flying(Some(&v)) || m.state == MissionState::Landing {
         return ControlFlow::Continue(());
     }
     m.battery_failsafe = true;
@@ -178,7 +227,14 @@ fn ground_link(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>)
         m.net_stage = NetStage::Ok;
     } else if f.network_land_s.is_some_and(|t2| silence >= t2)
         && m.net_stage != NetStage::Landing
-        && (steers || m.state == MissionState::Failsafe && m.cause == Some(FailsafeCause::Internal))
+        && (steers
+            || m.state == MissionState::Failsafe && m.cause == Some(FailsafeCause::Internal)
+            // Armed and not known landed while we do not steer (an unconfirmed takeoff,
+            // the climb, a state we got wrong): the ground-link action still applies.
+            || matches!(
+                m.state,
+                MissionState::Idle | MissionState::Armed | MissionState::Landed | MissionState::TakingOff
+            ) && m.may_be_flying(Some(&v)))
     {
         m.net_stage = NetStage::Landing;
         m.supersede("ground station lost", out);

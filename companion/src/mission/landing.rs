@@ -27,7 +27,7 @@ pub(super) struct LandOrder {
     pub obeyed: bool,
 }
 
-fn target_mode(req: AutopilotRequest) -> FlightMode {
+pub(super) fn target_mode(req: AutopilotRequest) -> FlightMode {
     match req {
         AutopilotRequest::ReturnToLaunch => FlightMode::Rtl,
         _ => FlightMode::Land,
@@ -92,7 +92,24 @@ impl Mission {
             self.land = Some(order);
             return;
         }
-        order.obeyed = false;
+        if order.obeyed {
+            // The vehicle obeyed, then left the mode: the autopilot's own RTL→LAND (or
+            // LAND→RTL) is followed; any other mode is a pilot (RC, another GCS) taking over,
+            // never fought with another LAND.
+            match v.mode {
+                FlightMode::Land | FlightMode::Rtl => {
+                    let (req, state) = if v.mode == FlightMode::Land {
+                        (AutopilotRequest::Land, MissionState::Landing)
+                    } else {
+                        (AutopilotRequest::ReturnToLaunch, MissionState::ReturningToLaunch)
+                    };
+                    self.go(state, "the autopilot changed the landing mode", out);
+                    self.land = Some(LandOrder { req, ..order });
+                }
+                mode => self.hand_over(mode, "the pilot took over from the landing", out),
+            }
+            return;
+        }
         if order.awaiting || obs.now < order.next_at {
             self.land = Some(order);
             return;

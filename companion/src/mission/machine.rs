@@ -19,6 +19,9 @@ pub const DISARM_GRACE_S: f64 = 3.0;
 pub(super) const ABORT_DISARM_WATCH_S: f64 = 10.0;
 /// Re-send interval of a disarm while the vehicle still reports armed.
 pub(super) const DISARM_RESEND_S: f64 = 1.0;
+/// Disarms re-sent to a vehicle that stays armed before it is treated as in the air and
+/// landed instead (ArduCopter and PX4 refuse a disarm in flight).
+pub(super) const DISARM_ATTEMPTS: u32 = 3;
 
 /// A command whose Completed/Failed ack is still due.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,6 +83,11 @@ pub struct Mission {
     pub(super) land: Option<LandOrder>,
     /// After an abort on the ground: until when an armed vehicle is disarmed, next resend.
     pub(super) disarm_watch: Option<(Timestamp, Timestamp)>,
+    /// Disarms re-sent by the watch so far.
+    pub(super) disarm_resends: u32,
+    /// A landing (LAND/RTL order) interrupted by the link or estimator failsafe: resumed
+    /// when the failsafe ends (battery and ground-link landings are never re-issued).
+    pub(super) landing_intent: Option<(MissionState, LandOrder)>,
     pub(super) cause: Option<FailsafeCause>,
     pub(super) net_stage: NetStage,
     pub(super) battery_failsafe: bool,
@@ -122,7 +130,59 @@ pub(super) fn steering(s: MissionState) -> bool {
     )
 }
 
+/// Evidence of a climb from `start_alt_m` (what proves a takeoff under way).
+pub(super) fn climbing(v: &VehicleSnapshot, start_alt_m: f64) -> bool {
+    v.position_enu_m[2] - start_alt_m >= super::takeoff::CLIMB_EVIDENCE_M || v.velocity_enu_mps[2] > 0.3
+}
+
 impl Mission {
+    /// Whether the vehicle may be in the air, whatever our own belief: armed and not known to
+    /// be on the ground. Land/RTL and the battery, ground-link and autopilot-link failsafes
+    /// act whenever this holds (a lost NAV_TAKEOFF ACK, a refused disarm, a pilot who armed
+    /// and flew must not leave a flying vehicle without them).
+    pub fn may_be_flying(&self, v: Option<&VehicleSnapshot>) -> bool {
+        if airborne(self.state) {
+            return true;
+        }
+        let Some(v) = v.filter(|v| v.armed) else {
+            return false;
+        };
+        match self.takeoff {
+            // On the ground in the takeoff sequence until a NAV_TAKEOFF went out or it climbs.
+            Some(t) => t.takeoff_sent() || climbing(v, self.takeoff_start_alt_m),
+            // Armed outside our takeoff sequence (Idle, Landed): nothing says it is landed.
+            None => self.state != MissionState::Armed || climbing(v, self.takeoff_start_alt_m),
+        }
+    }
+
+    /// Disarm and keep watching: re-sent while the vehicle reports armed, then a LAND.
+    pub(super) fn disarm_and_watch(&mut self, now: Timestamp, out: &mut Vec<MissionOutput>) {
+        out.push(MissionOutput::Autopilot(super::types::AutopilotRequest::Disarm));
+        self.disarm_watch = Some((now.plus_secs(ABORT_DISARM_WATCH_S), now.plus_secs(DISARM_RESEND_S)));
+        self.disarm_resends = 0;
+    }
+
+    /// A disarm refused (or ignored) while the vehicle stays armed: it may be in the air,
+    /// where ArduCopter and PX4 refuse to disarm. Land instead.
+    pub(super) fn land_instead_of_disarm(&mut self, why: &str, obs: &Observation, out: &mut Vec<MissionOutput>) {
+        self.disarm_watch = None;
+        self.disarm_resends = 0;
+        if matches!(self.state, MissionState::Landing | MissionState::ReturningToLaunch) {
+            return;
+        }
+        out.push(alert(
+            Severity::Critical,
+            "mission.disarm_refused",
+            format!("{why}: the vehicle may be in the air; landing"),
+        ));
+        self.takeoff = None;
+        // The landed failsafe's grace on the armed flag starts now.
+        self.takeoff_since = obs.now;
+        self.hold_here(obs.vehicle.as_ref());
+        self.go(MissionState::Landing, why, out);
+        self.order_land(super::types::AutopilotRequest::Land, obs.now, out);
+    }
+
     pub fn new(settings: MissionSettings, planner: Box<dyn Planner>) -> Self {
         Mission {
             settings,
@@ -142,6 +202,8 @@ impl Mission {
             control: Control::Off,
             land: None,
             disarm_watch: None,
+            disarm_resends: 0,
+            landing_intent: None,
             cause: None,
             net_stage: NetStage::Ok,
             battery_failsafe: false,
@@ -212,6 +274,9 @@ impl Mission {
         if to != MissionState::Following {
             self.coast_hold = None;
         }
+        if matches!(to, MissionState::Idle | MissionState::Landed | MissionState::PilotControl) {
+            self.landing_intent = None;
+        }
     }
 
     pub(super) fn finish_pending(&mut self, result: AckResult, out: &mut Vec<MissionOutput>) {
@@ -268,9 +333,15 @@ impl Mission {
         let Some((until, next)) = self.disarm_watch else { return };
         if obs.now > until || airborne(self.state) || self.takeoff.is_some() {
             self.disarm_watch = None;
+            self.disarm_resends = 0;
+            return;
+        }
+        if v.armed && obs.now >= next && self.disarm_resends >= DISARM_ATTEMPTS {
+            self.land_instead_of_disarm("still armed after repeated disarms", obs, out);
             return;
         }
         if v.armed && obs.now >= next {
+            self.disarm_resends += 1;
             out.push(alert(
                 Severity::Warning,
                 "mission.disarm_again",

@@ -14,11 +14,14 @@
 
 use aircap_protocol::{AckResult, AutopilotFamily, FlightMode, MissionState, Severity, Timestamp};
 
-use super::machine::{ABORT_DISARM_WATCH_S, Mission, alert};
+use super::machine::{Mission, alert};
 use super::types::{AutopilotRequest, MissionOutput, Observation, RequestFailure, VehicleSnapshot};
 
 /// How long a possibly-executed step is watched for its effect.
 pub const VERIFY_S: f64 = 3.0;
+/// … a PX4 NAV_TAKEOFF: motor spool-up plus MPC_TKO_RAMP_T (3 s by default) before the
+/// climb shows.
+pub const PX4_TAKEOFF_VERIFY_S: f64 = 6.0;
 /// Climb that proves a takeoff is under way.
 pub const CLIMB_EVIDENCE_M: f64 = 0.5;
 
@@ -34,6 +37,7 @@ const PX4_ORDER: &[Step] = &[Step::Arm, Step::Takeoff];
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Takeoff {
+    family: AutopilotFamily,
     steps: &'static [Step],
     idx: usize,
     pub altitude_m: f64,
@@ -45,6 +49,7 @@ pub(super) struct Takeoff {
 impl Takeoff {
     pub fn new(family: AutopilotFamily, altitude_m: f64, start_alt_m: f64) -> Self {
         Takeoff {
+            family,
             steps: match family {
                 AutopilotFamily::Px4 => PX4_ORDER,
                 _ => ARDUPILOT_ORDER,
@@ -58,6 +63,20 @@ impl Takeoff {
 
     fn step(&self) -> Step {
         self.steps[self.idx]
+    }
+
+    /// A NAV_TAKEOFF went out (its ACK may be lost): the vehicle may be climbing.
+    pub fn takeoff_sent(&self) -> bool {
+        self.step() == Step::Takeoff
+    }
+
+    /// How long the current step is watched for its effect when its answer is unclear.
+    pub fn verify_s(&self) -> f64 {
+        if self.step() == Step::Takeoff && self.family == AutopilotFamily::Px4 {
+            PX4_TAKEOFF_VERIFY_S
+        } else {
+            VERIFY_S
+        }
     }
 
     pub fn request(&self) -> AutopilotRequest {
@@ -84,9 +103,7 @@ impl Takeoff {
         match self.step() {
             Step::SetGuided => v.mode == FlightMode::Guided,
             Step::Arm => v.armed,
-            Step::Takeoff => {
-                v.armed && (v.position_enu_m[2] - self.start_alt_m >= CLIMB_EVIDENCE_M || v.velocity_enu_mps[2] > 0.3)
-            }
+            Step::Takeoff => v.armed && super::machine::climbing(v, self.start_alt_m),
         }
     }
 }
@@ -116,7 +133,7 @@ impl Mission {
                     }
                     _ if e.maybe_executed => {
                         self.takeoff = Some(Takeoff {
-                            verify_until: Some(obs.now.plus_secs(VERIFY_S)),
+                            verify_until: Some(obs.now.plus_secs(t.verify_s())),
                             ..t
                         });
                     }
@@ -137,8 +154,13 @@ impl Mission {
                     "mission.late_arm",
                     "arming succeeded after the takeoff was cancelled: disarming",
                 ));
-                out.push(MissionOutput::Autopilot(AutopilotRequest::Disarm));
-                self.disarm_watch = Some((obs.now.plus_secs(ABORT_DISARM_WATCH_S), obs.now.plus_secs(1.0)));
+                self.disarm_and_watch(obs.now, &mut out);
+            }
+            // A disarm refused while the vehicle is armed: it may be in the air.
+            (AutopilotRequest::Disarm, Err(e))
+                if !e.maybe_executed && obs.vehicle.is_some_and(|v| v.armed) && self.state != MissionState::Landed =>
+            {
+                self.land_instead_of_disarm(&format!("disarm refused ({e})"), obs, &mut out);
             }
             (AutopilotRequest::Takeoff { .. }, Ok(()))
                 if matches!(self.state, MissionState::Idle | MissionState::Landed) =>
@@ -197,10 +219,10 @@ impl Mission {
         self.takeoff = None;
         self.finish_pending(AckResult::Failed { reason: reason.clone() }, out);
         out.push(alert(Severity::Warning, "mission.takeoff_failed", reason));
-        if !first && obs.vehicle.is_some_and(|v| v.armed) {
-            out.push(MissionOutput::Autopilot(AutopilotRequest::Disarm));
-        }
         self.go(MissionState::Idle, "takeoff failed", out);
+        if !first && obs.vehicle.is_some_and(|v| v.armed) {
+            self.disarm_and_watch(obs.now, out);
+        }
     }
 
     /// Each tick: watched steps, and the climb of an accepted takeoff.
@@ -217,7 +239,7 @@ impl Mission {
                 self.advance_takeoff(obs, out);
             } else if obs.now > until {
                 self.fail_takeoff(
-                    format!("{:?}: no effect on the vehicle within {VERIFY_S} s", t.request()),
+                    format!("{:?}: no effect on the vehicle within {} s", t.request(), t.verify_s()),
                     obs,
                     out,
                 );
