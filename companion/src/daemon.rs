@@ -338,6 +338,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     };
     let state_rx = link.state();
     let mut reported_foreign: BTreeSet<(u8, u8)> = BTreeSet::new();
+    let mut reported_setup_error: Option<String> = None;
     let mut health = HealthMonitor::new();
     let budgets = HealthBudgets {
         max_data_age_s: cfg.mission.max_person_age_s,
@@ -446,6 +447,22 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     && let Some(e) = lock(f).last_error()
                 {
                     tracing::warn!(error = %e, "formation planner holds");
+                }
+                let setup_error = link.setup_error();
+                if setup_error != reported_setup_error {
+                    alerts.push(match &setup_error {
+                        Some(e) => Alert {
+                            severity: Severity::Critical,
+                            code: "autopilot.link_setup".into(),
+                            text: format!("autopilot link not set up (retrying): {e}"),
+                        },
+                        None => Alert {
+                            severity: Severity::Info,
+                            code: "autopilot.link_setup_ok".into(),
+                            text: "autopilot link set up".into(),
+                        },
+                    });
+                    reported_setup_error = setup_error;
                 }
                 for id in link.foreign_autopilots() {
                     if reported_foreign.insert(id) {

@@ -213,3 +213,80 @@ async fn signed_link_works_and_unsigned_or_forged_commands_are_ignored_and_count
         "an injected COMMAND_LONG was acted on"
     );
 }
+
+/// M5 (flight review): a MAVLink-signing set-up error (here: the clock is behind the
+/// persisted signing timestamp, as after a clock step back) does not end the link for good:
+/// it is reported (`setup_error`, the daemon's Critical `autopilot.link_setup` alert) and
+/// retried with back-off; once the cause is gone the link comes up. Before: `supervise()`
+/// returned and the companion never talked to its autopilot again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_signing_setup_error_is_reported_and_retried_until_it_clears() {
+    let dir = tempfile::tempdir().unwrap();
+    let key_file = dir.path().join("mavlink.key");
+    {
+        use std::io::Write;
+        use std::os::unix::fs::OpenOptionsExt;
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .open(&key_file)
+            .unwrap();
+        writeln!(f, "{}", KEY.iter().map(|b| format!("{b:02x}")).collect::<String>()).unwrap();
+    }
+    let ts_file = dir.path().join("mavlink-timestamp");
+    // Far ahead of the wall clock (10 µs ticks): the clock looks stepped back.
+    std::fs::write(&ts_file, "100000000000000000\n").unwrap();
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let state = Arc::new(Mutex::new(Autopilot::default()));
+    tokio::spawn(autopilot(port, state.clone()));
+    let cfg = AutopilotConfig {
+        endpoint: format!("udpout:127.0.0.1:{port}"),
+        system_id: 1,
+        autopilot_component_id: 1,
+        component_id: 191,
+        heartbeat_timeout_s: 1.0,
+        command_timeout_s: 0.5,
+        command_attempts: 3,
+        arm_timeout_s: 5.0,
+        arm_retry_interval_s: 0.2,
+        setpoint_rate_hz: 20.0,
+        position_rate_hz: 100.0,
+        status_rate_hz: 5.0,
+        signing: Some(MavlinkSigningConfig {
+            key_file,
+            link_id: 1,
+            require_signed: true,
+            timestamp_file: ts_file.clone(),
+            send_setup_signing: false,
+        }),
+    };
+    let origin = FleetOrigin::new(Geodetic::new(47.4, 8.5, 488.0));
+    let (link, _tasks) = AutopilotLink::start(cfg, MavId(1), origin).unwrap();
+    let mut reported = None;
+    for _ in 0..50 {
+        reported = link.setup_error();
+        if reported.is_some() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let reported = reported.expect("the set-up error is reported");
+    assert!(reported.contains("clock is behind"), "{reported}");
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    assert!(!link.is_up(), "no link while signing cannot be set up");
+    // The cause goes (the operator fixed the clock / the file): the link comes up by itself.
+    std::fs::write(&ts_file, "0\n").unwrap();
+    for _ in 0..200 {
+        if link.is_up() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert!(link.is_up(), "the link set-up was retried after the error cleared");
+    assert_eq!(link.setup_error(), None);
+}

@@ -103,6 +103,9 @@ struct Shared {
     setpoint: Mutex<Option<(Setpoint, Instant)>>,
     streaming_since: Mutex<Option<Instant>>,
     stats: Mutex<SetpointStats>,
+    /// Why the link could not be set up (MAVLink signing: clock behind the persisted
+    /// timestamp, timestamp file unwritable, key unreadable); retried with back-off.
+    setup_error: Mutex<Option<String>>,
 }
 
 /// Handle to a running link (cheap to clone).
@@ -151,6 +154,7 @@ impl AutopilotLink {
             setpoint: Mutex::new(None),
             streaming_since: Mutex::new(None),
             stats: Mutex::new(SetpointStats::default()),
+            setup_error: Mutex::new(None),
         });
         let link = AutopilotLink { sh };
         let tasks = vec![
@@ -257,8 +261,15 @@ impl AutopilotLink {
             .map_err(|e| CommandError::Link(e.to_string()))
     }
 
+    /// Why the link is not set up (the daemon raises a Critical alert); `None` once it is.
+    pub fn setup_error(&self) -> Option<String> {
+        lock(&self.sh.setup_error).clone()
+    }
+
     async fn supervise(self) {
         let mut backoff = Duration::from_millis(200);
+        // A set-up error (e.g. the clock stepped back, a full disk) may clear: retried, slower.
+        let mut setup_backoff = Duration::from_secs(1);
         loop {
             let addr = match parse_endpoint(&self.sh.cfg.endpoint) {
                 Ok(a) => a,
@@ -275,10 +286,20 @@ impl AutopilotLink {
                     let setup = match crate::mavlink_signing::configure(&mut c, &self.sh.cfg) {
                         Ok(setup) => setup,
                         Err(e) => {
-                            tracing::error!(%e, "MAVLink signing not set up; autopilot link not started");
-                            return;
+                            let e = e.to_string();
+                            let first = lock(&self.sh.setup_error).replace(e.clone()).as_ref() != Some(&e);
+                            if first {
+                                tracing::error!(%e, "MAVLink signing not set up; autopilot link not started, retrying");
+                            }
+                            tokio::time::sleep(setup_backoff).await;
+                            setup_backoff = (setup_backoff * 2).min(Duration::from_secs(10));
+                            continue;
                         }
                     };
+                    if lock(&self.sh.setup_error).take().is_some() {
+                        tracing::info!("MAVLink signing set up after an earlier failure");
+                    }
+                    setup_backoff = Duration::from_secs(1);
                     tracing::info!(endpoint = %addr, "autopilot connection open");
                     let c = Arc::new(c);
                     if let Some(msg) = setup {
