@@ -58,6 +58,7 @@ pub fn snapshot(s: &VehicleState) -> VehicleSnapshot {
         yaw_ned_rad: yaw,
         armed: s.autopilot.armed,
         mode: s.autopilot.mode,
+        custom_mode: s.autopilot.custom_mode,
         battery_frac: s.battery.remaining_frac,
         battery_v: s.battery.voltage_v,
     }

@@ -66,6 +66,7 @@ fn vehicle(p: [f64; 3], armed: bool, mode: FlightMode) -> VehicleSnapshot {
         mode,
         battery_frac: Some(0.9),
         battery_v: 16.0,
+        custom_mode: 0,
     }
 }
 

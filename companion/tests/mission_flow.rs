@@ -59,8 +59,31 @@ fn vehicle(z: f64, armed: bool, mode: FlightMode) -> VehicleSnapshot {
         yaw_ned_rad: 0.0,
         armed,
         mode,
+        custom_mode: FILL_CUSTOM_MODE,
         battery_frac: Some(0.9),
         battery_v: 16.0,
+    }
+}
+
+/// `custom_mode` to be filled from `mode` and the family (the family's real numbers).
+const FILL_CUSTOM_MODE: u32 = u32::MAX;
+
+fn custom_mode_of(family: AutopilotFamily, mode: FlightMode) -> u32 {
+    use aircap_companion::autopilot::family::{copter, px4};
+    match (family, mode) {
+        (AutopilotFamily::Px4, FlightMode::Auto) => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_TAKEOFF),
+        (AutopilotFamily::Px4, FlightMode::Loiter) => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER),
+        (AutopilotFamily::Px4, FlightMode::Guided) => px4::custom_mode(px4::MAIN_OFFBOARD, 0),
+        (AutopilotFamily::Px4, FlightMode::Land) => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND),
+        (AutopilotFamily::Px4, FlightMode::Rtl) => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_RTL),
+        (AutopilotFamily::Px4, _) => px4::custom_mode(px4::MAIN_STABILIZED, 0),
+        (_, FlightMode::Guided) => copter::GUIDED,
+        (_, FlightMode::Loiter) => copter::LOITER,
+        (_, FlightMode::Land) => copter::LAND,
+        (_, FlightMode::Rtl) => copter::RTL,
+        (_, FlightMode::Auto) => copter::AUTO,
+        (_, FlightMode::AltHold) => copter::ALT_HOLD,
+        (_, _) => copter::STABILIZE,
     }
 }
 
@@ -91,7 +114,16 @@ impl Sim {
             next_id: 1,
         }
     }
+    fn fill(&mut self) {
+        let family = self.obs.autopilot_family;
+        if let Some(v) = self.obs.vehicle.as_mut()
+            && v.custom_mode == FILL_CUSTOM_MODE
+        {
+            v.custom_mode = custom_mode_of(family, v.mode);
+        }
+    }
     fn cmd(&mut self, kind: CommandKind) -> u64 {
+        self.fill();
         let id = self.next_id;
         self.next_id += 1;
         let c = OperatorCommand {
@@ -104,9 +136,11 @@ impl Sim {
         id
     }
     fn ap(&mut self, req: AutopilotRequest, r: Result<(), RequestFailure>) {
+        self.fill();
         self.out = self.m.on_autopilot_result(req, r, &self.obs);
     }
     fn tick(&mut self, dt_s: f64) {
+        self.fill();
         self.obs.now = self.obs.now.plus_secs(dt_s);
         self.out = self.m.on_tick(&self.obs);
     }
@@ -399,6 +433,7 @@ fn mode_of(s: &Sim) -> FlightMode {
 fn set_mode(s: &mut Sim, mode: FlightMode) {
     let mut v = s.obs.vehicle.unwrap();
     v.mode = mode;
+    v.custom_mode = FILL_CUSTOM_MODE;
     s.obs.vehicle = Some(v);
 }
 
@@ -991,4 +1026,90 @@ fn a_link_blip_during_a_battery_landing_keeps_landing() {
     s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Land));
     s.tick(3.5);
     assert_eq!(s.acks(id), vec![AckResult::Completed]);
+}
+
+/// M2 (flight review): PX4 holds in AUTO.LOITER at altitude and OFFBOARD is requested; a
+/// pilot switches to POSCTL (also `Loiter`, another raw mode) before it shows: a handover,
+/// and no SetGuided is re-sent over the pilot. Before: the request was re-sent after 4 s.
+#[test]
+fn a_pilot_switch_while_offboard_is_pending_hands_over() {
+    use aircap_companion::autopilot::family::px4;
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.autopilot_family = AutopilotFamily::Px4;
+    s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(AutopilotRequest::Takeoff { altitude_m: 8.0 }, Ok(()));
+    s.obs.vehicle = Some(vehicle(4.0, true, FlightMode::Auto));
+    s.tick(2.0);
+    // Still in AUTO.TAKEOFF at 95 %: OFFBOARD asked; PX4 then settles in AUTO.LOITER (its own).
+    s.obs.vehicle = Some(vehicle(7.8, true, FlightMode::Auto));
+    s.tick(2.0);
+    assert_eq!(s.requests(), vec![AutopilotRequest::SetGuided]);
+    s.obs.vehicle = Some(vehicle(7.8, true, FlightMode::Loiter));
+    s.tick(0.5);
+    assert_eq!(s.m.state(), MissionState::Holding, "AUTO.TAKEOFF → AUTO.LOITER is PX4's own");
+    let mut v = s.obs.vehicle.unwrap();
+    v.custom_mode = px4::custom_mode(px4::MAIN_POSCTL, 0);
+    s.obs.vehicle = Some(v);
+    s.tick(0.1);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    for _ in 0..6 {
+        s.tick(1.0);
+        assert!(s.requests().is_empty(), "no SetGuided over the pilot's POSCTL");
+    }
+}
+
+/// M2: the autopilot's own LAND (its failsafe) while our guided request is pending is
+/// followed, not answered with another SetGuided.
+#[test]
+fn an_autopilot_land_while_guided_is_pending_is_followed() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    set_mode(&mut s, FlightMode::Loiter);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    s.cmd(CommandKind::Hold);
+    assert_eq!(s.requests(), vec![AutopilotRequest::SetGuided]);
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.5);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    s.tick(5.0);
+    assert!(s.requests().is_empty());
+}
+
+/// M2: a pilot's mode switch during the climb (ArduPilot GUIDED → LOITER) is a handover; at
+/// the takeoff altitude no SetGuided takes the vehicle back. Before: not noticed until
+/// `Holding`, which sent SetGuided over the pilot.
+#[test]
+fn a_pilot_switch_during_the_climb_hands_over() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Guided));
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(AutopilotRequest::Takeoff { altitude_m: 8.0 }, Ok(()));
+    s.obs.vehicle = Some(vehicle(4.0, true, FlightMode::Guided));
+    s.tick(1.0);
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    s.obs.vehicle = Some(vehicle(4.5, true, FlightMode::Loiter));
+    s.tick(0.1);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { .. }]));
+    s.obs.vehicle = Some(vehicle(7.9, true, FlightMode::Loiter));
+    s.tick(1.0);
+    assert!(s.requests().is_empty());
+}
+
+/// M2: ArduCopter POSHOLD (16) and SMART_RTL (21) are a pilot's position hold and an RTL;
+/// BRAKE (17) is not ours.
+#[test]
+fn arducopter_poshold_brake_and_smart_rtl_are_mapped() {
+    use aircap_companion::autopilot::family::{copter, flight_mode};
+    let f = AutopilotFamily::ArduPilot;
+    assert_eq!(flight_mode(f, copter::POSHOLD), FlightMode::Loiter);
+    assert_eq!(flight_mode(f, copter::SMART_RTL), FlightMode::Rtl);
+    assert_eq!(flight_mode(f, copter::BRAKE), FlightMode::Other);
+    assert_eq!((copter::POSHOLD, copter::BRAKE, copter::SMART_RTL), (16, 17, 21));
 }

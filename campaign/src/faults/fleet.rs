@@ -225,6 +225,7 @@ impl Companion {
             },
             armed: s.autopilot.armed,
             mode: s.autopilot.mode,
+            custom_mode: s.autopilot.custom_mode,
             battery_frac: s.battery.remaining_frac,
             battery_v: s.battery.voltage_v,
         });

@@ -21,6 +21,12 @@ pub mod copter {
     pub const LOITER: u32 = 5;
     pub const RTL: u32 = 6;
     pub const LAND: u32 = 9;
+    /// The pilot's position hold (like LOITER).
+    pub const POSHOLD: u32 = 16;
+    /// Stop and hold (fence breach, some failsafes, a pilot's switch): not ours.
+    pub const BRAKE: u32 = 17;
+    /// Return along the path flown (the RC/GCS failsafe's first choice when set).
+    pub const SMART_RTL: u32 = 21;
 }
 
 /// PX4 custom mode = main mode in bits 16..24, sub mode in bits 24..32.
@@ -52,8 +58,11 @@ pub fn flight_mode(family: AutopilotFamily, custom_mode: u32) -> FlightMode {
             copter::ALT_HOLD => FlightMode::AltHold,
             copter::AUTO => FlightMode::Auto,
             copter::GUIDED => FlightMode::Guided,
-            copter::LOITER => FlightMode::Loiter,
-            copter::RTL => FlightMode::Rtl,
+            copter::LOITER | copter::POSHOLD => FlightMode::Loiter,
+            copter::RTL | copter::SMART_RTL => FlightMode::Rtl,
+            // BRAKE has no FlightMode of its own: `Other` (not ours, a takeover); the raw
+            // number stays in custom_mode.
+            copter::BRAKE => FlightMode::Other,
             copter::LAND => FlightMode::Land,
             _ => FlightMode::Other,
         },
@@ -72,6 +81,20 @@ pub fn flight_mode(family: AutopilotFamily, custom_mode: u32) -> FlightMode {
             }
         }
         AutopilotFamily::Other => FlightMode::Other,
+    }
+}
+
+/// Whether the autopilot itself flies a takeoff in this mode, or holds right after one
+/// (PX4 AUTO.TAKEOFF → AUTO.LOITER; ArduPilot GUIDED), as opposed to a mode a pilot or a
+/// failsafe selects. PX4's POSCTL maps to `Loiter` like AUTO.LOITER: only the raw number
+/// tells them apart.
+pub fn autopilot_takeoff_mode(family: AutopilotFamily, custom_mode: u32) -> bool {
+    match family {
+        AutopilotFamily::Px4 => matches!(
+            px4::split(custom_mode),
+            (px4::MAIN_AUTO, px4::SUB_AUTO_TAKEOFF | px4::SUB_AUTO_LOITER)
+        ),
+        _ => custom_mode == copter::GUIDED,
     }
 }
 

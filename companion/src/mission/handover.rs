@@ -10,6 +10,7 @@
 use aircap_protocol::{AckResult, FlightMode, MissionState, Severity, Timestamp};
 
 use super::machine::{Mission, alert, steering};
+use crate::autopilot::family::autopilot_takeoff_mode;
 use super::types::{AutopilotRequest, MissionOutput, Observation, RequestFailure, VehicleSnapshot};
 
 /// A guided-mode request not visible in the HEARTBEAT after this long is sent again (PX4
@@ -23,7 +24,12 @@ pub(super) enum Control {
     /// Not steering (on the ground, the autopilot climbs/lands by itself, or handed over).
     Off,
     /// SetGuided sent (`attempts` so far) at `at`; the mode is not yet the guided one.
-    Requested { at: Timestamp, attempts: u32 },
+    /// `custom_mode`: the raw mode when we asked; another change meanwhile is not ours.
+    Requested {
+        at: Timestamp,
+        attempts: u32,
+        custom_mode: Option<u32>,
+    },
     /// The vehicle is in the guided mode under our control.
     Held,
 }
@@ -41,6 +47,7 @@ impl Mission {
                 self.control = Control::Requested {
                     at: now,
                     attempts: attempts + 1,
+                    custom_mode: v.map(|v| v.custom_mode),
                 };
                 out.push(MissionOutput::Autopilot(AutopilotRequest::SetGuided));
             }
@@ -81,7 +88,31 @@ impl Mission {
                 self.go(MissionState::ReturningToLaunch, "autopilot switched to RTL", out);
             }
             (Control::Held, mode) => self.hand_over(mode, "the pilot took over", out),
-            (Control::Requested { at, attempts }, mode) if obs.now.seconds_since(at) > GUIDED_CONFIRM_S => {
+            // While our request is pending: the autopilot's own LAND/RTL (a failsafe) is
+            // followed, never answered with another SetGuided …
+            (Control::Requested { .. }, FlightMode::Land) => {
+                self.control = Control::Off;
+                self.go(MissionState::Landing, "autopilot switched to LAND", out);
+            }
+            (Control::Requested { .. }, FlightMode::Rtl) => {
+                self.control = Control::Off;
+                self.go(MissionState::ReturningToLaunch, "autopilot switched to RTL", out);
+            }
+            // … and any other mode change we did not ask for is a pilot (PX4 AUTO.LOITER →
+            // POSCTL maps Loiter → Loiter: the raw number shows it). PX4 finishing its
+            // AUTO.TAKEOFF into AUTO.LOITER is the autopilot's own.
+            (
+                Control::Requested {
+                    custom_mode: Some(c0), ..
+                },
+                mode,
+            ) if v.custom_mode != c0
+                && !(autopilot_takeoff_mode(obs.autopilot_family, c0)
+                    && autopilot_takeoff_mode(obs.autopilot_family, v.custom_mode)) =>
+            {
+                self.hand_over(mode, "the pilot changed the mode while our guided mode was pending", out)
+            }
+            (Control::Requested { at, attempts, .. }, mode) if obs.now.seconds_since(at) > GUIDED_CONFIRM_S => {
                 if attempts < GUIDED_ATTEMPTS {
                     self.engage(Some(v), obs.now, out);
                 } else {

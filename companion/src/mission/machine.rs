@@ -70,6 +70,9 @@ pub struct Mission {
     /// When the autopilot accepted the takeoff (armed-flag grace period starts).
     pub(super) takeoff_since: Timestamp,
     pub(super) takeoff_start_alt_m: f64,
+    /// The raw mode when the takeoff was accepted, until it changes (a change to anything
+    /// but the autopilot's own takeoff modes during the climb is a pilot).
+    pub(super) takeoff_mode0: Option<u32>,
     pub(super) takeoff_target_m: f64,
     pub(super) hold_point: Option<[f64; 3]>,
     pub(super) hold_yaw_ned_rad: f64,
@@ -192,6 +195,7 @@ impl Mission {
             takeoff: None,
             takeoff_since: Timestamp::ZERO,
             takeoff_start_alt_m: 0.0,
+            takeoff_mode0: None,
             takeoff_target_m: 0.0,
             hold_point: None,
             hold_yaw_ned_rad: 0.0,

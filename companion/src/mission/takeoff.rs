@@ -207,6 +207,7 @@ impl Mission {
         if t.idx == t.steps.len() {
             self.takeoff = None;
             self.takeoff_since = obs.now;
+            self.takeoff_mode0 = obs.vehicle.map(|v| v.custom_mode);
             self.go(MissionState::TakingOff, "takeoff accepted by the autopilot", out);
         } else {
             out.push(MissionOutput::Autopilot(t.request()));
@@ -258,6 +259,34 @@ impl Mission {
                 out,
             );
             self.go(MissionState::Idle, "disarmed during takeoff", out);
+            return;
+        }
+        // M2: a mode change during the climb that is not the autopilot's own takeoff
+        // sequence is a pilot (or the autopilot's failsafe LAND/RTL): never SetGuided over it.
+        if self.takeoff_mode0.is_some_and(|c| c != v.custom_mode) {
+            self.takeoff_mode0 = None;
+        }
+        let expected = self.takeoff_mode0 == Some(v.custom_mode)
+            || crate::autopilot::family::autopilot_takeoff_mode(obs.autopilot_family, v.custom_mode);
+        if v.armed && !expected {
+            match v.mode {
+                FlightMode::Land | FlightMode::Rtl => {
+                    self.finish_pending(
+                        AckResult::Failed {
+                            reason: format!("takeoff ended by the autopilot ({:?})", v.mode),
+                        },
+                        out,
+                    );
+                    self.control = super::handover::Control::Off;
+                    let st = if v.mode == FlightMode::Land {
+                        MissionState::Landing
+                    } else {
+                        MissionState::ReturningToLaunch
+                    };
+                    self.go(st, "the autopilot switched mode during the climb", out);
+                }
+                mode => self.hand_over(mode, "the pilot took over during the climb", out),
+            }
             return;
         }
         let Some(super::machine::Pending {

@@ -13,6 +13,9 @@ pub struct VehicleSnapshot {
     pub yaw_ned_rad: f64,
     pub armed: bool,
     pub mode: FlightMode,
+    /// The HEARTBEAT's raw custom_mode: tells modes apart that `mode` maps together (PX4
+    /// POSCTL vs AUTO.LOITER) and shows any mode change that was not ours.
+    pub custom_mode: u32,
     pub battery_frac: Option<f64>,
     pub battery_v: f64,
 }
