@@ -573,10 +573,19 @@ async fn handle_output(
         MissionOutput::Autopilot(req) => {
             let link = link.clone();
             let tx = ap_tx.clone();
+            // The command epoch, now, in the mission's order (M4): Land/RTL/Disarm cancel
+            // every Arm/SetGuided/Takeoff dispatched before them, started or not.
+            let epoch = match req {
+                AutopilotRequest::Land | AutopilotRequest::ReturnToLaunch | AutopilotRequest::Disarm => {
+                    link.bump_epoch()
+                }
+                _ => link.command_epoch(),
+            };
             tokio::spawn(async move {
-                let r = execute(&link, req).await.map_err(|e| RequestFailure {
+                let r = execute(&link, req, epoch).await.map_err(|e| RequestFailure {
                     reason: e.to_string(),
                     maybe_executed: e.maybe_executed(),
+                    transient: e.is_transient_refusal(),
                 });
                 if let Err(e) = &r {
                     tracing::warn!(?req, %e, "autopilot request failed");
@@ -608,13 +617,13 @@ async fn handle_output(
     }
 }
 
-async fn execute(link: &AutopilotLink, req: AutopilotRequest) -> Result<(), CommandError> {
+async fn execute(link: &AutopilotLink, req: AutopilotRequest, epoch: u64) -> Result<(), CommandError> {
     use crate::autopilot::command::Command;
     match req {
-        AutopilotRequest::SetGuided => link.set_guided().await,
-        AutopilotRequest::Arm => link.arm().await,
-        AutopilotRequest::Disarm => link.disarm().await,
-        AutopilotRequest::Takeoff { altitude_m } => link.command(Command::Takeoff { altitude_m }).await,
+        AutopilotRequest::SetGuided => link.set_guided_in(epoch).await,
+        AutopilotRequest::Arm => link.arm_in(epoch).await,
+        AutopilotRequest::Disarm => link.disarm_in().await,
+        AutopilotRequest::Takeoff { altitude_m } => link.takeoff_in(epoch, altitude_m).await,
         AutopilotRequest::Land => link.command(Command::Land).await,
         AutopilotRequest::ReturnToLaunch => link.command(Command::ReturnToLaunch).await,
     }

@@ -191,3 +191,26 @@ fn the_vehicle_system_id_is_required_and_per_mav() {
         assert_eq!(c.autopilot.component_id, 191);
     }
 }
+
+/// m1 (flight review): the link failsafe time must outlast a lost 1 Hz HEARTBEAT (≥ 2.5 s)
+/// and the link's own heartbeat timeout; an image-dir fps must be a real rate.
+#[test]
+fn the_link_failsafe_outlasts_a_missed_heartbeat_and_fps_is_a_rate() {
+    let base = hil1();
+    for to in ["autopilot_link_lost_s = 1.0", "autopilot_link_lost_s = 0.2"] {
+        assert_eq!(
+            invalid_field(&base.replacen("autopilot_link_lost_s = 3.0", to, 1)),
+            "failsafe.autopilot_link_lost_s",
+            "{to}"
+        );
+    }
+    let slow_hb = base.replacen("heartbeat_timeout_s = 3.0", "heartbeat_timeout_s = 5.0", 1);
+    assert_eq!(invalid_field(&slow_hb), "failsafe.autopilot_link_lost_s");
+    let dir_source = base.replacen(
+        "source = { kind = \"hil\" }",
+        "source = { kind = \"image_dir\", path = \"photos\", fps = 1e-320 }",
+        1,
+    );
+    assert_ne!(dir_source, base);
+    assert_eq!(invalid_field(&dir_source), "camera.source.fps");
+}

@@ -43,6 +43,8 @@ struct Fake {
     ekf_flags: Option<u16>,
     offboard: bool,
     boot: Option<Instant>,
+    /// The HEARTBEAT says armed (whatever the commands did).
+    armed_hb: bool,
 }
 
 fn encode(sysid: u8, msg: &MavMessage) -> Vec<u8> {
@@ -83,9 +85,9 @@ async fn fake_autopilot(sock: Arc<UdpSocket>, fake: Arc<Mutex<Fake>>) {
                 tick.tick().await;
                 n += 1;
                 let Some(to) = *peer.lock().unwrap() else { continue };
-                let (sysid, px4, ekf, offboard, boot) = {
+                let (sysid, px4, ekf, offboard, boot, armed_hb) = {
                     let f = fake.lock().unwrap();
-                    (f.sysid, f.px4, f.ekf_flags, f.offboard, f.boot.unwrap())
+                    (f.sysid, f.px4, f.ekf_flags, f.offboard, f.boot.unwrap(), f.armed_hb)
                 };
                 let t_ms = boot.elapsed().as_millis() as u32;
                 let mut out = vec![MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
@@ -113,7 +115,11 @@ async fn fake_autopilot(sock: Arc<UdpSocket>, fake: Arc<Mutex<Fake>>) {
                         } else {
                             MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
                         },
-                        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                        base_mode: if armed_hb {
+                            MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+                        } else {
+                            MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                        },
                         system_status: MavState::MAV_STATE_STANDBY,
                         mavlink_version: 3,
                     }));
@@ -433,4 +439,71 @@ async fn estimator_flags_and_clock_offset() {
     let now = aircap_companion::autopilot::link::wall_now();
     let age = now.seconds_since(s.stamp);
     assert!((0.0..2.0).contains(&age), "stamp {age} s before now");
+}
+
+/// M4 (flight review): the daemon takes the command epoch when the mission asks (in order);
+/// an Arm asked before a Disarm is cancelled even when its task starts after the disarm's
+/// bump, and sends nothing. Before: `arm()` subscribed to the epoch only when its task ran,
+/// so an arm task not yet started escaped the cancel and armed after the abort.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_arm_asked_before_a_disarm_is_cancelled_even_if_it_starts_after() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up()).await;
+    let arm_epoch = link.command_epoch();
+    link.bump_epoch(); // the abort's Disarm, dispatched right after
+    assert_eq!(link.arm_in(arm_epoch).await, Err(CommandError::Cancelled(Command::Arm)));
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let arms = fake
+        .lock()
+        .unwrap()
+        .commands
+        .iter()
+        .filter(|c| c.0 == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && c.1 == 1.0)
+        .count();
+    assert_eq!(arms, 0, "no ARM went out");
+    // SetGuided and Takeoff likewise (a late retry cannot take the vehicle out of LAND).
+    assert!(matches!(
+        link.set_guided_in(arm_epoch).await,
+        Err(CommandError::Cancelled(_))
+    ));
+    assert!(matches!(
+        link.takeoff_in(arm_epoch, 5.0).await,
+        Err(CommandError::Cancelled(_))
+    ));
+}
+
+/// M4: a disarm is confirmed by a HEARTBEAT that shows the vehicle disarmed, not by an
+/// ACCEPTED alone (which may answer a dropped arm: one MAV_CMD for both); unconfirmed it is
+/// sent again, then reported as not confirmed (the mission lands instead).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_disarm_is_confirmed_by_the_heartbeat_not_by_an_ack_alone() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            armed_hb: true,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up()).await;
+    let r = link.disarm().await;
+    assert!(matches!(r, Err(CommandError::NotConfirmed { .. })), "{r:?}");
+    assert!(!r.as_ref().unwrap_err().maybe_executed(), "the mission treats it as refused");
+    let disarms = |f: &Fake| {
+        f.commands
+            .iter()
+            .filter(|c| c.0 == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && c.1 == 0.0)
+            .count()
+    };
+    assert_eq!(disarms(&fake.lock().unwrap()), 2, "sent again once");
+    fake.lock().unwrap().armed_hb = false;
+    link.disarm().await.expect("confirmed once the heartbeat shows disarmed");
 }

@@ -1113,3 +1113,26 @@ fn arducopter_poshold_brake_and_smart_rtl_are_mapped() {
     assert_eq!(flight_mode(f, copter::BRAKE), FlightMode::Other);
     assert_eq!((copter::POSHOLD, copter::BRAKE, copter::SMART_RTL), (16, 17, 21));
 }
+
+/// m3 (flight review): PX4 answers OFFBOARD TEMPORARILY_REJECTED (not yet enough
+/// setpoints): asked again, not a handover. Before: `PilotControl` at once.
+#[test]
+fn a_temporarily_rejected_offboard_is_asked_again() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.autopilot_family = AutopilotFamily::Px4;
+    s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(AutopilotRequest::Takeoff { altitude_m: 8.0 }, Ok(()));
+    s.obs.vehicle = Some(vehicle(7.8, true, FlightMode::Loiter));
+    s.tick(1.0);
+    assert_eq!(s.requests(), vec![AutopilotRequest::SetGuided]);
+    s.ap(
+        AutopilotRequest::SetGuided,
+        Err(RequestFailure::transient("MAV_RESULT_TEMPORARILY_REJECTED")),
+    );
+    assert_eq!(s.m.state(), MissionState::Holding);
+    s.tick(4.5);
+    assert_eq!(s.requests(), vec![AutopilotRequest::SetGuided], "asked again");
+    assert!(s.m.wants_setpoints());
+}

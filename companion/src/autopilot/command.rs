@@ -42,6 +42,10 @@ pub enum CommandError {
     Link(String),
     #[error("{0:?} cancelled (a newer request superseded it)")]
     Cancelled(Command),
+    /// Acknowledged, but the vehicle's HEARTBEAT does not show it (the ACK may have been
+    /// another request's, e.g. a dropped arm's late ACCEPTED answering our disarm).
+    #[error("{command:?} acknowledged but not confirmed: {what}")]
+    NotConfirmed { command: Command, what: String },
 }
 
 fn retry_note(after_retry: &bool) -> &'static str {

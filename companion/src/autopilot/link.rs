@@ -611,14 +611,19 @@ impl AutopilotLink {
     /// Arm, retrying while the autopilot refuses for reasons that clear (pre-arm checks:
     /// GPS, EKF settling). A [`AutopilotLink::disarm`] (abort) stops the retries at once.
     pub async fn arm(&self) -> Result<(), CommandError> {
+        self.arm_in(self.command_epoch()).await
+    }
+
+    /// Arm as dispatched under `epoch0`: a disarm/land dispatched after it cancels it even
+    /// when this task starts later.
+    pub async fn arm_in(&self, epoch0: u64) -> Result<(), CommandError> {
         let start = Instant::now();
-        // A fresh receiver has seen the current epoch: only a later disarm wakes it.
-        let mut epoch = self.sh.arm_epoch.subscribe();
         let cancelled = || Err(CommandError::Cancelled(Command::Arm));
         loop {
             let r = tokio::select! {
+                biased;
+                _ = self.epoch_moved_from(epoch0) => return cancelled(),
                 r = self.command(Command::Arm) => r,
-                _ = epoch.changed() => return cancelled(),
             };
             match r {
                 Ok(()) => return Ok(()),
@@ -626,7 +631,7 @@ impl AutopilotLink {
                     tracing::info!(%e, "arming refused; retrying");
                     tokio::select! {
                         _ = tokio::time::sleep(Duration::from_secs_f64(self.sh.cfg.arm_retry_interval_s)) => {}
-                        _ = epoch.changed() => return cancelled(),
+                        _ = self.epoch_moved_from(epoch0) => return cancelled(),
                     }
                 }
                 Err(e) => return Err(e),
@@ -635,10 +640,80 @@ impl AutopilotLink {
     }
 
     /// Disarm; first stops any arming still being retried (so an abort on the ground cannot
-    /// be followed by a late arm).
+    /// be followed by a late arm), then confirms by HEARTBEAT ([`Self::disarm_in`]).
     pub async fn disarm(&self) -> Result<(), CommandError> {
+        self.bump_epoch();
+        self.disarm_in().await
+    }
+
+    /// The command epoch. Land, RTL and Disarm bump it when they are dispatched (the daemon
+    /// does it synchronously, before any task runs); an Arm, SetGuided or Takeoff started
+    /// under an older epoch is cancelled — also one whose task had not yet started (M4).
+    pub fn command_epoch(&self) -> u64 {
+        *self.sh.arm_epoch.borrow()
+    }
+
+    pub fn bump_epoch(&self) -> u64 {
         self.sh.arm_epoch.send_modify(|e| *e += 1);
-        self.command(Command::Disarm).await
+        self.command_epoch()
+    }
+
+    /// Returns once the epoch differs from `epoch0` (at once when it already does).
+    async fn epoch_moved_from(&self, epoch0: u64) {
+        let mut rx = self.sh.arm_epoch.subscribe();
+        let _ = rx.wait_for(|e| *e != epoch0).await;
+    }
+
+    /// `fut` unless the epoch moves on first: then `Cancelled(cmd)`.
+    async fn in_epoch(
+        &self,
+        epoch0: u64,
+        cmd: Command,
+        fut: impl std::future::Future<Output = Result<(), CommandError>>,
+    ) -> Result<(), CommandError> {
+        tokio::select! {
+            biased;
+            _ = self.epoch_moved_from(epoch0) => Err(CommandError::Cancelled(cmd)),
+            r = fut => r,
+        }
+    }
+
+    /// A NAV_TAKEOFF dispatched under `epoch0`.
+    pub async fn takeoff_in(&self, epoch0: u64, altitude_m: f64) -> Result<(), CommandError> {
+        let cmd = Command::Takeoff { altitude_m };
+        self.in_epoch(epoch0, cmd, self.command(cmd)).await
+    }
+
+    /// SetGuided dispatched under `epoch0`: a LAND/RTL/disarm since then cancels it, so a
+    /// late retry cannot take the vehicle out of LAND.
+    pub async fn set_guided_in(&self, epoch0: u64) -> Result<(), CommandError> {
+        self.in_epoch(epoch0, Command::SetMode(FlightMode::Guided), self.set_guided())
+            .await
+    }
+
+    /// Disarm (the epoch already bumped by the dispatcher), confirmed by a HEARTBEAT received
+    /// after the ACK that shows the vehicle disarmed; re-sent once if not. Arm and disarm are
+    /// one MAV_CMD and COMMAND_ACK's target ids are not decoded by this dialect build, so an
+    /// ACCEPTED alone may be a dropped arm's late answer.
+    pub async fn disarm_in(&self) -> Result<(), CommandError> {
+        const CONFIRM: Duration = Duration::from_millis(2500);
+        for _ in 0..2 {
+            self.command(Command::Disarm).await?;
+            let acked = Instant::now();
+            while acked.elapsed() < CONFIRM {
+                let fresh = lock(&self.sh.last_heartbeat).is_some_and(|t| t > acked);
+                let armed = lock(&self.sh.builder).status().map(|s| s.armed);
+                if fresh && armed == Some(false) {
+                    return Ok(());
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            tracing::warn!("disarm acknowledged but the HEARTBEAT still shows armed; sending again");
+        }
+        Err(CommandError::NotConfirmed {
+            command: Command::Disarm,
+            what: "the HEARTBEAT still shows the vehicle armed".into(),
+        })
     }
 
     /// Enter the mode that accepts our setpoints. PX4 refuses OFFBOARD unless setpoints have

@@ -182,7 +182,8 @@ impl CompanionConfig {
         }
         match &c.source {
             CameraSourceConfig::ImageDir { path, fps, .. } => {
-                positive("camera.source.fps", *fps)?;
+                // A real rate (1/1e-320 s is not a frame period).
+                rate_hz("camera.source.fps", *fps, 0.1, 240.0)?;
                 if path.as_os_str().is_empty() {
                     return Err(bad("camera.source.path", "empty path"));
                 }
@@ -304,7 +305,18 @@ impl CompanionConfig {
 
     fn validate_failsafe(&self) -> Result<(), ConfigError> {
         let f = &self.failsafe;
-        duration_s("failsafe.autopilot_link_lost_s", f.autopilot_link_lost_s, 0.2, 60.0)?;
+        // HEARTBEATs come at 1 Hz: under 2.5 s one late or lost frame flaps the failsafe; and
+        // below the link's own heartbeat timeout the link is still "up" when it trips.
+        duration_s("failsafe.autopilot_link_lost_s", f.autopilot_link_lost_s, 2.5, 60.0)?;
+        if f.autopilot_link_lost_s < self.autopilot.heartbeat_timeout_s {
+            return Err(bad(
+                "failsafe.autopilot_link_lost_s",
+                format!(
+                    "{} s is shorter than autopilot.heartbeat_timeout_s ({} s)",
+                    f.autopilot_link_lost_s, self.autopilot.heartbeat_timeout_s
+                ),
+            ));
+        }
         if let Some(t1) = f.network_hold_s {
             duration_s("failsafe.network_hold_s", t1, 0.5, 3600.0)?;
         }

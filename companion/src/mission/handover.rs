@@ -139,6 +139,11 @@ impl Mission {
             // Accepted, or unknown: the heartbeat will tell (handover_tick re-asks).
             (Ok(()), _) => {}
             (Err(e), _) if e.maybe_executed => {}
+            // PX4 TEMPORARILY_REJECTED (e.g. OFFBOARD before it saw enough setpoints): not a
+            // pilot; handover_tick asks again after GUIDED_CONFIRM_S, up to GUIDED_ATTEMPTS.
+            (Err(e), _) if e.transient => {
+                tracing::info!(%e, "guided mode temporarily rejected; asking again");
+            }
             (Err(e), v) => {
                 out.push(alert(
                     Severity::Warning,

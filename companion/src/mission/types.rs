@@ -69,6 +69,9 @@ pub struct RequestFailure {
     /// The command may have been executed anyway (no ACK, or a refusal that answered a
     /// re-send): the machine then judges by the vehicle's state.
     pub maybe_executed: bool,
+    /// A refusal that usually clears by itself (PX4 TEMPORARILY_REJECTED, e.g. OFFBOARD
+    /// before enough setpoints; ArduPilot FAILED): worth asking again.
+    pub transient: bool,
 }
 
 impl RequestFailure {
@@ -77,6 +80,7 @@ impl RequestFailure {
         RequestFailure {
             reason: reason.into(),
             maybe_executed: false,
+            transient: false,
         }
     }
     /// An outcome only the vehicle's state can decide.
@@ -84,6 +88,15 @@ impl RequestFailure {
         RequestFailure {
             reason: reason.into(),
             maybe_executed: true,
+            transient: false,
+        }
+    }
+    /// A refusal that may clear by itself (asked again).
+    pub fn transient(reason: impl Into<String>) -> Self {
+        RequestFailure {
+            reason: reason.into(),
+            maybe_executed: false,
+            transient: true,
         }
     }
 }
