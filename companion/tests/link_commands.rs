@@ -507,3 +507,39 @@ async fn a_disarm_is_confirmed_by_the_heartbeat_not_by_an_ack_alone() {
     fake.lock().unwrap().armed_hb = false;
     link.disarm().await.expect("confirmed once the heartbeat shows disarmed");
 }
+
+/// m2 (flight review): constant-position mode (both families), an uninitialised EKF and
+/// GPS glitching (ArduPilot's EKF_STATUS_FLAGS) do not trust the position; a report that
+/// stops arriving expires instead of standing as "good" for ever.
+#[test]
+fn estimator_flags_judged_and_a_silent_report_expires() {
+    use aircap_companion::autopilot::state::{
+        ESTIMATOR_STALE_S, EstimatorReport, StateBuilder, estimator_flags as f, judge_estimator,
+    };
+    use aircap_protocol::{LinkHealth, Timestamp};
+    let good = f::POS_HORIZ_ABS | f::VELOCITY_HORIZ;
+    for report in [EstimatorReport::ArduPilotEkf, EstimatorReport::Px4Estimator] {
+        assert!(judge_estimator(good, report).position_ok);
+        let e = judge_estimator(good | f::CONST_POS_MODE, report);
+        assert!(!e.position_ok && e.why.contains("constant position"), "{e:?}");
+    }
+    for bit in [f::EKF_UNINITIALIZED, f::EKF_GPS_GLITCHING] {
+        assert!(!judge_estimator(good | bit, EstimatorReport::ArduPilotEkf).position_ok);
+    }
+    let mut b = StateBuilder::new();
+    let origin = FleetOrigin::new(Geodetic::new(ORIGIN.0, ORIGIN.1, ORIGIN.2));
+    let t0 = Timestamp::from_secs_f64(1000.0);
+    let link = LinkHealth {
+        autopilot_link_ok: true,
+        autopilot_silence_s: 0.0,
+        mavlink_errors: 0,
+    };
+    let report = MavMessage::EKF_STATUS_REPORT(mav::EKF_STATUS_REPORT_DATA {
+        flags: EkfStatusFlags::from_bits_truncate(good as u16),
+        ..Default::default()
+    });
+    b.on_message(MavId(1), &origin, &report, t0, link);
+    assert!(b.estimator_at(t0.plus_secs(1.0)).unwrap().position_ok);
+    let stale = b.estimator_at(t0.plus_secs(ESTIMATOR_STALE_S + 0.5)).unwrap();
+    assert!(!stale.position_ok && stale.why.contains("no estimator report"), "{stale:?}");
+}

@@ -188,7 +188,7 @@ impl AutopilotLink {
 
     /// The estimator's verdict on the position; `None` when the autopilot does not report it.
     pub fn estimator(&self) -> Option<EstimatorHealth> {
-        lock(&self.sh.builder).estimator().cloned()
+        lock(&self.sh.builder).estimator_at(wall_now())
     }
 
     /// Autopilots heard with a system/component id other than the configured one.

@@ -36,6 +36,8 @@ pub struct StateBuilder {
     local: Option<mav::LOCAL_POSITION_NED_DATA>,
     local_frame: Option<LocalFrame>,
     estimator: Option<EstimatorHealth>,
+    /// When the last estimator report arrived.
+    estimator_at: Timestamp,
     /// Messages refused as physically impossible (NaN angles, …): count and the last why.
     rejected: u64,
     last_rejection: Option<String>,
@@ -64,14 +66,49 @@ pub mod estimator_flags {
     pub const GPS_GLITCH: u32 = 1024;
     /// ESTIMATOR_ACCEL_ERROR (PX4's ESTIMATOR_STATUS only).
     pub const ACCEL_ERROR: u32 = 2048;
+    /// EKF_CONST_POS_MODE / ESTIMATOR_CONST_POS_MODE (both): no aiding, a made-up position.
+    pub const CONST_POS_MODE: u32 = 128;
+    /// EKF_UNINITIALIZED (ArduPilot's EKF_STATUS_FLAGS only; PX4's 1024 is GPS_GLITCH).
+    pub const EKF_UNINITIALIZED: u32 = 1024;
+    /// EKF_GPS_GLITCHING (ArduPilot's EKF_STATUS_FLAGS only).
+    pub const EKF_GPS_GLITCHING: u32 = 32768;
 }
 
-/// Judge estimator flags: absolute horizontal position and horizontal velocity valid, no
-/// GPS glitch or accelerometer error raised (`glitch_bits` is 0 for ArduPilot, whose
-/// EKF_STATUS_FLAGS use those bit values for other things).
-pub fn judge_estimator(flags: u32, glitch_bits: u32) -> EstimatorHealth {
+/// Which report the flags came in (the bit values above 512 differ between them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EstimatorReport {
+    /// ArduPilot's EKF_STATUS_REPORT (EKF_STATUS_FLAGS).
+    ArduPilotEkf,
+    /// PX4's ESTIMATOR_STATUS (ESTIMATOR_STATUS_FLAGS).
+    Px4Estimator,
+}
+
+/// An estimator report older than this is no verdict any more: the position is not trusted
+/// (reports come at `autopilot.status_rate_hz`, ≥ 0.1 Hz… so a healthy stream is far
+/// fresher; one that stops must not leave its last "good" standing for ever).
+pub const ESTIMATOR_STALE_S: f64 = 5.0;
+
+/// Judge estimator flags: absolute horizontal position and horizontal velocity valid, not in
+/// constant-position mode, no GPS glitch (either family's bit), no accelerometer error (PX4),
+/// EKF initialised (ArduPilot).
+pub fn judge_estimator(flags: u32, report: EstimatorReport) -> EstimatorHealth {
     use estimator_flags::*;
+    let glitch_bits = match report {
+        EstimatorReport::Px4Estimator => GPS_GLITCH | ACCEL_ERROR,
+        EstimatorReport::ArduPilotEkf => 0,
+    };
     let mut missing = Vec::new();
+    if flags & CONST_POS_MODE != 0 {
+        missing.push("constant position mode (no aiding)");
+    }
+    if report == EstimatorReport::ArduPilotEkf {
+        if flags & EKF_UNINITIALIZED != 0 {
+            missing.push("EKF not initialised");
+        }
+        if flags & EKF_GPS_GLITCHING != 0 {
+            missing.push("GPS glitching");
+        }
+    }
     if flags & POS_HORIZ_ABS == 0 {
         missing.push("no absolute horizontal position");
     }
@@ -125,6 +162,20 @@ impl StateBuilder {
         self.estimator.as_ref()
     }
 
+    /// The verdict at `now`: a report older than [`ESTIMATOR_STALE_S`] does not count as good.
+    pub fn estimator_at(&self, now: Timestamp) -> Option<EstimatorHealth> {
+        let e = self.estimator.as_ref()?;
+        let age_s = now.seconds_since(self.estimator_at);
+        if age_s > ESTIMATOR_STALE_S {
+            Some(EstimatorHealth {
+                position_ok: false,
+                why: format!("no estimator report for {age_s:.1} s (last: {})", e.why),
+            })
+        } else {
+            Some(e.clone())
+        }
+    }
+
     /// How many messages were refused as impossible, and why the last one was.
     pub fn rejected(&self) -> (u64, Option<&str>) {
         (self.rejected, self.last_rejection.as_deref())
@@ -176,10 +227,13 @@ impl StateBuilder {
             MavMessage::GPS_RAW_INT(g) => self.gps = Some(g.clone()),
             MavMessage::SYS_STATUS(s) => self.sys = Some(s.clone()),
             MavMessage::BATTERY_STATUS(b) if b.id == 0 => self.battery = Some(b.clone()),
-            MavMessage::EKF_STATUS_REPORT(e) => self.estimator = Some(judge_estimator(e.flags.bits() as u32, 0)),
+            MavMessage::EKF_STATUS_REPORT(e) => {
+                self.estimator = Some(judge_estimator(e.flags.bits() as u32, EstimatorReport::ArduPilotEkf));
+                self.estimator_at = now;
+            }
             MavMessage::ESTIMATOR_STATUS(e) => {
-                use estimator_flags::{ACCEL_ERROR, GPS_GLITCH};
-                self.estimator = Some(judge_estimator(e.flags.bits() as u32, GPS_GLITCH | ACCEL_ERROR))
+                self.estimator = Some(judge_estimator(e.flags.bits() as u32, EstimatorReport::Px4Estimator));
+                self.estimator_at = now;
             }
             MavMessage::GPS_GLOBAL_ORIGIN(o) => {
                 let g = Geodetic::new(
