@@ -117,7 +117,11 @@ impl Intake {
                 self.safety.pop_front();
             }
             self.safety.push_back(item);
-            return if overflow { Pushed::SafetyOverflow } else { Pushed::Safety };
+            return if overflow {
+                Pushed::SafetyOverflow
+            } else {
+                Pushed::Safety
+            };
         }
         let b = self.buckets.entry(source).or_insert(Bucket {
             tokens: ORDINARY_BURST,

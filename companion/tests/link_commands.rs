@@ -496,7 +496,10 @@ async fn a_disarm_is_confirmed_by_the_heartbeat_not_by_an_ack_alone() {
     wait_for("link up", || link.is_up()).await;
     let r = link.disarm().await;
     assert!(matches!(r, Err(CommandError::NotConfirmed { .. })), "{r:?}");
-    assert!(!r.as_ref().unwrap_err().maybe_executed(), "the mission treats it as refused");
+    assert!(
+        !r.as_ref().unwrap_err().maybe_executed(),
+        "the mission treats it as refused"
+    );
     let disarms = |f: &Fake| {
         f.commands
             .iter()
@@ -505,7 +508,9 @@ async fn a_disarm_is_confirmed_by_the_heartbeat_not_by_an_ack_alone() {
     };
     assert_eq!(disarms(&fake.lock().unwrap()), 2, "sent again once");
     fake.lock().unwrap().armed_hb = false;
-    link.disarm().await.expect("confirmed once the heartbeat shows disarmed");
+    link.disarm()
+        .await
+        .expect("confirmed once the heartbeat shows disarmed");
 }
 
 /// m2 (flight review): constant-position mode (both families), an uninitialised EKF and
@@ -541,5 +546,8 @@ fn estimator_flags_judged_and_a_silent_report_expires() {
     b.on_message(MavId(1), &origin, &report, t0, link);
     assert!(b.estimator_at(t0.plus_secs(1.0)).unwrap().position_ok);
     let stale = b.estimator_at(t0.plus_secs(ESTIMATOR_STALE_S + 0.5)).unwrap();
-    assert!(!stale.position_ok && stale.why.contains("no estimator report"), "{stale:?}");
+    assert!(
+        !stale.position_ok && stale.why.contains("no estimator report"),
+        "{stale:?}"
+    );
 }

@@ -1048,7 +1048,11 @@ fn a_pilot_switch_while_offboard_is_pending_hands_over() {
     assert_eq!(s.requests(), vec![AutopilotRequest::SetGuided]);
     s.obs.vehicle = Some(vehicle(7.8, true, FlightMode::Loiter));
     s.tick(0.5);
-    assert_eq!(s.m.state(), MissionState::Holding, "AUTO.TAKEOFF → AUTO.LOITER is PX4's own");
+    assert_eq!(
+        s.m.state(),
+        MissionState::Holding,
+        "AUTO.TAKEOFF → AUTO.LOITER is PX4's own"
+    );
     let mut v = s.obs.vehicle.unwrap();
     v.custom_mode = px4::custom_mode(px4::MAIN_POSCTL, 0);
     s.obs.vehicle = Some(v);

@@ -287,7 +287,10 @@ async fn a_land_after_a_command_flood_is_delivered() {
             .put(&sign_command(&gcs, "f", cmd(counter, now()), counter))
             .await
             .unwrap();
-        if tokio::time::timeout(Duration::from_millis(200), rx.recv()).await.is_ok() {
+        if tokio::time::timeout(Duration::from_millis(200), rx.recv())
+            .await
+            .is_ok()
+        {
             routed = true;
             break;
         }
@@ -331,7 +334,10 @@ async fn a_land_after_a_command_flood_is_delivered() {
         "the Land after a flood of {} ordinary commands was dropped (shed {shed})",
         2 * FLOOD
     );
-    assert!(shed > 0, "the flood was shed (rate limit / ordinary lane), not queued without bound");
+    assert!(
+        shed > 0,
+        "the flood was shed (rate limit / ordinary lane), not queued without bound"
+    );
     op.session.close().await.unwrap();
     session.close().await.unwrap();
 }
@@ -360,7 +366,10 @@ fn the_intake_serves_a_land_first_and_sheds_only_ordinary_traffic() {
     for k in 0..10_000u64 {
         let t = k as f64 * 1e-4;
         let unsigned = Ok(AnyMessage::OperatorCommand(cmd(k, now())));
-        for (ch, m) in [(Channel::ThisMav, unsigned), (Channel::ThisMav, signed(k, CommandKind::Hold))] {
+        for (ch, m) in [
+            (Channel::ThisMav, unsigned),
+            (Channel::ThisMav, signed(k, CommandKind::Hold)),
+        ] {
             if matches!(intake.push(ch, m, t), Pushed::ShedRate | Pushed::ShedFull) {
                 shed += 1;
             }
@@ -377,8 +386,14 @@ fn the_intake_serves_a_land_first_and_sheds_only_ordinary_traffic() {
         intake.push(Channel::ThisMav, unsigned_land, 1.0),
         Pushed::ShedRate | Pushed::ShedFull
     ));
-    assert_eq!(intake.push(Channel::ThisMav, signed(77_777, CommandKind::Land), 1.0), Pushed::Safety);
-    assert_eq!(intake.push(Channel::Broadcast, signed(77_778, CommandKind::Abort), 1.0), Pushed::Safety);
+    assert_eq!(
+        intake.push(Channel::ThisMav, signed(77_777, CommandKind::Land), 1.0),
+        Pushed::Safety
+    );
+    assert_eq!(
+        intake.push(Channel::Broadcast, signed(77_778, CommandKind::Abort), 1.0),
+        Pushed::Safety
+    );
     let first = intake.pop().unwrap();
     match first.message {
         Ok(AnyMessage::SignedCommand(s)) => assert_eq!(s.command.kind, CommandKind::Land),
@@ -390,5 +405,8 @@ fn the_intake_serves_a_land_first_and_sheds_only_ordinary_traffic() {
     }
     // After a quiet second the rate budget is back (the lane drained).
     while intake.pop().is_some() {}
-    assert_eq!(intake.push(Channel::ThisMav, signed(5, CommandKind::Hold), 3.0), Pushed::Ordinary);
+    assert_eq!(
+        intake.push(Channel::ThisMav, signed(5, CommandKind::Hold), 3.0),
+        Pushed::Ordinary
+    );
 }

@@ -32,13 +32,11 @@ pub const TARGETS: [(&str, EntryPoint); 6] = [
 /// point that still fails on them (unfiltered) and where the fix belongs.
 /// (The NaN ATTITUDE and battery > 100 % inputs of `mavlink_messages` were fixed in
 /// companion/src/autopilot/state.rs; they replay from fuzz/regressions/mavlink_messages/.)
-pub const KNOWN_DEFECTS: [(&str, EntryPoint, &str); 1] = [
-    (
-        "mcap_read",
-        mcap_message_stream,
-        "upstream mcap 0.26.0 sans_io/linear_reader.rs:543: MessageStream overflows on a record length near u64::MAX",
-    ),
-];
+pub const KNOWN_DEFECTS: [(&str, EntryPoint, &str); 1] = [(
+    "mcap_read",
+    mcap_message_stream,
+    "upstream mcap 0.26.0 sans_io/linear_reader.rs:543: MessageStream overflows on a record length near u64::MAX",
+)];
 
 /// `mcap::MessageStream` over the bytes, as the crate offers it (no record length limit).
 pub fn mcap_message_stream(data: &[u8]) {

@@ -10,8 +10,8 @@
 use aircap_protocol::{AckResult, FlightMode, MissionState, Severity, Timestamp};
 
 use super::machine::{Mission, alert, steering};
-use crate::autopilot::family::autopilot_takeoff_mode;
 use super::types::{AutopilotRequest, MissionOutput, Observation, RequestFailure, VehicleSnapshot};
+use crate::autopilot::family::autopilot_takeoff_mode;
 
 /// A guided-mode request not visible in the HEARTBEAT after this long is sent again (PX4
 /// needs ≥ 1.2 s of setpoints first, heartbeats come at ≈ 1 Hz).
@@ -110,7 +110,11 @@ impl Mission {
                 && !(autopilot_takeoff_mode(obs.autopilot_family, c0)
                     && autopilot_takeoff_mode(obs.autopilot_family, v.custom_mode)) =>
             {
-                self.hand_over(mode, "the pilot changed the mode while our guided mode was pending", out)
+                self.hand_over(
+                    mode,
+                    "the pilot changed the mode while our guided mode was pending",
+                    out,
+                )
             }
             (Control::Requested { at, attempts, .. }, mode) if obs.now.seconds_since(at) > GUIDED_CONFIRM_S => {
                 if attempts < GUIDED_ATTEMPTS {

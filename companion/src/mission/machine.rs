@@ -278,7 +278,10 @@ impl Mission {
         if to != MissionState::Following {
             self.coast_hold = None;
         }
-        if matches!(to, MissionState::Idle | MissionState::Landed | MissionState::PilotControl) {
+        if matches!(
+            to,
+            MissionState::Idle | MissionState::Landed | MissionState::PilotControl
+        ) {
             self.landing_intent = None;
         }
     }
