@@ -58,6 +58,7 @@ pub fn snapshot(s: &VehicleState) -> VehicleSnapshot {
         yaw_ned_rad: yaw,
         armed: s.autopilot.armed,
         mode: s.autopilot.mode,
+        custom_mode: s.autopilot.custom_mode,
         battery_frac: s.battery.remaining_frac,
         battery_v: s.battery.voltage_v,
     }
@@ -338,6 +339,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     };
     let state_rx = link.state();
     let mut reported_foreign: BTreeSet<(u8, u8)> = BTreeSet::new();
+    let mut reported_setup_error: Option<String> = None;
     let mut health = HealthMonitor::new();
     let budgets = HealthBudgets {
         max_data_age_s: cfg.mission.max_person_age_s,
@@ -447,6 +449,22 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 {
                     tracing::warn!(error = %e, "formation planner holds");
                 }
+                let setup_error = link.setup_error();
+                if setup_error != reported_setup_error {
+                    alerts.push(match &setup_error {
+                        Some(e) => Alert {
+                            severity: Severity::Critical,
+                            code: "autopilot.link_setup".into(),
+                            text: format!("autopilot link not set up (retrying): {e}"),
+                        },
+                        None => Alert {
+                            severity: Severity::Info,
+                            code: "autopilot.link_setup_ok".into(),
+                            text: "autopilot link set up".into(),
+                        },
+                    });
+                    reported_setup_error = setup_error;
+                }
                 for id in link.foreign_autopilots() {
                     if reported_foreign.insert(id) {
                         alerts.push(Alert {
@@ -555,10 +573,19 @@ async fn handle_output(
         MissionOutput::Autopilot(req) => {
             let link = link.clone();
             let tx = ap_tx.clone();
+            // The command epoch, now, in the mission's order (M4): Land/RTL/Disarm cancel
+            // every Arm/SetGuided/Takeoff dispatched before them, started or not.
+            let epoch = match req {
+                AutopilotRequest::Land | AutopilotRequest::ReturnToLaunch | AutopilotRequest::Disarm => {
+                    link.bump_epoch()
+                }
+                _ => link.command_epoch(),
+            };
             tokio::spawn(async move {
-                let r = execute(&link, req).await.map_err(|e| RequestFailure {
+                let r = execute(&link, req, epoch).await.map_err(|e| RequestFailure {
                     reason: e.to_string(),
                     maybe_executed: e.maybe_executed(),
+                    transient: e.is_transient_refusal(),
                 });
                 if let Err(e) = &r {
                     tracing::warn!(?req, %e, "autopilot request failed");
@@ -590,13 +617,13 @@ async fn handle_output(
     }
 }
 
-async fn execute(link: &AutopilotLink, req: AutopilotRequest) -> Result<(), CommandError> {
+async fn execute(link: &AutopilotLink, req: AutopilotRequest, epoch: u64) -> Result<(), CommandError> {
     use crate::autopilot::command::Command;
     match req {
-        AutopilotRequest::SetGuided => link.set_guided().await,
-        AutopilotRequest::Arm => link.arm().await,
-        AutopilotRequest::Disarm => link.disarm().await,
-        AutopilotRequest::Takeoff { altitude_m } => link.command(Command::Takeoff { altitude_m }).await,
+        AutopilotRequest::SetGuided => link.set_guided_in(epoch).await,
+        AutopilotRequest::Arm => link.arm_in(epoch).await,
+        AutopilotRequest::Disarm => link.disarm_in().await,
+        AutopilotRequest::Takeoff { altitude_m } => link.takeoff_in(epoch, altitude_m).await,
         AutopilotRequest::Land => link.command(Command::Land).await,
         AutopilotRequest::ReturnToLaunch => link.command(Command::ReturnToLaunch).await,
     }

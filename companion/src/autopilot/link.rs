@@ -103,6 +103,9 @@ struct Shared {
     setpoint: Mutex<Option<(Setpoint, Instant)>>,
     streaming_since: Mutex<Option<Instant>>,
     stats: Mutex<SetpointStats>,
+    /// Why the link could not be set up (MAVLink signing: clock behind the persisted
+    /// timestamp, timestamp file unwritable, key unreadable); retried with back-off.
+    setup_error: Mutex<Option<String>>,
 }
 
 /// Handle to a running link (cheap to clone).
@@ -151,6 +154,7 @@ impl AutopilotLink {
             setpoint: Mutex::new(None),
             streaming_since: Mutex::new(None),
             stats: Mutex::new(SetpointStats::default()),
+            setup_error: Mutex::new(None),
         });
         let link = AutopilotLink { sh };
         let tasks = vec![
@@ -184,7 +188,7 @@ impl AutopilotLink {
 
     /// The estimator's verdict on the position; `None` when the autopilot does not report it.
     pub fn estimator(&self) -> Option<EstimatorHealth> {
-        lock(&self.sh.builder).estimator().cloned()
+        lock(&self.sh.builder).estimator_at(wall_now())
     }
 
     /// Autopilots heard with a system/component id other than the configured one.
@@ -257,8 +261,15 @@ impl AutopilotLink {
             .map_err(|e| CommandError::Link(e.to_string()))
     }
 
+    /// Why the link is not set up (the daemon raises a Critical alert); `None` once it is.
+    pub fn setup_error(&self) -> Option<String> {
+        lock(&self.sh.setup_error).clone()
+    }
+
     async fn supervise(self) {
         let mut backoff = Duration::from_millis(200);
+        // A set-up error (e.g. the clock stepped back, a full disk) may clear: retried, slower.
+        let mut setup_backoff = Duration::from_secs(1);
         loop {
             let addr = match parse_endpoint(&self.sh.cfg.endpoint) {
                 Ok(a) => a,
@@ -275,10 +286,20 @@ impl AutopilotLink {
                     let setup = match crate::mavlink_signing::configure(&mut c, &self.sh.cfg) {
                         Ok(setup) => setup,
                         Err(e) => {
-                            tracing::error!(%e, "MAVLink signing not set up; autopilot link not started");
-                            return;
+                            let e = e.to_string();
+                            let first = lock(&self.sh.setup_error).replace(e.clone()).as_ref() != Some(&e);
+                            if first {
+                                tracing::error!(%e, "MAVLink signing not set up; autopilot link not started, retrying");
+                            }
+                            tokio::time::sleep(setup_backoff).await;
+                            setup_backoff = (setup_backoff * 2).min(Duration::from_secs(10));
+                            continue;
                         }
                     };
+                    if lock(&self.sh.setup_error).take().is_some() {
+                        tracing::info!("MAVLink signing set up after an earlier failure");
+                    }
+                    setup_backoff = Duration::from_secs(1);
                     tracing::info!(endpoint = %addr, "autopilot connection open");
                     let c = Arc::new(c);
                     if let Some(msg) = setup {
@@ -590,14 +611,19 @@ impl AutopilotLink {
     /// Arm, retrying while the autopilot refuses for reasons that clear (pre-arm checks:
     /// GPS, EKF settling). A [`AutopilotLink::disarm`] (abort) stops the retries at once.
     pub async fn arm(&self) -> Result<(), CommandError> {
+        self.arm_in(self.command_epoch()).await
+    }
+
+    /// Arm as dispatched under `epoch0`: a disarm/land dispatched after it cancels it even
+    /// when this task starts later.
+    pub async fn arm_in(&self, epoch0: u64) -> Result<(), CommandError> {
         let start = Instant::now();
-        // A fresh receiver has seen the current epoch: only a later disarm wakes it.
-        let mut epoch = self.sh.arm_epoch.subscribe();
         let cancelled = || Err(CommandError::Cancelled(Command::Arm));
         loop {
             let r = tokio::select! {
+                biased;
+                _ = self.epoch_moved_from(epoch0) => return cancelled(),
                 r = self.command(Command::Arm) => r,
-                _ = epoch.changed() => return cancelled(),
             };
             match r {
                 Ok(()) => return Ok(()),
@@ -605,7 +631,7 @@ impl AutopilotLink {
                     tracing::info!(%e, "arming refused; retrying");
                     tokio::select! {
                         _ = tokio::time::sleep(Duration::from_secs_f64(self.sh.cfg.arm_retry_interval_s)) => {}
-                        _ = epoch.changed() => return cancelled(),
+                        _ = self.epoch_moved_from(epoch0) => return cancelled(),
                     }
                 }
                 Err(e) => return Err(e),
@@ -614,10 +640,80 @@ impl AutopilotLink {
     }
 
     /// Disarm; first stops any arming still being retried (so an abort on the ground cannot
-    /// be followed by a late arm).
+    /// be followed by a late arm), then confirms by HEARTBEAT ([`Self::disarm_in`]).
     pub async fn disarm(&self) -> Result<(), CommandError> {
+        self.bump_epoch();
+        self.disarm_in().await
+    }
+
+    /// The command epoch. Land, RTL and Disarm bump it when they are dispatched (the daemon
+    /// does it synchronously, before any task runs); an Arm, SetGuided or Takeoff started
+    /// under an older epoch is cancelled — also one whose task had not yet started (M4).
+    pub fn command_epoch(&self) -> u64 {
+        *self.sh.arm_epoch.borrow()
+    }
+
+    pub fn bump_epoch(&self) -> u64 {
         self.sh.arm_epoch.send_modify(|e| *e += 1);
-        self.command(Command::Disarm).await
+        self.command_epoch()
+    }
+
+    /// Returns once the epoch differs from `epoch0` (at once when it already does).
+    async fn epoch_moved_from(&self, epoch0: u64) {
+        let mut rx = self.sh.arm_epoch.subscribe();
+        let _ = rx.wait_for(|e| *e != epoch0).await;
+    }
+
+    /// `fut` unless the epoch moves on first: then `Cancelled(cmd)`.
+    async fn in_epoch(
+        &self,
+        epoch0: u64,
+        cmd: Command,
+        fut: impl std::future::Future<Output = Result<(), CommandError>>,
+    ) -> Result<(), CommandError> {
+        tokio::select! {
+            biased;
+            _ = self.epoch_moved_from(epoch0) => Err(CommandError::Cancelled(cmd)),
+            r = fut => r,
+        }
+    }
+
+    /// A NAV_TAKEOFF dispatched under `epoch0`.
+    pub async fn takeoff_in(&self, epoch0: u64, altitude_m: f64) -> Result<(), CommandError> {
+        let cmd = Command::Takeoff { altitude_m };
+        self.in_epoch(epoch0, cmd, self.command(cmd)).await
+    }
+
+    /// SetGuided dispatched under `epoch0`: a LAND/RTL/disarm since then cancels it, so a
+    /// late retry cannot take the vehicle out of LAND.
+    pub async fn set_guided_in(&self, epoch0: u64) -> Result<(), CommandError> {
+        self.in_epoch(epoch0, Command::SetMode(FlightMode::Guided), self.set_guided())
+            .await
+    }
+
+    /// Disarm (the epoch already bumped by the dispatcher), confirmed by a HEARTBEAT received
+    /// after the ACK that shows the vehicle disarmed; re-sent once if not. Arm and disarm are
+    /// one MAV_CMD and COMMAND_ACK's target ids are not decoded by this dialect build, so an
+    /// ACCEPTED alone may be a dropped arm's late answer.
+    pub async fn disarm_in(&self) -> Result<(), CommandError> {
+        const CONFIRM: Duration = Duration::from_millis(2500);
+        for _ in 0..2 {
+            self.command(Command::Disarm).await?;
+            let acked = Instant::now();
+            while acked.elapsed() < CONFIRM {
+                let fresh = lock(&self.sh.last_heartbeat).is_some_and(|t| t > acked);
+                let armed = lock(&self.sh.builder).status().map(|s| s.armed);
+                if fresh && armed == Some(false) {
+                    return Ok(());
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            tracing::warn!("disarm acknowledged but the HEARTBEAT still shows armed; sending again");
+        }
+        Err(CommandError::NotConfirmed {
+            command: Command::Disarm,
+            what: "the HEARTBEAT still shows the vehicle armed".into(),
+        })
     }
 
     /// Enter the mode that accepts our setpoints. PX4 refuses OFFBOARD unless setpoints have
