@@ -1140,3 +1140,37 @@ fn a_temporarily_rejected_offboard_is_asked_again() {
     assert_eq!(s.requests(), vec![AutopilotRequest::SetGuided], "asked again");
     assert!(s.m.wants_setpoints());
 }
+
+/// Review S2 (session 4): Hold during an obeyed LAND. The HEARTBEAT still shows LAND for a
+/// while after our SetGuided; that is the mode our request replaces, not the autopilot
+/// switching to LAND. Before: the mission "followed the autopilot's LAND" into Landing with no
+/// land order while the SetGuided went through — hovering in GUIDED with no setpoints.
+#[test]
+fn hold_during_an_obeyed_land_waits_for_guided_instead_of_following_the_old_land() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Land);
+    s.ap(AutopilotRequest::Land, Ok(()));
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    s.cmd(CommandKind::Hold);
+    assert_eq!(s.requests(), vec![AutopilotRequest::SetGuided]);
+    s.tick(0.5);
+    assert_eq!(
+        s.m.state(),
+        MissionState::Holding,
+        "the old LAND in the heartbeat is not followed"
+    );
+    set_mode(&mut s, FlightMode::Guided);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    assert!(
+        s.m.wants_setpoints(),
+        "holding streams setpoints once GUIDED is confirmed"
+    );
+    // A real switch to LAND after that (the autopilot's failsafe) is still followed.
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+}

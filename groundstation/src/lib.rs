@@ -4,6 +4,7 @@
 //! [`operator`] sends operator commands and follows their acknowledgements;
 //! [`gui`] is the operator's egui window (binary `aircap-gui`).
 
+pub mod external_files;
 pub mod fit;
 pub mod gui;
 pub mod keypoints2d;

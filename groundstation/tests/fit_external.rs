@@ -3,9 +3,9 @@
 
 use aircap_body::BodyModel;
 use aircap_body::keypoints::KeypointLayout;
+use aircap_groundstation::external_files::{read_calibration, read_keypoints_dir, write_inputs};
 use aircap_groundstation::fit::external::{
-    CameraSetup, ExternalError, FitReport, FrameParameters, parse_calibration, parse_openpose, read_calibration,
-    read_keypoints_dir, write_inputs,
+    CameraSetup, ExternalError, FitReport, FrameParameters, parse_calibration, parse_openpose,
 };
 use aircap_groundstation::fit::prior::GaussianPosePrior;
 use aircap_groundstation::fit::synthetic::{SyntheticConfig, generate};

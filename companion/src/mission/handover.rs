@@ -90,11 +90,14 @@ impl Mission {
             (Control::Held, mode) => self.hand_over(mode, "the pilot took over", out),
             // While our request is pending: the autopilot's own LAND/RTL (a failsafe) is
             // followed, never answered with another SetGuided …
-            (Control::Requested { .. }, FlightMode::Land) => {
+            // Only a *switch* to LAND/RTL after we asked: a LAND/RTL that was already the mode
+            // when we asked (Hold during an obeyed landing) is what our request replaces, and the
+            // 1 Hz HEARTBEAT still shows it for a while (review S2).
+            (Control::Requested { custom_mode, .. }, FlightMode::Land) if custom_mode != Some(v.custom_mode) => {
                 self.control = Control::Off;
                 self.go(MissionState::Landing, "autopilot switched to LAND", out);
             }
-            (Control::Requested { .. }, FlightMode::Rtl) => {
+            (Control::Requested { custom_mode, .. }, FlightMode::Rtl) if custom_mode != Some(v.custom_mode) => {
                 self.control = Control::Off;
                 self.go(MissionState::ReturningToLaunch, "autopilot switched to RTL", out);
             }

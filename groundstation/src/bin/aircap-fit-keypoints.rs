@@ -8,9 +8,9 @@
 use std::path::PathBuf;
 
 use aircap_body::BodyModel;
+use aircap_groundstation::external_files::{read_calibration, read_keypoints_dir};
 use aircap_groundstation::fit::external::{
-    FitReport, format_calibration, frame_joints, frame_parameters, read_calibration, read_keypoints_dir,
-    refined_cameras,
+    FitReport, format_calibration, frame_joints, frame_parameters, refined_cameras,
 };
 use aircap_groundstation::fit::holdout::fit_with_holdout_check;
 use aircap_groundstation::fit::prior::GaussianPosePrior;

@@ -1,7 +1,7 @@
 //! External inputs and outputs of the fit (issue 12): a user's own calibrated cameras and 2D
 //! keypoints in, parameters / joints / refined cameras out. Format: docs/fitting.md, "External
-//! inputs". Parsing and formatting are pure (`&str` ↔ types); the `read_*` / `write_*` wrappers
-//! only add the file system. Errors are typed and name the file or camera.
+//! inputs". Parsing and formatting are pure (`&str` ↔ types); the file-system wrappers
+//! (`read_*` / `write_*`) are the shell `crate::external_files`. Errors are typed and name the file or camera.
 //!
 //! * Calibration (one JSON file): `{"cameras": [{"name", "width", "height", "K" (3×3 rows),
 //!   "dist" ([k1, k2, p1, p2(, k3)]), "R" (3×3 rows), "t" (metres)}, …]}` with OpenCV's
@@ -293,87 +293,6 @@ pub fn assemble_frames(
             }
         })
         .collect()
-}
-
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ExternalError + '_ {
-    move |source| ExternalError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
-}
-
-pub fn read_calibration(path: &Path) -> Result<Vec<CameraSetup>, ExternalError> {
-    let text = std::fs::read_to_string(path).map_err(io(path))?;
-    parse_calibration(&text, &path.display().to_string())
-}
-
-fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, ExternalError> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(io(dir))?
-        .map(|e| e.map(|e| e.path()).map_err(io(dir)))
-        .collect::<Result<_, _>>()?;
-    v.sort();
-    Ok(v)
-}
-
-/// Reads `dir/<camera>/<layout>/<frame>.json` for every calibrated camera (a camera without a
-/// directory contributes no views).
-pub fn read_keypoints_dir(
-    dir: &Path,
-    cameras: &[CameraSetup],
-    fps: f64,
-) -> Result<Vec<FrameObservation>, ExternalError> {
-    let mut by_frame: BTreeMap<u64, BTreeMap<usize, Vec<Detection>>> = BTreeMap::new();
-    for (c, cam) in cameras.iter().enumerate() {
-        let cam_dir = dir.join(&cam.name);
-        if !cam_dir.is_dir() {
-            continue;
-        }
-        for layout_dir in sorted_entries(&cam_dir)?.into_iter().filter(|p| p.is_dir()) {
-            let layout = layout_dir
-                .file_name()
-                .and_then(|n| n.to_str())
-                .and_then(KeypointLayout::from_id)
-                .ok_or_else(|| ExternalError::UnknownLayout(layout_dir.clone()))?;
-            for file in sorted_entries(&layout_dir)? {
-                if file.extension().and_then(|e| e.to_str()) != Some("json") {
-                    continue;
-                }
-                let f = frame_index(&file).ok_or_else(|| ExternalError::NoFrameIndex(file.clone()))?;
-                let text = std::fs::read_to_string(&file).map_err(io(&file))?;
-                let det = parse_openpose(&text, layout, &file.display().to_string())?;
-                let slot = by_frame.entry(f).or_default().entry(c).or_default();
-                slot.extend(det);
-            }
-        }
-    }
-    if by_frame.is_empty() {
-        return Err(ExternalError::NoFrames(dir.to_path_buf()));
-    }
-    Ok(assemble_frames(cameras, &by_frame, fps))
-}
-
-/// Writes the calibration of `cameras` to `calibration` and the frames' detections under
-/// `keypoints_dir` in the layout `read_keypoints_dir` reads (frame `k` of the slice as `k`).
-pub fn write_inputs(
-    calibration: &Path,
-    keypoints_dir: &Path,
-    cameras: &[CameraSetup],
-    frames: &[FrameObservation],
-) -> Result<(), ExternalError> {
-    std::fs::write(calibration, format_calibration(cameras)).map_err(io(calibration))?;
-    for (f, obs) in frames.iter().enumerate() {
-        for view in &obs.views {
-            let Some(cam) = cameras.get(view.camera) else { continue };
-            for det in &view.detections {
-                let d = keypoints_dir.join(&cam.name).join(det.layout.id());
-                std::fs::create_dir_all(&d).map_err(io(&d))?;
-                let file = d.join(format!("{}_{f:012}_keypoints.json", cam.name));
-                std::fs::write(&file, format_openpose(Some(det))).map_err(io(&file))?;
-            }
-        }
-    }
-    Ok(())
 }
 
 /// One fitted frame as written to `parameters.json`.
