@@ -31,10 +31,10 @@ pub enum Record {
     /// Intrinsics from the Foxglove calibration (no mount).
     Intrinsics(Intrinsics),
     /// The full calibration with the camera mount.
-    Calibration(CameraCalibration),
+    Calibration(Box<CameraCalibration>),
     State(Box<VehicleState>),
     Detections(PersonDetections),
-    Estimate(PersonEstimate),
+    Estimate(Box<PersonEstimate>),
     /// A channel the job does not use.
     Other,
 }
@@ -106,10 +106,10 @@ pub fn decode(m: &RawMessage) -> Result<Record, String> {
             }
             Record::Intrinsics(i)
         }
-        topics::CAMERA_MOUNT => Record::Calibration(json(m)?),
+        topics::CAMERA_MOUNT => Record::Calibration(Box::new(json(m)?)),
         topics::STATE => Record::State(Box::new(json(m)?)),
         topics::DETECTIONS => Record::Detections(json(m)?),
-        topics::ESTIMATE => Record::Estimate(json(m)?),
+        topics::ESTIMATE => Record::Estimate(Box::new(json(m)?)),
         _ => Record::Other,
     })
 }

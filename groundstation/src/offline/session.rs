@@ -202,7 +202,7 @@ pub fn index_recording(path: &Path, range: &TimeRange) -> Result<(MavRecording, 
                 rec.intrinsics.get_or_insert(c.intrinsics);
             }
             Ok(Record::Detections(d)) if range.contains(d.image_stamp) => rec.online_detections.push(d),
-            Ok(Record::Estimate(e)) if range.contains(e.stamp) => rec.online_estimates.push(e),
+            Ok(Record::Estimate(e)) if range.contains(e.stamp) => rec.online_estimates.push(*e),
             Ok(_) => {}
             Err(reason) => skipped.push(Skipped {
                 file: path.to_path_buf(),
