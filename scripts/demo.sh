@@ -67,8 +67,12 @@ for _ in $(seq 60); do
   [[ $n -ge 3 ]] && break
 done
 "${gcs[@]}" status --duration-s 1 || true
+# The operator's ground station stays up for the whole flight (its heartbeat is the companions'
+# ground link: silent 5 s → they hold, 20 s → they land, see docs/flight.md).
+"${gcs[@]}" status --duration-s 100000 >"$logs/gcs-status.log" 2>&1 &
+pids+=($!)
 
-# Recording starts on the ground: the take-off points give the fit its ground height.
+# Recording starts on the ground (`aircap-gs fit --ground takeoff` can use the take-off points).
 echo "== record $session"
 "${gcs[@]}" cmd record-start "$session"
 echo "== takeoff to 8 m (the autopilots refuse arming until their GPS has a fix)"

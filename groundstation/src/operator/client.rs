@@ -232,9 +232,13 @@ impl Operator {
         let deadline = tokio::time::Instant::now() + window;
         let mut last_hb: BTreeMap<String, Heartbeat> = BTreeMap::new();
         let mut last_state: BTreeMap<MavId, VehicleState> = BTreeMap::new();
+        // A ground station watching the fleet is a ground station: it keeps the companions'
+        // ground link alive (their network failsafe) like one sending commands.
+        let mut beat = tokio::time::interval(Duration::from_millis(500));
         loop {
             tokio::select! {
                 _ = tokio::time::sleep_until(deadline) => break,
+                _ = beat.tick() => self.beat().await,
                 r = hbs.recv() => match r { Some(r) => { last_hb.insert(r.msg.node.clone(), r.msg); } None => break },
                 r = states.recv() => match r { Some(r) => { last_state.insert(r.msg.mav, r.msg); } None => break },
             }
