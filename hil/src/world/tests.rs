@@ -259,3 +259,37 @@ fn cameras_trigger_at_their_rate_with_true_poses_and_a_person() {
         .collect();
     assert!(firsts[0] != firsts[1] && firsts[1] != firsts[2]);
 }
+
+/// ArduCopter armed in GUIDED on the ground stays on the ground until NAV_TAKEOFF: position
+/// targets (here the hold point, with the estimate drifting under it) do not lift it. Before:
+/// the hold controller lifted it a few centimetres when the estimate sank below the hold point,
+/// the landed flag cleared, and the NAV_TAKEOFF that followed was refused (seen as a flaky
+/// "MAV_CMD_NAV_TAKEOFF refused" in the offline job's end-to-end test).
+#[test]
+fn armed_in_guided_on_the_ground_waits_for_the_takeoff_command() {
+    let mut w = world_with(|s| s.gps.fix_after_s = 1.0);
+    w.advance(2.0);
+    let n = w.num_mavs();
+    for i in 0..n {
+        assert_eq!(
+            w.command(i, Command::SetMode(CopterMode::Guided)),
+            CommandResult::Accepted
+        );
+        assert_eq!(w.command(i, Command::Arm), CommandResult::Accepted);
+    }
+    // 6 s: less than the idle-disarm time on the ground (IDLE_DISARM_S).
+    for _ in 0..24 {
+        w.advance(0.25);
+        for i in 0..n {
+            assert!(w.report(i).armed, "mav index {i} disarmed while waiting");
+        }
+    }
+    for i in 0..n {
+        assert_eq!(
+            w.command(i, Command::Takeoff { altitude_m: 8.0 }),
+            CommandResult::Accepted,
+            "mav index {i}: {:?}",
+            texts(&mut w, i)
+        );
+    }
+}

@@ -558,7 +558,11 @@ impl Autopilot {
         // Landing detection and idle disarm: on the ground and not asking to climb.
         let descending =
             matches!(self.mode, CopterMode::Land) || (self.mode == CopterMode::Rtl && self.rtl == RtlPhase::Descend);
-        let wants_up = accel.z > 0.5;
+        // ArduCopter on the ground leaves it only for a takeoff (NAV_TAKEOFF in GUIDED): while
+        // landed, position targets — the hold point, with the estimate drifting below it —
+        // keep the motors at idle (its land_complete flag). PX4 keeps its own rule.
+        let wants_up =
+            accel.z > 0.5 && (self.px4.is_some() || !self.landed() || matches!(self.guided, Guided::Takeoff { .. }));
         if inp.truth.on_ground && !wants_up {
             let since = *self.landed_since_s.get_or_insert(inp.now_s);
             let idle = inp.now_s - since;
