@@ -13,25 +13,13 @@ use std::time::Duration;
 
 use aircap_tests::{ChildGuard, bin_path, workspace_root};
 use aircap_transport::free_loopback_port;
-use companion_support::free_mavlink_base;
+use companion_support::{GcsCli, free_mavlink_base, hil_companion_config, spawn_companions};
 
 const MEDIAN_ERROR_BOUND_M: f64 = 1.0;
 
-fn companion_config(dir: &std::path::Path, i: u16, mav_port: u16, listen: u16, hub: u16) -> std::path::PathBuf {
-    let name = format!("companion/config/hil-mav{i}.toml");
-    let mut text = std::fs::read_to_string(workspace_root().join(&name)).unwrap();
-    let listen_default = format!("tcp/127.0.0.1:745{}", i);
-    let replace = [
-        (
-            format!("udpout:127.0.0.1:{}", 14550 + 10 * (i - 1)),
-            format!("udpout:127.0.0.1:{mav_port}"),
-        ),
-        (listen_default, format!("tcp/127.0.0.1:{listen}")),
-        ("tcp/127.0.0.1:7447".to_string(), format!("tcp/127.0.0.1:{hub}")),
-        (
-            "dir = \"recordings\"".to_string(),
-            format!("dir = {:?}", dir.join("rec").display().to_string()),
-        ),
+/// The test's changes to the hil companion configs (beyond `hil_companion_config`'s).
+fn config_extra(i: u16) -> Vec<(String, String)> {
+    vec![
         // 320×240 frames (the hil renders them with --camera-size): the same 70° camera.
         (
             "width_px = 640, height_px = 480, fx_px = 456.96, fy_px = 456.96, cx_px = 320.0, cy_px = 240.0".to_string(),
@@ -41,20 +29,7 @@ fn companion_config(dir: &std::path::Path, i: u16, mav_port: u16, listen: u16, h
             "detector = { kind = \"onnx\", model = \"detectors/ssd_mobilenetv2_oidv4.toml\", threads = 1 }".to_string(),
             format!("detector = {{ kind = \"sim\", seed = {i} }}"),
         ),
-        // No ground-station heartbeats between CLI calls: keep the network failsafe out.
-        ("network_hold_s = 5.0".to_string(), "network_hold_s = 600.0".to_string()),
-        (
-            "network_land_s = 20.0".to_string(),
-            "network_land_s = 1200.0".to_string(),
-        ),
-    ];
-    for (a, b) in &replace {
-        assert!(text.contains(a.as_str()), "{name} has no {a:?}");
-        text = text.replace(a.as_str(), b);
-    }
-    let p = dir.join(format!("mav{i}.toml"));
-    std::fs::write(&p, text).unwrap();
-    p
+    ]
 }
 
 #[test]
@@ -72,48 +47,26 @@ fn three_companion_processes_track_the_walking_person() {
         .stderr(Stdio::null());
     let _hil = ChildGuard::spawn("aircap-hil", &mut hil_cmd).unwrap();
     std::thread::sleep(Duration::from_millis(1500));
-    let mut companions = Vec::new();
-    for i in 1..=3u16 {
-        let cfg = companion_config(dir.path(), i, base + 10 * (i - 1), free_loopback_port(), hub);
-        companions.push(
-            ChildGuard::spawn(
-                "aircap-companion",
-                Command::new(bin_path("aircap-companion").unwrap())
-                    .arg("--config")
-                    .arg(&cfg)
-                    .env("RUST_LOG", "warn,zenoh=error")
-                    .stdout(Stdio::null())
-                    .stderr(Stdio::inherit()),
+    let configs: Vec<_> = (1..=3u16)
+        .map(|i| {
+            let port = base + 10 * (i - 1);
+            hil_companion_config(
+                dir.path(),
+                i,
+                port,
+                free_loopback_port(),
+                hub,
+                &dir.path().join("rec"),
+                &config_extra(i),
             )
-            .unwrap(),
-        );
-    }
-    let connect = format!("tcp/127.0.0.1:{hub}");
-    let gcs = |args: &[&str]| {
-        let out = Command::new(bin_path("aircap-gcs").unwrap())
-            .args(["--fleet", "aircap", "--connect", &connect])
-            .args(args)
-            .stderr(Stdio::inherit())
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).to_string();
-        eprintln!("aircap-gcs {}: {}", args.join(" "), text.trim());
-        (out.status.success(), text)
-    };
+        })
+        .collect();
+    let _companions = spawn_companions(&configs);
+    let cli = GcsCli::new(hub);
+    let gcs = |args: &[&str]| cli.run(args);
+    let connect = cli.connect.clone();
     // The three companions answer through the hub.
-    let t0 = std::time::Instant::now();
-    while gcs(&["status", "--duration-s", "1"])
-        .1
-        .lines()
-        .filter(|l| l.starts_with("mav"))
-        .count()
-        < 3
-    {
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "the companions never all reported"
-        );
-    }
+    cli.wait_for_companions(3, Duration::from_secs(60));
     let (ok, text) = gcs(&["cmd", "takeoff", "8", "--timeout-s", "90", "--wait", "completed"]);
     assert!(ok && text.matches("Completed").count() == 3, "takeoff: {text}");
     let (ok, text) = gcs(&["cmd", "follow"]);

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use aircap_tests::{ChildGuard, bin_path, workspace_root};
 use aircap_transport::free_loopback_port;
-use companion_support::free_mavlink_base;
+use companion_support::{GcsCli, free_mavlink_base, hil_companion_config, spawn_companions};
 
 /// Bounds (metres) on the main fit (sequence mode, Step 2 cameras refined, no ground term).
 /// Measured on this 2-core machine under load (the hil rendered 3–7 frames/s per camera):
@@ -25,35 +25,6 @@ const MPJPE_BOUND_M: f64 = 0.30;
 const PA_MPJPE_BOUND_M: f64 = 0.18;
 const ROOT_BOUND_M: f64 = 0.8;
 const CAPTURE_S: u64 = 20;
-
-fn companion_config(dir: &Path, i: u16, mav_port: u16, listen: u16, hub: u16) -> PathBuf {
-    let name = format!("companion/config/hil-mav{i}.toml");
-    let mut text = std::fs::read_to_string(workspace_root().join(&name)).unwrap();
-    let replace = [
-        (
-            format!("udpout:127.0.0.1:{}", 14550 + 10 * (i - 1)),
-            format!("udpout:127.0.0.1:{mav_port}"),
-        ),
-        (format!("tcp/127.0.0.1:745{i}"), format!("tcp/127.0.0.1:{listen}")),
-        ("tcp/127.0.0.1:7447".to_string(), format!("tcp/127.0.0.1:{hub}")),
-        (
-            "dir = \"recordings\"".to_string(),
-            format!("dir = {:?}", dir.join("session").display().to_string()),
-        ),
-        ("network_hold_s = 5.0".to_string(), "network_hold_s = 600.0".to_string()),
-        (
-            "network_land_s = 20.0".to_string(),
-            "network_land_s = 1200.0".to_string(),
-        ),
-    ];
-    for (a, b) in &replace {
-        assert!(text.contains(a.as_str()), "{name} has no {a:?}");
-        text = text.replace(a.as_str(), b);
-    }
-    let p = dir.join(format!("mav{i}.toml"));
-    std::fs::write(&p, text).unwrap();
-    p
-}
 
 fn f(v: &serde_json::Value, path: &[&str]) -> f64 {
     let mut x = v;
@@ -90,48 +61,23 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
         .stderr(std::fs::File::create(dir.path().join("hil.log")).unwrap());
     let mut hil = ChildGuard::spawn("aircap-hil", &mut hil_cmd).unwrap();
     std::thread::sleep(Duration::from_millis(1500));
-    let mut companions = Vec::new();
-    for i in 1..=3u16 {
-        let cfg = companion_config(dir.path(), i, base + 10 * (i - 1), free_loopback_port(), hub);
-        companions.push(
-            ChildGuard::spawn(
-                "aircap-companion",
-                Command::new(bin_path("aircap-companion").unwrap())
-                    .current_dir(workspace_root())
-                    .arg("--config")
-                    .arg(&cfg)
-                    .env("RUST_LOG", "warn,zenoh=error")
-                    .stdout(Stdio::null())
-                    .stderr(Stdio::inherit()),
+    let configs: Vec<_> = (1..=3u16)
+        .map(|i| {
+            hil_companion_config(
+                dir.path(),
+                i,
+                base + 10 * (i - 1),
+                free_loopback_port(),
+                hub,
+                &session,
+                &[],
             )
-            .unwrap(),
-        );
-    }
-    let connect = format!("tcp/127.0.0.1:{hub}");
-    let gcs = |args: &[&str]| {
-        let out = Command::new(bin_path("aircap-gcs").unwrap())
-            .args(["--fleet", "aircap", "--connect", &connect])
-            .args(args)
-            .stderr(Stdio::inherit())
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).to_string();
-        eprintln!("aircap-gcs {}: {}", args.join(" "), text.trim());
-        (out.status.success(), text)
-    };
-    let t0 = Instant::now();
-    while gcs(&["status", "--duration-s", "1"])
-        .1
-        .lines()
-        .filter(|l| l.starts_with("mav"))
-        .count()
-        < 3
-    {
-        assert!(
-            t0.elapsed() < Duration::from_secs(90),
-            "the companions never all reported"
-        );
-    }
+        })
+        .collect();
+    let companions = spawn_companions(&configs);
+    let cli = GcsCli::new(hub);
+    let gcs = |args: &[&str]| cli.run(args);
+    cli.wait_for_companions(3, Duration::from_secs(90));
     let (ok, text) = gcs(&["cmd", "record-start", "e2e"]);
     assert!(ok && text.matches("Completed").count() == 3, "record-start: {text}");
     let (ok, text) = gcs(&["cmd", "takeoff", "8", "--timeout-s", "90", "--wait", "completed"]);

@@ -45,14 +45,16 @@ pub fn mean(v: &[f64]) -> f64 {
     }
 }
 
-fn push(out: &mut TrackErrors, reference: &Reference, t: Timestamp, p: nalgebra::Vector3<f64>) {
-    match reference.at(t, MAX_REFERENCE_GAP_S) {
-        Some(truth) => {
-            let d = p - truth.root_enu_m;
+/// Adds the error of `p` at `t` against the reference root moved by `shift` (zero: the plain
+/// error); a time without a reference or a shift is counted unevaluated.
+fn push(out: &mut TrackErrors, reference: &Reference, t: Timestamp, p: Vector3<f64>, shift: Option<Vector3<f64>>) {
+    match (reference.at(t, MAX_REFERENCE_GAP_S), shift) {
+        (Some(truth), Some(shift)) => {
+            let d = p - (truth.root_enu_m + shift);
             out.errors_m.push(d.norm());
             out.horizontal_m.push(d.xy().norm());
         }
-        None => out.unevaluated += 1,
+        _ => out.unevaluated += 1,
     }
 }
 
@@ -60,23 +62,40 @@ fn push(out: &mut TrackErrors, reference: &Reference, t: Timestamp, p: nalgebra:
 pub fn online_errors(estimates: &[PersonEstimate], reference: &Reference) -> TrackErrors {
     let mut out = TrackErrors::default();
     for e in estimates.iter().filter(|e| e.status == TrackStatus::Tracking) {
-        push(&mut out, reference, e.stamp, nalgebra::Vector3::from(e.position_enu_m));
+        push(
+            &mut out,
+            reference,
+            e.stamp,
+            Vector3::from(e.position_enu_m),
+            Some(Vector3::zeros()),
+        );
     }
     out
 }
 
-/// Step 2 at every image time: the forward pass alone and the smoothed track.
-pub fn step2_errors(images: &[RefinedImage], reference: &Reference) -> (TrackErrors, TrackErrors) {
+/// Step 2 at every supported image time: the forward pass alone and the smoothed track, against
+/// the reference moved by `shift` at each time.
+fn step2_tracks(
+    images: &[RefinedImage],
+    reference: &Reference,
+    shift: impl Fn(Timestamp) -> Option<Vector3<f64>>,
+) -> (TrackErrors, TrackErrors) {
     let (mut f, mut s) = (TrackErrors::default(), TrackErrors::default());
     for im in images {
         if let (Some(a), Some(b)) = (&im.filtered, &im.smoothed)
             && a.supported
         {
-            push(&mut f, reference, im.stamp, a.position_enu_m);
-            push(&mut s, reference, im.stamp, b.position_enu_m);
+            let d = shift(im.stamp);
+            push(&mut f, reference, im.stamp, a.position_enu_m, d);
+            push(&mut s, reference, im.stamp, b.position_enu_m, d);
         }
     }
     (f, s)
+}
+
+/// Step 2 at every image time: the forward pass alone and the smoothed track.
+pub fn step2_errors(images: &[RefinedImage], reference: &Reference) -> (TrackErrors, TrackErrors) {
+    step2_tracks(images, reference, |_| Some(Vector3::zeros()))
 }
 
 /// Step 3: per fitted frame with a finite cost and a reference sample.
@@ -154,23 +173,7 @@ pub fn fleet_shift_enu_m(reference: &Reference, mavs: &[MavRecording], t: Timest
 
 /// Step 2's smoothed track against the truth moved by the fleet's common error.
 pub fn step2_errors_less_shift(images: &[RefinedImage], reference: &Reference, mavs: &[MavRecording]) -> TrackErrors {
-    let mut out = TrackErrors::default();
-    for im in images {
-        let (Some(s), Some(truth), Some(shift)) = (
-            &im.smoothed,
-            reference.at(im.stamp, MAX_REFERENCE_GAP_S),
-            fleet_shift_enu_m(reference, mavs, im.stamp),
-        ) else {
-            continue;
-        };
-        if !im.filtered.as_ref().is_some_and(|f| f.supported) {
-            continue;
-        }
-        let d = s.position_enu_m - (truth.root_enu_m + shift);
-        out.errors_m.push(d.norm());
-        out.horizontal_m.push(d.xy().norm());
-    }
-    out
+    step2_tracks(images, reference, |t| fleet_shift_enu_m(reference, mavs, t)).1
 }
 
 /// Step 3's root (pelvis) errors against the truth moved by the fleet's common error.

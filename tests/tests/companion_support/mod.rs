@@ -410,3 +410,105 @@ pub fn without_perception(config: &str) -> String {
     let rest = tail[1..].find("\n[").map(|j| &tail[j + 2..]).unwrap_or("");
     format!("{head}{rest}")
 }
+
+/// `companion/config/hil-mav<i>.toml` rewritten for a test: MAVLink to the hil at `mav_port`,
+/// Zenoh listening on `listen` and connected to the hub, recordings into `recordings_dir`, the
+/// network failsafe out of the way (no ground-station heartbeats between CLI calls), then the
+/// test's own `extra` replacements. Each replaced text must be in the file.
+pub fn hil_companion_config(
+    dir: &Path,
+    i: u16,
+    mav_port: u16,
+    listen: u16,
+    hub: u16,
+    recordings_dir: &Path,
+    extra: &[(String, String)],
+) -> PathBuf {
+    let name = format!("companion/config/hil-mav{i}.toml");
+    let mut text = std::fs::read_to_string(workspace_root().join(&name)).unwrap();
+    let common = [
+        (
+            format!("udpout:127.0.0.1:{}", 14550 + 10 * (i - 1)),
+            format!("udpout:127.0.0.1:{mav_port}"),
+        ),
+        (format!("tcp/127.0.0.1:745{i}"), format!("tcp/127.0.0.1:{listen}")),
+        ("tcp/127.0.0.1:7447".to_string(), format!("tcp/127.0.0.1:{hub}")),
+        (
+            "dir = \"recordings\"".to_string(),
+            format!("dir = {:?}", recordings_dir.display().to_string()),
+        ),
+        ("network_hold_s = 5.0".to_string(), "network_hold_s = 600.0".to_string()),
+        (
+            "network_land_s = 20.0".to_string(),
+            "network_land_s = 1200.0".to_string(),
+        ),
+    ];
+    for (a, b) in common.iter().chain(extra) {
+        assert!(text.contains(a.as_str()), "{name} has no {a:?}");
+        text = text.replace(a.as_str(), b);
+    }
+    let p = dir.join(format!("mav{i}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// One companion process per config (from the workspace root, warnings to the test's stderr).
+pub fn spawn_companions(configs: &[PathBuf]) -> Vec<ChildGuard> {
+    configs
+        .iter()
+        .map(|cfg| {
+            ChildGuard::spawn(
+                "aircap-companion",
+                Command::new(bin_path("aircap-companion").unwrap())
+                    .current_dir(workspace_root())
+                    .arg("--config")
+                    .arg(cfg)
+                    .env("RUST_LOG", "warn,zenoh=error")
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::inherit()),
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+/// `aircap-gcs` as a client of the hub on fleet `aircap`.
+pub struct GcsCli {
+    pub connect: String,
+}
+
+impl GcsCli {
+    pub fn new(hub: u16) -> Self {
+        GcsCli {
+            connect: format!("tcp/127.0.0.1:{hub}"),
+        }
+    }
+
+    /// Runs `aircap-gcs <args>`: (exit success, stdout), echoed to stderr.
+    pub fn run(&self, args: &[&str]) -> (bool, String) {
+        let out = Command::new(bin_path("aircap-gcs").unwrap())
+            .args(["--fleet", "aircap", "--connect", &self.connect])
+            .args(args)
+            .stderr(Stdio::inherit())
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        eprintln!("aircap-gcs {}: {}", args.join(" "), text.trim());
+        (out.status.success(), text)
+    }
+
+    /// Until `n` companions report in `aircap-gcs status`; fails after `timeout`.
+    pub fn wait_for_companions(&self, n: usize, timeout: Duration) {
+        let t0 = Instant::now();
+        while self
+            .run(&["status", "--duration-s", "1"])
+            .1
+            .lines()
+            .filter(|l| l.starts_with("mav"))
+            .count()
+            < n
+        {
+            assert!(t0.elapsed() < timeout, "the companions never all reported");
+        }
+    }
+}
