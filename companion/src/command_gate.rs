@@ -1,8 +1,9 @@
 //! The command receive path's shell: subscribes to this MAV's and the broadcast command keys,
-//! sorts each payload by kind before any check ([`crate::command_intake`]: Land/Abort/RTL
-//! lossless and first, ordinary traffic rate-limited per source and shed under a flood),
-//! checks each command ([`crate::command_auth`]), persists the replay counter, forwards
-//! accepted commands to the daemon and answers refusals with a `Rejected` ack. The
+//! verifies and sorts each payload in the callback ([`crate::command_intake`]: forgeries
+//! dropped unanswered, genuine Land/Abort/RTL lossless and first, ordinary traffic
+//! rate-limited per source and shed under a flood), checks each command again
+//! ([`crate::command_auth`]), persists the replay counter, forwards accepted commands to the
+//! daemon and answers refusals (never a bad signature) with a `Rejected` ack. The
 //! [`AckPublisher`] signs every ack with this MAV's key when `[command_auth]` is configured.
 //!
 //! Only accepted commands count as "network alive" for the failsafe: a stranger's forged
@@ -112,6 +113,8 @@ pub struct GateStats {
     pub undecodable: AtomicU64,
     /// Ordinary traffic shed before the checks (per-source rate limit, full ordinary lane).
     pub shed: AtomicU64,
+    /// Not signed by the ground station's key: dropped in the callback, never answered.
+    pub forged: AtomicU64,
 }
 
 struct Checked {
@@ -149,7 +152,7 @@ pub async fn spawn(
     let stats = Arc::new(GateStats::default());
     // The callback decodes and sorts (safety lane / ordinary lane, per-source rate limit);
     // the task below checks signatures in that order. No bounded channel in between.
-    let intake = Arc::new(Mutex::new(Intake::new(checked.is_some())));
+    let intake = Arc::new(Mutex::new(Intake::new(checked.as_ref().map(|c| c.checker.clone()))));
     let wake = Arc::new(tokio::sync::Notify::new());
     let started = std::time::Instant::now();
     let mut subscribers = Vec::new();
@@ -163,8 +166,16 @@ pub async fn spawn(
             .callback(move |sample: zenoh::sample::Sample| {
                 let message = decode_any(&sample.payload().to_bytes());
                 let now_s = started.elapsed().as_secs_f64();
-                match lock(&intake).push(channel, message, now_s) {
+                match lock(&intake).push(channel, message, now_s, wall_now()) {
                     Pushed::Safety | Pushed::Ordinary => {}
+                    Pushed::Duplicate | Pushed::NotForUs => return,
+                    Pushed::Forged => {
+                        let n = st.forged.fetch_add(1, Ordering::Relaxed) + 1;
+                        if n <= 5 || n.is_multiple_of(1000) {
+                            tracing::warn!(forged = n, "command not signed by the ground station key: dropped unanswered");
+                        }
+                        return;
+                    }
                     Pushed::ShedRate | Pushed::ShedFull => {
                         let n = st.shed.fetch_add(1, Ordering::Relaxed) + 1;
                         if n == 1 || n.is_multiple_of(1000) {
@@ -172,7 +183,7 @@ pub async fn spawn(
                         }
                     }
                     Pushed::SafetyOverflow => {
-                        tracing::error!("safety-command lane over {SAFETY_CAPACITY}: a forged flood? oldest dropped")
+                        tracing::error!("safety-command lane over {SAFETY_CAPACITY} (unsigned commands allowed: a flood?): oldest dropped")
                     }
                 }
                 wake.notify_one();
@@ -224,6 +235,16 @@ pub async fn spawn(
                         st.rejected.fetch_add(1, Ordering::Relaxed);
                         (None, None)
                     }
+                    // Never answered: a refusal signed by this MAV over a forger's (request,
+                    // counter) could be believed by the ground station (review s3). The
+                    // intake drops these already; this is the second line.
+                    Verdict::Reject {
+                        reason: Rejection::BadSignature { .. },
+                        ..
+                    } => {
+                        st.forged.fetch_add(1, Ordering::Relaxed);
+                        (None, None)
+                    }
                     Verdict::Reject {
                         request_id,
                         counter,
@@ -232,6 +253,7 @@ pub async fn spawn(
                     Verdict::Accept { command, counter } => match persist(&ch.counter_file, counter) {
                         Ok(()) => {
                             ch.checker.commit(counter);
+                            lock(&intake).commit(counter);
                             acks.remember(command.request_id, counter);
                             recent.push_back(command.request_id);
                             if recent.len() > 128 {

@@ -1,7 +1,7 @@
 //! Signed operator commands with real processes (`aircap-hil` + `aircap-companion` with
 //! `[command_auth]` + `aircap-gcs`), over loopback: the ground station's signed command is
-//! accepted and its ack verified; an unsigned command and one signed by another key are
-//! refused with the reason in the ack, and the companion does not act on them.
+//! accepted and its ack verified; an unsigned command is refused with the reason in the ack,
+//! one signed by another key is dropped unanswered, and the companion acts on neither.
 
 mod companion_support;
 
@@ -42,7 +42,8 @@ fn only_commands_signed_by_the_ground_station_key_are_obeyed() {
     );
     assert!(stdout(&out).contains("unsigned"), "{}", stdout(&out));
 
-    // Signed by a key the companion does not trust: refused.
+    // Signed by a key the companion does not trust: dropped unanswered (a refusal signed by
+    // the MAV over a forger's counter could be believed; review s3), never acted on.
     let out = rig.gcs(&[
         "--key-dir",
         &rogue_dir,
@@ -52,10 +53,10 @@ fn only_commands_signed_by_the_ground_station_key_are_obeyed() {
         "--mav",
         "1",
         "--timeout-s",
-        "10",
+        "5",
     ]);
     assert!(!out.status.success(), "a forged command was accepted: {}", stdout(&out));
-    assert!(stdout(&out).contains("bad signature"), "{}", stdout(&out));
+    assert!(stdout(&out).contains("mav1: no ack (timeout)"), "{}", stdout(&out));
     assert!(
         !rig.seen
             .lock()
