@@ -133,7 +133,11 @@ async fn expect_forgery_dropped(c: &mut Companion, forged_total: u64) {
         }
         tokio::time::sleep(Duration::from_millis(25)).await;
     }
-    assert_eq!(c.stats.forged.load(Ordering::Relaxed), forged_total, "the forgery was not counted");
+    assert_eq!(
+        c.stats.forged.load(Ordering::Relaxed),
+        forged_total,
+        "the forgery was not counted"
+    );
     assert!(c.rx.try_recv().is_err(), "a forged command reached the mission");
 }
 
@@ -374,7 +378,9 @@ fn signed_msg(
         issued: now(),
         kind,
     };
-    Ok(aircap_protocol::AnyMessage::SignedCommand(sign_command(key, "f", c, counter)))
+    Ok(aircap_protocol::AnyMessage::SignedCommand(sign_command(
+        key, "f", c, counter,
+    )))
 }
 
 /// B1, the intake alone (pure, time as data): 10 000 ordinary payloads per source in one
@@ -411,11 +417,21 @@ fn the_intake_serves_a_land_first_and_sheds_only_ordinary_traffic() {
         Pushed::ShedRate | Pushed::ShedFull
     ));
     assert_eq!(
-        intake.push(Channel::ThisMav, signed_msg(&gcs, 77_777, 20_001, CommandKind::Land), 1.0, now()),
+        intake.push(
+            Channel::ThisMav,
+            signed_msg(&gcs, 77_777, 20_001, CommandKind::Land),
+            1.0,
+            now()
+        ),
         Pushed::Safety
     );
     assert_eq!(
-        intake.push(Channel::Broadcast, signed_msg(&gcs, 77_778, 20_002, CommandKind::Abort), 1.0, now()),
+        intake.push(
+            Channel::Broadcast,
+            signed_msg(&gcs, 77_778, 20_002, CommandKind::Abort),
+            1.0,
+            now()
+        ),
         Pushed::Safety
     );
     let first = intake.pop().unwrap();
@@ -430,7 +446,12 @@ fn the_intake_serves_a_land_first_and_sheds_only_ordinary_traffic() {
     // After a quiet second the rate budget is back (the lane drained).
     while intake.pop().is_some() {}
     assert_eq!(
-        intake.push(Channel::ThisMav, signed_msg(&gcs, 5, 20_003, CommandKind::Hold), 3.0, now()),
+        intake.push(
+            Channel::ThisMav,
+            signed_msg(&gcs, 5, 20_003, CommandKind::Hold),
+            3.0,
+            now()
+        ),
         Pushed::Ordinary
     );
 }
@@ -449,10 +470,20 @@ fn forged_safety_commands_never_enter_the_safety_lane_nor_use_the_signed_budget(
     let gcs = SigningKey::from_seed(&[1; 32]).unwrap();
     let rogue = SigningKey::from_seed(&[9; 32]).unwrap();
     let mut intake = intake_with_auth(&gcs);
-    let kinds = [CommandKind::Land, CommandKind::Abort, CommandKind::ReturnToLaunch, CommandKind::Hold];
+    let kinds = [
+        CommandKind::Land,
+        CommandKind::Abort,
+        CommandKind::ReturnToLaunch,
+        CommandKind::Hold,
+    ];
     for k in 0..100_000u64 {
         let t = k as f64 * 1e-5;
-        let pushed = intake.push(Channel::ThisMav, signed_msg(&rogue, k, 1_000 + k, kinds[(k % 4) as usize].clone()), t, now());
+        let pushed = intake.push(
+            Channel::ThisMav,
+            signed_msg(&rogue, k, 1_000 + k, kinds[(k % 4) as usize].clone()),
+            t,
+            now(),
+        );
         assert_eq!(pushed, Pushed::Forged, "forgery {k}");
     }
     assert!(intake.is_empty(), "{} forgeries are waiting", intake.len());
@@ -489,7 +520,10 @@ fn replayed_genuine_lands_wait_once_and_are_ordinary_after_acceptance() {
     };
     assert_eq!(intake.push(Channel::ThisMav, copy(), 0.0, now()), Pushed::Safety);
     for k in 0..10_000 {
-        assert_eq!(intake.push(Channel::Broadcast, copy(), k as f64 * 1e-4, now()), Pushed::Duplicate);
+        assert_eq!(
+            intake.push(Channel::Broadcast, copy(), k as f64 * 1e-4, now()),
+            Pushed::Duplicate
+        );
     }
     assert_eq!(intake.len(), 1);
     assert!(intake.pop().is_some());
@@ -576,7 +610,11 @@ async fn a_genuine_land_after_fifty_thousand_forged_lands_is_delivered_and_no_fo
         "genuine Land after {FORGED} forged: delivered after {:.2} s, {sends} send(s); forged counted {forged}",
         started.elapsed().as_secs_f64()
     );
-    assert_eq!(got.map(|c| c.request_id), Some(999_999), "the genuine Land was not delivered");
+    assert_eq!(
+        got.map(|c| c.request_id),
+        Some(999_999),
+        "the genuine Land was not delivered"
+    );
     counter += 1;
     op.signed
         .put(&sign_command(&gcs, "f", cmd(1_000_001, now()), counter))
@@ -597,7 +635,11 @@ async fn a_genuine_land_after_fifty_thousand_forged_lands_is_delivered_and_no_fo
     // Every forgery that Zenoh delivered was counted and dropped (the publisher may drop
     // some under congestion; most arrive on loopback).
     assert!(forged > FORGED / 2, "forged counted {forged}");
-    assert_eq!(c.stats.rejected.load(Ordering::Relaxed), 0, "a forgery was refused with an ack");
+    assert_eq!(
+        c.stats.rejected.load(Ordering::Relaxed),
+        0,
+        "a forgery was refused with an ack"
+    );
     while let Some(a) = op.acks.try_recv() {
         assert!(
             !matches!(a.msg.ack.result, AckResult::Rejected { .. }),

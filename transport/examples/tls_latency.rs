@@ -74,6 +74,7 @@ async fn run(label: &str, secure: Option<&std::path::Path>, n: usize) {
                 Some(AccessControl {
                     fleet: "bench".into(),
                     mav_ids: vec![1, 2],
+                    generations: Default::default(),
                 }),
             ),
             ZenohEndpoints {

@@ -24,7 +24,7 @@ use aircap_protocol::MavId;
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
 use serde_json::{Value, json};
 
-use crate::certs::Member;
+use crate::certs::{Generations, Member, generation_of};
 
 /// Who publishes a topic for a node segment, or `None` when nobody may.
 pub fn publisher(node: Node, topic: Topic) -> Option<Member> {
@@ -69,8 +69,10 @@ pub fn allowed_puts(keys: &FleetKeys, mavs: &[MavId], member: Member) -> Vec<Str
     out
 }
 
-/// The `access_control` section for a fleet with these MAVs.
-pub fn access_control(keys: &FleetKeys, mavs: &[MavId]) -> Value {
+/// The `access_control` section for a fleet with these MAVs. A member is admitted only by
+/// the certificate name of its current generation (`generations`; absent: 1), so a
+/// re-issued member's old certificate gets nothing ([`crate::certs`]).
+pub fn access_control(keys: &FleetKeys, mavs: &[MavId], generations: &Generations) -> Value {
     let mut members: Vec<Member> = mavs.iter().map(|m| Member::Mav(*m)).collect();
     members.extend([Member::GroundStation, Member::Simulator, Member::Router]);
     let mut rules = vec![
@@ -94,7 +96,8 @@ pub fn access_control(keys: &FleetKeys, mavs: &[MavId]) -> Value {
     for m in &members {
         let cn = m.common_name();
         let puts = allowed_puts(keys, mavs, *m);
-        subjects.push(json!({ "id": cn, "cert_common_names": [cn] }));
+        let certificate = m.certificate_name(generation_of(generations, *m));
+        subjects.push(json!({ "id": cn, "cert_common_names": [certificate] }));
         let mut policy_rules = vec!["read-fleet".to_string(), "subscribe-fleet".to_string()];
         if !puts.is_empty() {
             let id = format!("put-{cn}");
@@ -159,7 +162,7 @@ mod tests {
         for t in Topic::ALL {
             assert!(publisher(Node::Mav(MavId(1)), t).is_some(), "{t:?}");
         }
-        let acl = access_control(&k, &mavs);
+        let acl = access_control(&k, &mavs, &Generations::new());
         assert_eq!(acl["default_permission"], "deny");
         assert_eq!(acl["subjects"].as_array().unwrap().len(), 5);
     }
@@ -168,7 +171,10 @@ mod tests {
     fn the_policy_is_a_valid_zenoh_config() {
         let k = FleetKeys::new("f").unwrap();
         let mut c = zenoh::Config::default();
-        c.insert_json5("access_control", &access_control(&k, &[MavId(1), MavId(2)]).to_string())
-            .unwrap();
+        c.insert_json5(
+            "access_control",
+            &access_control(&k, &[MavId(1), MavId(2)], &Generations::new()).to_string(),
+        )
+        .unwrap();
     }
 }

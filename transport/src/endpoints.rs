@@ -93,6 +93,10 @@ pub struct TlsFiles {
 pub struct AccessControl {
     pub fleet: String,
     pub mav_ids: Vec<u16>,
+    /// Current certificate generation per re-issued member (`{ mav2 = 2 }`): older
+    /// certificates of that member are refused everything (revocation, [`crate::certs`]).
+    #[serde(default)]
+    pub generations: crate::certs::Generations,
 }
 
 impl ZenohEndpoints {
@@ -209,6 +213,14 @@ impl ZenohEndpoints {
                 reason: "access control binds to certificate names: it needs [zenoh.tls]".into(),
             });
         }
+        if let Some(a) = &self.access_control
+            && let Some(bad) = a.generations.keys().find(|k| crate::certs::Member::parse(k).is_none())
+        {
+            return Err(TransportError::Config {
+                key: "access_control.generations".into(),
+                reason: format!("{bad:?} is not a member (mav<N>, gcs, hil, router)"),
+            });
+        }
         if self.listen.is_empty() && self.connect.is_empty() && !self.multicast_scouting {
             return Err(TransportError::BadEndpoint {
                 endpoint: String::new(),
@@ -286,7 +298,7 @@ impl ZenohEndpoints {
             set(
                 &mut c,
                 "access_control",
-                crate::acl::access_control(&keys, &mavs).to_string(),
+                crate::acl::access_control(&keys, &mavs, &a.generations).to_string(),
             )?;
         }
         Ok(c)
@@ -357,6 +369,22 @@ mod tests {
         }
         let lonely = ZenohEndpoints::loopback(0, &[]);
         assert!(lonely.validate().is_err());
+        let tls = TlsFiles {
+            ca_certificate: "ca.pem".into(),
+            certificate: "mav1.pem".into(),
+            private_key: "mav1.key".into(),
+            verify_name_on_connect: true,
+        };
+        let acl = AccessControl {
+            fleet: "f".into(),
+            mav_ids: vec![1],
+            generations: [("drone7".to_string(), 2)].into(),
+        };
+        let e = ZenohEndpoints::loopback_tls(7447, &[], tls, Some(acl))
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("access_control.generations") && e.contains("drone7"), "{e}");
         let field = ZenohEndpoints {
             listen: vec!["tcp/0.0.0.0:7447".into()],
             ..ZenohEndpoints::loopback(0, &[])

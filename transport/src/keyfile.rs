@@ -78,11 +78,51 @@ pub fn load_public_key(path: &Path) -> Result<PublicKey, KeyFileError> {
     PublicKey::from_bytes(&b).map_err(|e| bad(path, e.to_string()))
 }
 
-/// Create a fresh key pair `dir/NAME.{key,pub}` from the OS random source; never overwrites.
-pub fn generate_key_pair(dir: &Path, name: &str) -> Result<PublicKey, KeyFileError> {
-    use ring::rand::SecureRandom;
+fn write_new(p: &Path, text: String, mode: u32) -> Result<(), KeyFileError> {
     use std::io::Write;
     use std::os::unix::fs::OpenOptionsExt;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(mode)
+        .open(p)
+        .map_err(|e| match e.kind() {
+            std::io::ErrorKind::AlreadyExists => KeyFileError::Exists { path: p.to_path_buf() },
+            _ => bad(p, e.to_string()),
+        })?;
+    f.write_all(text.as_bytes())
+        .and_then(|_| f.sync_all())
+        .map_err(|e| bad(p, e.to_string()))
+}
+
+fn random_32(path: &Path) -> Result<[u8; 32], KeyFileError> {
+    use ring::rand::SecureRandom;
+    let mut out = [0u8; 32];
+    ring::rand::SystemRandom::new()
+        .fill(&mut out)
+        .map_err(|_| bad(path, "the OS random source failed"))?;
+    Ok(out)
+}
+
+/// Create a fresh 32-byte secret file (64 hex digits, 0600; the MAVLink signing key) from the
+/// OS random source; never overwrites. [`load_secret_32`] reads it back.
+pub fn generate_secret_32(path: &Path) -> Result<(), KeyFileError> {
+    if path.exists() {
+        return Err(KeyFileError::Exists {
+            path: path.to_path_buf(),
+        });
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| bad(dir, e.to_string()))?;
+    }
+    let mut secret = random_32(path)?;
+    let r = write_new(path, format!("{}\n", hex_encode(&secret)), 0o600);
+    secret.fill(0);
+    r
+}
+
+/// Create a fresh key pair `dir/NAME.{key,pub}` from the OS random source; never overwrites.
+pub fn generate_key_pair(dir: &Path, name: &str) -> Result<PublicKey, KeyFileError> {
     let (key_path, pub_path) = key_paths(dir, name);
     for p in [&key_path, &pub_path] {
         if p.exists() {
@@ -90,26 +130,12 @@ pub fn generate_key_pair(dir: &Path, name: &str) -> Result<PublicKey, KeyFileErr
         }
     }
     std::fs::create_dir_all(dir).map_err(|e| bad(dir, e.to_string()))?;
-    let mut seed = [0u8; SEED_LEN];
-    ring::rand::SystemRandom::new()
-        .fill(&mut seed)
-        .map_err(|_| bad(&key_path, "the OS random source failed"))?;
+    let mut seed: [u8; SEED_LEN] = random_32(&key_path)?;
     let key = SigningKey::from_seed(&seed).map_err(|e| bad(&key_path, e.to_string()))?;
-    let write = |p: &Path, text: String, mode: u32| -> Result<(), KeyFileError> {
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .mode(mode)
-            .open(p)
-            .map_err(|e| bad(p, e.to_string()))?;
-        f.write_all(text.as_bytes())
-            .and_then(|_| f.sync_all())
-            .map_err(|e| bad(p, e.to_string()))
-    };
-    write(&key_path, format!("{}\n", hex_encode(&seed)), 0o600)?;
+    write_new(&key_path, format!("{}\n", hex_encode(&seed)), 0o600)?;
     seed.fill(0);
     let public = key.public_key();
-    write(&pub_path, format!("{}\n", hex_encode(public.as_bytes())), 0o644)?;
+    write_new(&pub_path, format!("{}\n", hex_encode(public.as_bytes())), 0o644)?;
     Ok(public)
 }
 
@@ -117,6 +143,23 @@ pub fn generate_key_pair(dir: &Path, name: &str) -> Result<PublicKey, KeyFileErr
 mod tests {
     use super::*;
     use std::os::unix::fs::PermissionsExt;
+
+    #[test]
+    fn a_generated_mavlink_key_loads_and_is_never_overwritten() {
+        let dir = std::env::temp_dir().join(format!("aircap-secret-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let p = dir.join("mavlink-mav1.key");
+        generate_secret_32(&p).unwrap();
+        assert_eq!(std::fs::metadata(&p).unwrap().permissions().mode() & 0o777, 0o600);
+        let a = load_secret_32(&p).unwrap();
+        assert_ne!(a, [0u8; 32]);
+        assert!(matches!(generate_secret_32(&p), Err(KeyFileError::Exists { .. })));
+        assert_eq!(load_secret_32(&p).unwrap(), a, "unchanged");
+        let q = dir.join("mavlink-mav2.key");
+        generate_secret_32(&q).unwrap();
+        assert_ne!(load_secret_32(&q).unwrap(), a, "fresh randomness per key");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn generated_pairs_load_and_match_and_open_files_are_refused() {

@@ -12,7 +12,9 @@ use std::time::Duration;
 
 use aircap_protocol::MavId;
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
-use aircap_transport::certs::{Member, create_fleet_ca, create_member_certificate, member_files};
+use aircap_transport::certs::{
+    Member, create_fleet_ca, create_member_certificate, member_files, read_generations, reissue_member_certificate,
+};
 use aircap_transport::{AccessControl, SessionMode, TlsFiles, ZenohEndpoints, free_loopback_port, open_session};
 
 fn tls_of(dir: &Path, m: Member) -> TlsFiles {
@@ -106,6 +108,7 @@ async fn only_certified_members_join_and_each_publishes_only_its_own_keys() {
         Some(AccessControl {
             fleet: "f".into(),
             mav_ids: vec![1, 2],
+            generations: Default::default(),
         }),
     );
     let hub = open_session(&hub_ep).await.expect("hub with TLS and ACL opens");
@@ -219,6 +222,113 @@ async fn only_certified_members_join_and_each_publishes_only_its_own_keys() {
     .await;
     wait_for(&seen, &keys.mav(MavId(2), Topic::State), "mav2-state", "mav2 state").await;
     for s in [mav2, gcs, mav1, hub] {
+        s.close().await.unwrap();
+    }
+}
+
+/// Revocation by generation: MAV 2's certificate is re-issued (a stolen vehicle). With the
+/// hub's ACL naming generation 2, the old certificate still joins (same CA) but can publish
+/// nothing, not even under `mav2/`, and receives nothing; the new one publishes as before.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_reissued_members_old_certificate_can_neither_publish_nor_receive() {
+    let tmp = tempfile::tempdir().unwrap();
+    let keys = FleetKeys::new("f").unwrap();
+    let m2 = Member::Mav(MavId(2));
+    let dir = fleet_dir(
+        tmp.path(),
+        "ours",
+        "f",
+        &[Member::Router, Member::GroundStation, Member::Mav(MavId(1)), m2],
+    );
+    // Keep the stolen pair, then re-issue.
+    let stolen_dir = tmp.path().join("stolen");
+    std::fs::create_dir_all(&stolen_dir).unwrap();
+    for f in ["ca.pem", "mav2.pem", "mav2.key"] {
+        std::fs::copy(dir.join(f), stolen_dir.join(f)).unwrap();
+    }
+    let (_, generation) = reissue_member_certificate(&dir, m2, &["127.0.0.1".into()]).unwrap();
+    assert_eq!(generation, 2);
+    let generations = read_generations(&dir).unwrap();
+
+    let port = free_loopback_port();
+    let hub = open_session(&ZenohEndpoints::loopback_tls(
+        port,
+        &[],
+        tls_of(&dir, Member::Router),
+        Some(AccessControl {
+            fleet: "f".into(),
+            mav_ids: vec![1, 2],
+            generations,
+        }),
+    ))
+    .await
+    .expect("hub opens");
+    let mav1 = open_session(&client(port, tls_of(&dir, Member::Mav(MavId(1)))))
+        .await
+        .expect("mav1 joins");
+    let (_sub1, seen_by_mav1) = listen_all(&mav1, &keys).await;
+
+    // The stolen certificate: the TLS handshake may succeed (same CA), the ACL admits nothing.
+    let stolen = open_session(&client(port, tls_of(&stolen_dir, m2))).await;
+    let stolen_seen = match &stolen {
+        Ok(s) => {
+            let (sub, seen) = listen_all(s, &keys).await;
+            for _ in 0..5 {
+                s.put(keys.mav(MavId(2), Topic::State).as_str(), "stolen-state")
+                    .await
+                    .unwrap();
+                s.put(keys.key(Node::AllMavs, Topic::Cmd).as_str(), "stolen-cmd")
+                    .await
+                    .unwrap();
+            }
+            Some((sub, seen))
+        }
+        Err(_) => None,
+    };
+    // The re-issued certificate publishes MAV 2's state; the ground station commands. Order
+    // on each link shows what would have arrived: the markers come after the stolen puts.
+    let mav2 = open_session(&client(port, tls_of(&dir, m2)))
+        .await
+        .expect("re-issued mav2 joins");
+    put_then_marker(
+        &mav2,
+        &seen_by_mav1,
+        &[],
+        (keys.mav(MavId(2), Topic::State), "mav2-g2-state"),
+        "re-issued mav2 state",
+    )
+    .await;
+    let gcs = open_session(&client(port, tls_of(&dir, Member::GroundStation)))
+        .await
+        .expect("gcs joins");
+    put_then_marker(
+        &gcs,
+        &seen_by_mav1,
+        &[],
+        (keys.mav(MavId(1), Topic::Cmd), "gcs-cmd"),
+        "gcs command",
+    )
+    .await;
+    let got = seen_by_mav1.lock().unwrap().clone();
+    for v in ["stolen-state", "stolen-cmd"] {
+        assert!(
+            !got.iter().any(|(_, b)| b == v),
+            "{v} from the revoked certificate arrived: {got:?}"
+        );
+    }
+    if let Some((_sub, seen)) = &stolen_seen {
+        // (Its own puts reach its own subscriber locally.)
+        let seen = seen.lock().unwrap();
+        let fleet: Vec<_> = seen.iter().filter(|(_, b)| !b.starts_with("stolen-")).collect();
+        assert!(
+            fleet.is_empty(),
+            "the revoked certificate received fleet traffic: {fleet:?}"
+        );
+    }
+    for s in [mav2, gcs, mav1, hub] {
+        s.close().await.unwrap();
+    }
+    if let Ok(s) = stolen {
         s.close().await.unwrap();
     }
 }

@@ -67,12 +67,19 @@ enum What {
         #[arg(long, default_value_t = 2.0)]
         duration_s: f64,
     },
-    /// Create Ed25519 key pairs for signed commands: gcs and one per MAV (never overwrites).
+    /// Create Ed25519 key pairs for signed commands: gcs and one per MAV (never overwrites);
+    /// with `--mavlink`, also one MAVLink 2 signing key per MAV (`mavlink-mav<N>.key`, 0600).
     Keys {
         #[arg(long)]
         dir: PathBuf,
         #[arg(long)]
         mav: Vec<u16>,
+        /// Also create each MAV's MAVLink signing key (companion ↔ autopilot link).
+        #[arg(long)]
+        mavlink: bool,
+        /// Only the MAVLink keys (no Ed25519 pairs).
+        #[arg(long, requires = "mavlink")]
+        mavlink_only: bool,
     },
     /// Create the fleet CA (when DIR has none) and certificates for gcs, hil, router and MAVs.
     Certs {
@@ -83,6 +90,10 @@ enum What {
         /// Addresses/host names the members listen on (certificate alternative names).
         #[arg(long)]
         host: Vec<String>,
+        /// Revoke these members' certificates and issue the next generation (`mav2`, `gcs`…):
+        /// the old pair moves to DIR/revoked/, DIR/generations.json records the generation.
+        #[arg(long)]
+        reissue: Vec<String>,
     },
     /// Print the Zenoh access-control policy for these MAVs (`--json`: the config section).
     Acl {
@@ -90,6 +101,9 @@ enum What {
         mav: Vec<u16>,
         #[arg(long)]
         json: bool,
+        /// Fleet certificate directory whose generations.json names re-issued members.
+        #[arg(long)]
+        tls_dir: Option<PathBuf>,
     },
 }
 
@@ -161,16 +175,68 @@ fn main() -> ExitCode {
 fn offline(keys: &FleetKeys, what: &What) -> anyhow::Result<Option<bool>> {
     use aircap_transport::certs::{Member, create_fleet_ca, create_member_certificate};
     match what {
-        What::Keys { dir, mav } => {
-            let mut names = vec!["gcs".to_string()];
-            names.extend(mav.iter().map(|m| format!("mav{m}")));
-            for n in names {
-                let pk = aircap_transport::keyfile::generate_key_pair(dir, &n)?;
-                println!("{n}: {}/{n}.key (0600), {n}.pub {}", dir.display(), pk.fingerprint());
+        What::Keys {
+            dir,
+            mav,
+            mavlink,
+            mavlink_only,
+        } => {
+            if !mavlink_only {
+                let mut names = vec!["gcs".to_string()];
+                names.extend(mav.iter().map(|m| format!("mav{m}")));
+                for n in names {
+                    let pk = aircap_transport::keyfile::generate_key_pair(dir, &n)?;
+                    println!("{n}: {}/{n}.key (0600), {n}.pub {}", dir.display(), pk.fingerprint());
+                }
+            }
+            if *mavlink {
+                for m in mav {
+                    let path = dir.join(format!("mavlink-mav{m}.key"));
+                    aircap_transport::keyfile::generate_secret_32(&path)?;
+                    println!(
+                        "mav{m} MAVLink signing key: {} (0600; [autopilot.signing] key_file, and the same key in the autopilot)",
+                        path.display()
+                    );
+                }
             }
             Ok(Some(true))
         }
-        What::Certs { dir, mav, host } => {
+        What::Certs {
+            dir,
+            mav,
+            host,
+            reissue,
+        } => {
+            if !reissue.is_empty() {
+                use aircap_transport::certs::{read_generations, reissue_member_certificate};
+                let members = reissue
+                    .iter()
+                    .map(|r| {
+                        Member::parse(r)
+                            .ok_or_else(|| anyhow::anyhow!("--reissue {r:?}: not a member (mav<N>, gcs, hil, router)"))
+                    })
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                for m in members {
+                    let (f, g) = reissue_member_certificate(dir, m, host)?;
+                    println!(
+                        "{}: generation {g}: {} + {} (the old pair is in {}/revoked/)",
+                        m.common_name(),
+                        f.certificate.display(),
+                        f.private_key.display(),
+                        dir.display()
+                    );
+                }
+                let g = read_generations(dir)?;
+                let line = g
+                    .iter()
+                    .map(|(k, v)| format!("{k} = {v}"))
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                println!(
+                    "every member's [zenoh.access_control] must now say: generations = {{ {line} }} (restart them)"
+                );
+                return Ok(Some(true));
+            }
             if !dir.join("ca.pem").exists() {
                 create_fleet_ca(dir, keys.fleet())?;
                 println!(
@@ -191,10 +257,14 @@ fn offline(keys: &FleetKeys, what: &What) -> anyhow::Result<Option<bool>> {
             }
             Ok(Some(true))
         }
-        What::Acl { mav, json } => {
+        What::Acl { mav, json, tls_dir } => {
             let mavs: Vec<MavId> = mav.iter().map(|m| MavId(*m)).collect();
+            let generations = match tls_dir {
+                Some(d) => aircap_transport::certs::read_generations(d)?,
+                None => Default::default(),
+            };
             if *json {
-                println!("{:#}", aircap_transport::acl::access_control(keys, &mavs));
+                println!("{:#}", aircap_transport::acl::access_control(keys, &mavs, &generations));
             } else {
                 print!("{}", aircap_transport::acl::describe(keys, &mavs));
             }
