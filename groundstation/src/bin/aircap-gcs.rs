@@ -99,11 +99,9 @@ enum What {
     Acl {
         #[arg(long)]
         mav: Vec<u16>,
+        /// (With `--tls-dir D`: D/generations.json names re-issued members.)
         #[arg(long)]
         json: bool,
-        /// Fleet certificate directory whose generations.json names re-issued members.
-        #[arg(long)]
-        tls_dir: Option<PathBuf>,
     },
 }
 
@@ -172,7 +170,7 @@ fn main() -> ExitCode {
 }
 
 /// The offline subcommands (no Zenoh session); `None` when `what` needs the network.
-fn offline(keys: &FleetKeys, what: &What) -> anyhow::Result<Option<bool>> {
+fn offline(keys: &FleetKeys, what: &What, tls_dir: Option<&std::path::Path>) -> anyhow::Result<Option<bool>> {
     use aircap_transport::certs::{Member, create_fleet_ca, create_member_certificate};
     match what {
         What::Keys {
@@ -257,7 +255,7 @@ fn offline(keys: &FleetKeys, what: &What) -> anyhow::Result<Option<bool>> {
             }
             Ok(Some(true))
         }
-        What::Acl { mav, json, tls_dir } => {
+        What::Acl { mav, json } => {
             let mavs: Vec<MavId> = mav.iter().map(|m| MavId(*m)).collect();
             let generations = match tls_dir {
                 Some(d) => aircap_transport::certs::read_generations(d)?,
@@ -276,7 +274,7 @@ fn offline(keys: &FleetKeys, what: &What) -> anyhow::Result<Option<bool>> {
 
 async fn run(args: Args) -> anyhow::Result<bool> {
     let keys = FleetKeys::new(&args.fleet)?;
-    if let Some(done) = offline(&keys, &args.what)? {
+    if let Some(done) = offline(&keys, &args.what, args.tls_dir.as_deref())? {
         return Ok(done);
     }
     // A client attached to one router (the hil hub or any companion): routers relay to the
