@@ -7,6 +7,9 @@
 //! takes them from the wall clock, so we persist the last one used and refuse to start the
 //! link when the clock is behind it (a companion without RTC that booted in 1970 would
 //! otherwise be rejected by the autopilot, or, worse, replay a window of old timestamps).
+//! The timestamp is persisted at each link start and then every
+//! [`TIMESTAMP_PERSIST_INTERVAL_S`] while the process runs, so a restart knows the last one
+//! used to within that interval.
 
 use std::path::{Path, PathBuf};
 
@@ -74,6 +77,36 @@ pub fn check_and_persist_timestamp(path: &Path, now_ts: u64) -> Result<(), Signi
     aircap_transport::durable::write_counter(path, now_ts).map_err(|e| SigningSetupError::Timestamp(e.to_string()))
 }
 
+/// How often the signing timestamp is persisted while the link runs.
+pub const TIMESTAMP_PERSIST_INTERVAL_S: u64 = 10;
+
+/// Persist the signing timestamp every [`TIMESTAMP_PERSIST_INTERVAL_S`] (one thread per file
+/// for the life of the process; link restarts reuse it). A clock that went behind the
+/// persisted value is logged, not persisted over.
+fn keep_timestamp_persisted(path: &Path) {
+    use std::sync::{Mutex, OnceLock};
+    static KEPT: OnceLock<Mutex<std::collections::HashSet<PathBuf>>> = OnceLock::new();
+    let kept = KEPT.get_or_init(Default::default);
+    let mut kept = kept.lock().unwrap_or_else(|p| p.into_inner());
+    if !kept.insert(path.to_path_buf()) {
+        return;
+    }
+    let path = path.to_path_buf();
+    let spawned = std::thread::Builder::new()
+        .name("mavlink-timestamp".into())
+        .spawn(move || {
+            loop {
+                std::thread::sleep(std::time::Duration::from_secs(TIMESTAMP_PERSIST_INTERVAL_S));
+                if let Err(e) = check_and_persist_timestamp(&path, mavlink_timestamp(now_unix_us())) {
+                    tracing::error!(path = %path.display(), "MAVLink signing timestamp not persisted: {e}");
+                }
+            }
+        });
+    if let Err(e) = spawned {
+        tracing::error!("cannot start the MAVLink timestamp keeper: {e}");
+    }
+}
+
 /// The key and the crate's signing config, after the timestamp check.
 pub fn prepare(cfg: &MavlinkSigningConfig) -> Result<([u8; 32], mavlink::SigningConfig), SigningSetupError> {
     let key = aircap_transport::keyfile::load_secret_32(&cfg.key_file)?;
@@ -93,6 +126,7 @@ pub fn configure(
     use mavlink::AsyncMavConnection;
     let Some(s) = &cfg.signing else { return Ok(None) };
     let (key, sc) = prepare(s)?;
+    keep_timestamp_persisted(&s.timestamp_file);
     conn.setup_signing(Some(sc));
     Ok(s.send_setup_signing
         .then(|| setup_signing_message(key, cfg.system_id, 1)))
