@@ -116,6 +116,12 @@ impl CommandChecker {
     }
 
     pub fn check(&self, signed: &SignedCommand, now: Timestamp) -> Verdict {
+        self.check_against(signed, now, self.last_counter)
+    }
+
+    /// [`Self::check`] against a given highest accepted counter (the intake's pre-check runs
+    /// on another thread than the checker, with the counter shared atomically).
+    pub fn check_against(&self, signed: &SignedCommand, now: Timestamp, last_counter: u64) -> Verdict {
         let reject = |reason| Verdict::Reject {
             request_id: signed.command.request_id,
             counter: signed.counter,
@@ -143,10 +149,10 @@ impl CommandChecker {
                 max_s: self.max_future_s,
             });
         }
-        if signed.counter <= self.last_counter {
+        if signed.counter <= last_counter {
             return reject(Rejection::Replayed {
                 counter: signed.counter,
-                last: self.last_counter,
+                last: last_counter,
             });
         }
         Verdict::Accept {

@@ -183,6 +183,28 @@ async fn forged_replayed_stale_and_unsigned_commands_are_refused_and_the_counter
         !ack_signature_ok(&gcs.public_key(), "f", &a),
         "the MAV's key, not the gcs's"
     );
+    // Review (S1 second reading): an unsigned payload reusing the accepted request id is
+    // refused, and the daemon's later acks for that request are still signed over the
+    // accepted counter (before, the refusal re-mapped the request id to counter 0, and the
+    // ground station then disbelieved every ack of the obeyed command).
+    op.plain.put(&cmd(request_id, now())).await.unwrap();
+    let refusal = next_ack(&mut op).await;
+    assert_eq!((refusal.ack.request_id, refusal.command_counter), (request_id, 0));
+    c.acks
+        .put(&CommandAck {
+            request_id,
+            mav: MAV,
+            stamp: now(),
+            result: AckResult::Completed,
+        })
+        .await
+        .unwrap();
+    let later = next_ack(&mut op).await;
+    assert_eq!(
+        (later.ack.request_id, later.command_counter),
+        (request_id, accepted_counter),
+        "the obeyed command's ack is signed over its own counter"
+    );
 
     // Forged: a key the companion does not trust.
     counter += 1;
@@ -359,11 +381,43 @@ async fn a_land_after_a_command_flood_is_delivered() {
     session.close().await.unwrap();
 }
 
-/// A checker for the pure intake tests: the ground-station key `gcs`, MAV 1, counter 0.
-fn intake_with_auth(gcs: &SigningKey) -> aircap_companion::command_intake::Intake {
-    use aircap_companion::command_auth::CommandChecker;
-    let checker = CommandChecker::new("f", MAV, gcs.public_key(), 0, 30.0, 5.0);
-    aircap_companion::command_intake::Intake::new(Some(checker))
+/// The pure intake with a pre-check as the gate runs it (ground-station key `gcs`, MAV 1).
+struct TestIntake {
+    checker: aircap_companion::command_auth::CommandChecker,
+    last: u64,
+    intake: aircap_companion::command_intake::Intake,
+}
+
+impl TestIntake {
+    fn new(gcs: &SigningKey) -> Self {
+        use aircap_companion::command_auth::CommandChecker;
+        TestIntake {
+            checker: CommandChecker::new("f", MAV, gcs.public_key(), 0, 30.0, 5.0),
+            last: 0,
+            intake: aircap_companion::command_intake::Intake::new(),
+        }
+    }
+
+    fn push(
+        &mut self,
+        ch: aircap_companion::command_intake::Channel,
+        m: Result<aircap_protocol::AnyMessage, aircap_protocol::DecodeError>,
+        t_s: f64,
+    ) -> aircap_companion::command_intake::Pushed {
+        let wall = now();
+        let d = aircap_companion::command_intake::precheck(Some(&self.checker), self.last, &m, wall);
+        self.intake.push(ch, m, d, t_s, wall)
+    }
+
+    /// What the checker task does with the next item when it accepts it.
+    fn accept_next(&mut self) -> aircap_companion::command_intake::Item {
+        let item = self.intake.pop().expect("an item");
+        if let Ok(aircap_protocol::AnyMessage::SignedCommand(s)) = &item.message {
+            self.last = self.last.max(s.counter);
+        }
+        self.intake.finished(&item);
+        item
+    }
 }
 
 fn signed_msg(
@@ -383,6 +437,14 @@ fn signed_msg(
     )))
 }
 
+fn kind_of(item: &aircap_companion::command_intake::Item) -> CommandKind {
+    match &item.message {
+        Ok(aircap_protocol::AnyMessage::SignedCommand(s)) => s.command.kind.clone(),
+        Ok(aircap_protocol::AnyMessage::OperatorCommand(c)) => c.kind.clone(),
+        other => panic!("{other:?}"),
+    }
+}
+
 /// B1, the intake alone (pure, time as data): 10 000 ordinary payloads per source in one
 /// second then a Land — the Land comes out first, the ordinary flood is rate-limited and
 /// bounded, and another source keeps its own budget.
@@ -391,85 +453,69 @@ fn the_intake_serves_a_land_first_and_sheds_only_ordinary_traffic() {
     use aircap_companion::command_intake::{Channel, ORDINARY_CAPACITY, Pushed};
     use aircap_protocol::AnyMessage;
     let gcs = SigningKey::from_seed(&[1; 32]).unwrap();
-    let mut intake = intake_with_auth(&gcs);
+    let mut t = TestIntake::new(&gcs);
     let mut shed = 0;
     for k in 0..10_000u64 {
-        let t = k as f64 * 1e-4;
+        let at = k as f64 * 1e-4;
         let unsigned = Ok(AnyMessage::OperatorCommand(cmd(k, now())));
         for (ch, m) in [
             (Channel::ThisMav, unsigned),
             (Channel::ThisMav, signed_msg(&gcs, k, k + 1, CommandKind::Hold)),
         ] {
-            if matches!(intake.push(ch, m, t, now()), Pushed::ShedRate | Pushed::ShedFull) {
+            if matches!(t.push(ch, m, at), Pushed::ShedRate | Pushed::ShedFull) {
                 shed += 1;
             }
         }
     }
     assert!(shed > 19_000, "the flood is shed, {shed}");
-    assert!(intake.len() <= ORDINARY_CAPACITY);
+    assert!(t.intake.len() <= ORDINARY_CAPACITY);
     // An unsigned Land is refused anyway when commands must be signed: ordinary traffic.
     let unsigned_land = Ok(AnyMessage::OperatorCommand(OperatorCommand {
         kind: CommandKind::Land,
         ..cmd(1, now())
     }));
     assert!(matches!(
-        intake.push(Channel::ThisMav, unsigned_land, 1.0, now()),
+        t.push(Channel::ThisMav, unsigned_land, 1.0),
         Pushed::ShedRate | Pushed::ShedFull
     ));
     assert_eq!(
-        intake.push(
+        t.push(
             Channel::ThisMav,
             signed_msg(&gcs, 77_777, 20_001, CommandKind::Land),
-            1.0,
-            now()
+            1.0
         ),
         Pushed::Safety
     );
     assert_eq!(
-        intake.push(
+        t.push(
             Channel::Broadcast,
             signed_msg(&gcs, 77_778, 20_002, CommandKind::Abort),
-            1.0,
-            now()
+            1.0
         ),
         Pushed::Safety
     );
-    let first = intake.pop().unwrap();
-    match first.message {
-        Ok(AnyMessage::SignedCommand(s)) => assert_eq!(s.command.kind, CommandKind::Land),
-        other => panic!("a Land first, got {other:?}"),
-    }
-    match intake.pop().unwrap().message {
-        Ok(AnyMessage::SignedCommand(s)) => assert_eq!(s.command.kind, CommandKind::Abort),
-        other => panic!("the Abort second, got {other:?}"),
-    }
+    assert_eq!(kind_of(&t.accept_next()), CommandKind::Land);
+    assert_eq!(kind_of(&t.accept_next()), CommandKind::Abort);
     // After a quiet second the rate budget is back (the lane drained).
-    while intake.pop().is_some() {}
+    while t.intake.pop().is_some() {}
     assert_eq!(
-        intake.push(
-            Channel::ThisMav,
-            signed_msg(&gcs, 5, 20_003, CommandKind::Hold),
-            3.0,
-            now()
-        ),
+        t.push(Channel::ThisMav, signed_msg(&gcs, 5, 20_003, CommandKind::Hold), 3.0),
         Pushed::Ordinary
     );
 }
 
 /// Review S1: forged Land/Abort/RTL (signed-looking, wrong key) never take the safety lane,
-/// and a forged signed flood does not use up the ground station's rate budget: 50 000
-/// forged Lands and 50 000 forged Holds in one second, then a genuine Land and a genuine
-/// Hold — both are waiting, the Land first, and nothing forged is. Before: the kind was
-/// peeked before any signature check, so every forgery entered the 4096-slot safety lane
-/// (the genuine Land evicted or behind thousands of forgeries) and the forged Holds shed the
-/// genuine one.
+/// and a forged signed flood does not use up the ground station's rate budget: 100 000
+/// forgeries in one second, then a genuine Land and a genuine Hold — both are waiting, the
+/// Land first, and nothing forged is. Before: the kind was peeked before any signature
+/// check, so every forgery entered the 4096-slot safety lane (the genuine Land evicted or
+/// behind thousands of forgeries) and the forged Holds shed the genuine one.
 #[test]
 fn forged_safety_commands_never_enter_the_safety_lane_nor_use_the_signed_budget() {
     use aircap_companion::command_intake::{Channel, Pushed};
-    use aircap_protocol::AnyMessage;
     let gcs = SigningKey::from_seed(&[1; 32]).unwrap();
     let rogue = SigningKey::from_seed(&[9; 32]).unwrap();
-    let mut intake = intake_with_auth(&gcs);
+    let mut t = TestIntake::new(&gcs);
     let kinds = [
         CommandKind::Land,
         CommandKind::Abort,
@@ -477,75 +523,104 @@ fn forged_safety_commands_never_enter_the_safety_lane_nor_use_the_signed_budget(
         CommandKind::Hold,
     ];
     for k in 0..100_000u64 {
-        let t = k as f64 * 1e-5;
-        let pushed = intake.push(
+        let at = k as f64 * 1e-5;
+        let pushed = t.push(
             Channel::ThisMav,
             signed_msg(&rogue, k, 1_000 + k, kinds[(k % 4) as usize].clone()),
-            t,
-            now(),
+            at,
         );
         assert_eq!(pushed, Pushed::Forged, "forgery {k}");
     }
-    assert!(intake.is_empty(), "{} forgeries are waiting", intake.len());
+    assert!(t.intake.is_empty(), "{} forgeries are waiting", t.intake.len());
     assert_eq!(
-        intake.push(Channel::ThisMav, signed_msg(&gcs, 1, 10, CommandKind::Hold), 1.0, now()),
+        t.push(Channel::ThisMav, signed_msg(&gcs, 1, 10, CommandKind::Hold), 1.0),
         Pushed::Ordinary,
         "the genuine Hold keeps its budget"
     );
     assert_eq!(
-        intake.push(Channel::ThisMav, signed_msg(&gcs, 2, 11, CommandKind::Land), 1.0, now()),
+        t.push(Channel::ThisMav, signed_msg(&gcs, 2, 11, CommandKind::Land), 1.0),
         Pushed::Safety
     );
-    let kinds: Vec<_> = std::iter::from_fn(|| intake.pop())
-        .map(|i| match i.message {
-            Ok(AnyMessage::SignedCommand(s)) => s.command.kind,
-            other => panic!("{other:?}"),
-        })
-        .collect();
+    let kinds: Vec<_> = std::iter::from_fn(|| t.intake.pop()).map(|i| kind_of(&i)).collect();
     assert_eq!(kinds, [CommandKind::Land, CommandKind::Hold]);
 }
 
-/// Review S1: replays of a genuine Land (a captured copy sent 10 000 times) wait once; after
-/// the Land is accepted its copies are replays and go to the rate-limited ordinary lane,
-/// where the checker refuses them.
+/// Review S1 (second reading): copies of one genuine command — a Land captured off the wire
+/// and replayed 10 000 times — wait once, also while the checker persists it (between pop
+/// and finish); after its acceptance they are replays, which take their own small bucket: a
+/// genuine fresh Hold after them still gets in.
 #[test]
-fn replayed_genuine_lands_wait_once_and_are_ordinary_after_acceptance() {
-    use aircap_companion::command_intake::{Channel, ORDINARY_CAPACITY, Pushed};
+fn replayed_genuine_commands_wait_once_and_do_not_use_the_ground_stations_budget() {
+    use aircap_companion::command_intake::{Channel, ORDINARY_CAPACITY, Pushed, REFUSED_BURST};
     let gcs = SigningKey::from_seed(&[1; 32]).unwrap();
-    let mut intake = intake_with_auth(&gcs);
+    let mut t = TestIntake::new(&gcs);
     let land = signed_msg(&gcs, 7, 70, CommandKind::Land);
     let copy = || match &land {
         Ok(m) => Ok(m.clone()),
         Err(_) => unreachable!(),
     };
-    assert_eq!(intake.push(Channel::ThisMav, copy(), 0.0, now()), Pushed::Safety);
+    assert_eq!(t.push(Channel::ThisMav, copy(), 0.0), Pushed::Safety);
     for k in 0..10_000 {
-        assert_eq!(
-            intake.push(Channel::Broadcast, copy(), k as f64 * 1e-4, now()),
-            Pushed::Duplicate
-        );
+        assert_eq!(t.push(Channel::Broadcast, copy(), k as f64 * 1e-5), Pushed::Duplicate);
     }
-    assert_eq!(intake.len(), 1);
-    assert!(intake.pop().is_some());
-    intake.commit(70);
-    let mut ordinary = 0;
+    assert_eq!(t.intake.len(), 1);
+    // Popped and being persisted: copies are still duplicates until it is finished.
+    let item = t.intake.pop().unwrap();
+    assert_eq!(t.push(Channel::ThisMav, copy(), 0.2), Pushed::Duplicate);
+    t.last = 70;
+    t.intake.finished(&item);
+    let mut queued = 0;
     for k in 0..10_000 {
-        match intake.push(Channel::ThisMav, copy(), 1.0 + k as f64 * 1e-4, now()) {
-            Pushed::Ordinary => ordinary += 1,
+        match t.push(Channel::ThisMav, copy(), 0.3 + k as f64 * 1e-5) {
+            Pushed::Ordinary => queued += 1,
             Pushed::ShedRate | Pushed::ShedFull => {}
             other => panic!("a replay after acceptance went {other:?}"),
         }
     }
-    assert!(ordinary <= ORDINARY_CAPACITY, "{ordinary} replays queued");
+    assert!(queued <= REFUSED_BURST as usize, "{queued} replays queued");
+    assert!(t.intake.len() <= ORDINARY_CAPACITY);
+    assert_eq!(
+        t.push(Channel::ThisMav, signed_msg(&gcs, 8, 80, CommandKind::Hold), 0.5),
+        Pushed::Ordinary,
+        "a genuine Hold after 10 000 replays"
+    );
 }
 
-/// Review S1, with real Zenoh sessions: 50 000 forged-signature Lands, then a genuine Land
-/// and a genuine Hold. The genuine Land reaches the mission from the copies the operator
-/// sends at the ground station's resend cadence, the Hold too (the ordinary lane is not
-/// starved), and no forgery is answered (review s3: a signed refusal over the forger's
-/// counter could be believed).
+/// Without `[command_auth]` (bench setups) the safety lane is bounded: 10 000 distinct
+/// unsigned Lands keep at most `SAFETY_CAPACITY`, the newest.
+#[test]
+fn without_auth_the_safety_lane_is_bounded_and_keeps_the_newest() {
+    use aircap_companion::command_intake::{Channel, Intake, Pushed, SAFETY_CAPACITY, precheck};
+    use aircap_protocol::AnyMessage;
+    let mut intake = Intake::new();
+    let mut overflow = 0;
+    for k in 0..10_000u64 {
+        let m = Ok(AnyMessage::OperatorCommand(OperatorCommand {
+            kind: CommandKind::Land,
+            ..cmd(k, now())
+        }));
+        let d = precheck(None, 0, &m, now());
+        if intake.push(Channel::ThisMav, m, d, k as f64 * 1e-4, now()) == Pushed::SafetyOverflow {
+            overflow += 1;
+        }
+    }
+    assert_eq!(intake.len(), SAFETY_CAPACITY);
+    assert_eq!(overflow, 10_000 - SAFETY_CAPACITY);
+    match intake.pop().map(|i| i.message) {
+        Some(Ok(AnyMessage::OperatorCommand(c))) => assert_eq!(c.request_id, (10_000 - SAFETY_CAPACITY) as u64),
+        other => panic!("{other:?}"),
+    }
+}
+
+/// Review S1, with real Zenoh sessions: while a forger floods MAV 1's command key with
+/// signed-looking Lands at 2000/s (fresh stamps, counters far above anything genuine: only
+/// the signature gives them away), the operator's genuine Land — resent at the ground
+/// station's 0.7 s cadence with a fresh counter each time — reaches the mission within one
+/// resend, a genuine Hold too (the ordinary lane is not starved), and no forgery is answered
+/// (review s3). Before: every forgery took the lossless safety lane ahead of the Land and was
+/// answered with a signed refusal, so the checker drained fewer than arrived.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_genuine_land_after_fifty_thousand_forged_lands_is_delivered_and_no_forgery_is_answered() {
+async fn a_genuine_land_during_a_forged_land_flood_is_delivered_within_one_resend_and_no_forgery_is_answered() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     generate_key_pair(dir, "gcs").unwrap();
@@ -566,75 +641,92 @@ async fn a_genuine_land_after_fifty_thousand_forged_lands_is_delivered_and_no_fo
     let _ = first_accepted(&op, &mut c, &gcs, &mut counter).await;
     while op.acks.try_recv().is_some() {}
 
-    const FORGED: u64 = 50_000;
-    for k in 0..FORGED {
-        let land = OperatorCommand {
-            request_id: 500_000 + k,
-            target: CommandTarget::Mav(MAV),
-            issued: now(),
-            kind: CommandKind::Land,
-        };
-        // Counters above anything genuine, fresh stamps: only the signature gives them away.
-        op.signed
-            .put(&sign_command(&rogue, "f", land, u64::MAX / 2 + k))
-            .await
-            .unwrap();
-    }
-    let land = |counter| {
-        let c = OperatorCommand {
-            request_id: 999_999,
-            target: CommandTarget::Mav(MAV),
-            issued: now(),
-            kind: CommandKind::Land,
-        };
-        sign_command(&gcs, "f", c, counter)
-    };
-    let started = std::time::Instant::now();
-    let mut sends = 0;
-    let mut got = None;
-    // The ground station's cadence (operator/client.rs): a fresh counter every 0.7 s.
-    while got.is_none() && started.elapsed() < Duration::from_secs(60) {
-        counter += 1;
-        sends += 1;
-        op.signed.put(&land(counter)).await.unwrap();
-        let deadline = tokio::time::Instant::now() + Duration::from_millis(700);
-        while let Ok(Some(cmd)) = tokio::time::timeout_at(deadline, c.rx.recv()).await {
-            if cmd.kind == CommandKind::Land {
-                got = Some(cmd);
-                break;
-            }
-        }
-    }
-    let forged = c.stats.forged.load(Ordering::Relaxed);
-    eprintln!(
-        "genuine Land after {FORGED} forged: delivered after {:.2} s, {sends} send(s); forged counted {forged}",
-        started.elapsed().as_secs_f64()
-    );
-    assert_eq!(
-        got.map(|c| c.request_id),
-        Some(999_999),
-        "the genuine Land was not delivered"
-    );
-    counter += 1;
-    op.signed
-        .put(&sign_command(&gcs, "f", cmd(1_000_001, now()), counter))
+    // The forger: its own session, 20 forged Lands every 10 ms until stopped.
+    let forger = open_session(&ZenohEndpoints::loopback(0, &[c.port])).await.unwrap();
+    let forger_pub = TypedPublisher::<SignedCommand>::new(&forger, keys.mav(MAV, Topic::Cmd))
         .await
         .unwrap();
-    // (Later copies of the Land, each with its own counter, are delivered too: the daemon
-    // dedupes by request id.)
-    let hold = tokio::time::timeout(Duration::from_secs(20), async {
-        while let Some(cmd) = c.rx.recv().await {
-            if cmd.kind == CommandKind::Hold {
-                return Some(cmd.request_id);
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flood = {
+        let stop = stop.clone();
+        tokio::spawn(async move {
+            let mut sent = 0u64;
+            let mut tick = tokio::time::interval(Duration::from_millis(10));
+            while !stop.load(Ordering::Relaxed) {
+                tick.tick().await;
+                for _ in 0..20 {
+                    let land = OperatorCommand {
+                        request_id: 500_000 + sent,
+                        target: CommandTarget::Mav(MAV),
+                        issued: now(),
+                        kind: CommandKind::Land,
+                    };
+                    forger_pub
+                        .put(&sign_command(&rogue, "f", land, u64::MAX / 2 + sent))
+                        .await
+                        .unwrap();
+                    sent += 1;
+                }
+            }
+            sent
+        })
+    };
+    // Let the flood reach the companion first.
+    for _ in 0..100 {
+        if c.stats.forged.load(Ordering::Relaxed) > 500 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(c.stats.forged.load(Ordering::Relaxed) > 500, "the flood did not arrive");
+
+    // The ground station's cadence (operator/client.rs): a fresh counter every 0.7 s.
+    async fn resend_until(
+        op: &Operator,
+        c: &mut Companion,
+        gcs: &SigningKey,
+        counter: &mut u64,
+        command: OperatorCommand,
+        max_sends: usize,
+    ) -> usize {
+        for sends in 1..=max_sends {
+            *counter += 1;
+            op.signed
+                .put(&sign_command(gcs, "f", command.clone(), *counter))
+                .await
+                .unwrap();
+            let deadline = tokio::time::Instant::now() + Duration::from_millis(700);
+            while let Ok(Some(got)) = tokio::time::timeout_at(deadline, c.rx.recv()).await {
+                if got.request_id == command.request_id {
+                    return sends;
+                }
             }
         }
-        None
-    })
-    .await;
-    assert_eq!(hold.ok().flatten(), Some(1_000_001), "the Hold after the flood");
-    // Every forgery that Zenoh delivered was counted and dropped (the publisher may drop
-    // some under congestion; most arrive on loopback).
-    assert!(forged > FORGED / 2, "forged counted {forged}");
+        panic!(
+            "{:?} not delivered after {max_sends} sends during the flood (forged counted {}, shed before the pre-check {})",
+            command.kind,
+            c.stats.forged.load(Ordering::Relaxed),
+            c.stats.shed_unchecked.load(Ordering::Relaxed)
+        );
+    }
+    let land = OperatorCommand {
+        request_id: 999_999,
+        target: CommandTarget::Mav(MAV),
+        issued: now(),
+        kind: CommandKind::Land,
+    };
+    let t0 = std::time::Instant::now();
+    let land_sends = resend_until(&op, &mut c, &gcs, &mut counter, land, 2).await;
+    let land_s = t0.elapsed().as_secs_f64();
+    let hold_sends = resend_until(&op, &mut c, &gcs, &mut counter, cmd(1_000_001, now()), 2).await;
+    stop.store(true, Ordering::Relaxed);
+    let sent = flood.await.unwrap();
+    let forged = c.stats.forged.load(Ordering::Relaxed);
+    eprintln!(
+        "during a flood of {sent} forged Lands (2000/s): Land delivered after {land_s:.2} s ({land_sends} send(s)), Hold after {hold_sends} send(s); forged counted {forged}, shed before the pre-check {}",
+        c.stats.shed_unchecked.load(Ordering::Relaxed)
+    );
+    assert!(forged > sent / 2, "forged counted {forged} of {sent}");
     assert_eq!(
         c.stats.rejected.load(Ordering::Relaxed),
         0,
@@ -647,6 +739,7 @@ async fn a_genuine_land_after_fifty_thousand_forged_lands_is_delivered_and_no_fo
             a.msg.ack
         );
     }
+    forger.close().await.unwrap();
     op.session.close().await.unwrap();
     c.session.close().await.unwrap();
 }
