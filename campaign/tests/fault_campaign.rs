@@ -1,5 +1,5 @@
 //! The fault campaign's smoke run in the normal suite: one seed of every fault kind (seeds
-//! 0–9 draw kinds 0–9), invariants at every step (see `aircap_campaign::faults::run`). The
+//! 0–10 draw kinds 0–10), invariants at every step (see `aircap_campaign::faults::run`). The
 //! full campaign (≥ 100 seeds, the report table) is
 //! `cargo run -p aircap-campaign --release --bin fault-campaign -- --seeds 100 --report FILE`.
 

@@ -7,12 +7,14 @@
 //! * [`fleet`]: one companion's cores and the thin shell around them (what `daemon.rs` does
 //!   with real I/O), built from `companion/config/hil-mav<N>.toml`.
 //! * [`run`]: one seed's run, its invariants and its recovery times.
+//! * [`recording`]: each MAV's recorder in the loop (crash-point copies, disk full).
 //! * [`report`]: the per-fault table.
 //!
 //! The shell here mirrors `daemon.rs`'s control loop as of this branch; when that loop becomes
 //! a synchronous `ControlLoop::tick`, [`fleet::Companion::tick`] should call it instead.
 
 pub mod fleet;
+pub mod recording;
 pub mod report;
 pub mod run;
 pub mod schedule;

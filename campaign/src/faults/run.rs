@@ -15,7 +15,12 @@
 //!   `Failsafe` within the heartbeat timeout + 0.25 s; low battery → `Landing` within 0.25 s;
 //!   a network dropout longer than `network_hold_s` → `Holding` within it + 0.25 s;
 //! * re-acquisition: after an occlusion (or any fault) ends, every MAV that still flies the
-//!   mission is `Following` again within [`REACQUIRE_BOUND_S`].
+//!   mission is `Following` again within [`REACQUIRE_BOUND_S`] (a full recording disk
+//!   included: flight does not depend on recording);
+//! * recordings ([`super::recording`]): a copy of each file at the crash point (the fault's
+//!   start; 30 s without a fault) reads back as exactly the first states recorded; every
+//!   finished file holds every state recorded into it; a recorder on a full disk fails as
+//!   such.
 
 use std::path::Path;
 
@@ -151,6 +156,16 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
     let mut took_off = false;
     let mut followed = false;
     let mut prev_out: Vec<Option<aircap_companion::safety::SafeOutput>> = vec![None; n];
+    let mut recording = super::recording::FleetRecording::start(seed, n)?;
+    let crash_at_s = if fault.kind == FaultKind::None {
+        30.0
+    } else {
+        fault.start_s
+    };
+    let mut crashed = false;
+    let mut disk_filled = false;
+    // The stamp of the last state recorded per MAV: each state the link delivered, once.
+    let mut recording_stamps = vec![i64::MIN; n];
     while world.elapsed_s() < END_S {
         let events = world.advance(CONTROL_DT_S);
         let t = world.elapsed_s();
@@ -174,6 +189,18 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
         }
         for (i, c) in fleet.iter_mut().enumerate() {
             c.read_link(&world, t, &inj[i]);
+            if let Some(s) = c.state.as_ref().filter(|s| s.stamp.as_nanos() > recording_stamps[i]) {
+                recording_stamps[i] = s.stamp.as_nanos();
+                recording.record(i, s);
+            }
+        }
+        if !crashed && t >= crash_at_s {
+            recording.crash_point()?;
+            crashed = true;
+        }
+        if fault.kind == FaultKind::DiskFull && !disk_filled && t >= fault.start_s {
+            recording.fill_disk(fault.mav_index)?;
+            disk_filled = true;
         }
         // Operator commands.
         if !took_off && t >= TAKEOFF_AT_S {
@@ -355,6 +382,15 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
                 all_following_since_end = Some(t);
             }
         }
+    }
+    let (recording_violations, _) = recording.finish();
+    for (i, invariant, detail) in recording_violations {
+        violations.push(Violation {
+            t_s: END_S,
+            mav_index: Some(i),
+            invariant,
+            detail,
+        });
     }
     let recover_s = if failsafe_expectation(&fault, &fleet[fault.mav_index]).is_some() {
         failsafe_at.filter(|t| t.is_finite()).map(|t| t - fault.start_s)

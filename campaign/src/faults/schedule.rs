@@ -28,10 +28,12 @@ pub enum FaultKind {
     WindGust,
     /// One MAV's battery reads below the landing threshold from the fault's start.
     LowBattery,
+    /// One MAV's recording disk fills: its recorder fails; the MAV flies on.
+    DiskFull,
 }
 
 impl FaultKind {
-    pub const ALL: [FaultKind; 10] = [
+    pub const ALL: [FaultKind; 11] = [
         FaultKind::None,
         FaultKind::GpsGlitch,
         FaultKind::GpsDrift,
@@ -42,6 +44,7 @@ impl FaultKind {
         FaultKind::Occlusion,
         FaultKind::WindGust,
         FaultKind::LowBattery,
+        FaultKind::DiskFull,
     ];
 
     pub fn name(self) -> &'static str {
@@ -56,6 +59,7 @@ impl FaultKind {
             FaultKind::Occlusion => "occlusion",
             FaultKind::WindGust => "wind_gust",
             FaultKind::LowBattery => "low_battery",
+            FaultKind::DiskFull => "disk_full",
         }
     }
 
@@ -102,6 +106,8 @@ pub fn draw_kind(seed: u64, kind: FaultKind) -> Fault {
         FaultKind::Occlusion => (5.0, 0.0),
         FaultKind::WindGust => (rng.random_range(2.0..6.0), rng.random_range(3.0..7.0)),
         FaultKind::LowBattery => (f64::INFINITY, 0.15),
+        // An instant: the disk is full from its start; recovery is judged from there.
+        FaultKind::DiskFull => (0.0, 0.0),
     };
     Fault {
         kind,
