@@ -141,20 +141,24 @@ fn record(jpegs: &[Vec<u8>], protobuf: bool) -> Cost {
 
 fn main() {
     let frames: usize = std::env::var("FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
-    let raw: Vec<Vec<u8>> = (0..8).map(texture).collect();
-    let cpu0 = thread_cpu();
+    // Every frame distinct: repeated frames would let zstd match whole JPEGs across frames
+    // within a chunk and make the on-disk size meaningless (an earlier version cycled 8).
+    let mut jpeg_cpu = Duration::ZERO;
     let jpegs: Vec<Vec<u8>> = (0..frames)
         .map(|k| {
+            let raw = texture(k as u64);
             let mut out = Vec::new();
+            let cpu0 = thread_cpu();
             image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 90)
-                .encode(&raw[k % 8], 640, 480, image::ExtendedColorType::Rgb8)
+                .encode(&raw, 640, 480, image::ExtendedColorType::Rgb8)
                 .unwrap();
+            jpeg_cpu += thread_cpu() - cpu0;
             out
         })
         .collect();
-    let jpeg_cpu = (thread_cpu() - cpu0).div_f64(frames as f64);
+    let jpeg_cpu = jpeg_cpu.div_f64(frames as f64);
     let jpeg_bytes = jpegs.iter().map(|j| j.len()).sum::<usize>() as f64 / frames as f64;
-    println!("640×480 textured frames, JPEG quality 90, {frames} frames, zstd chunks of 4 MiB");
+    println!("640×480 textured frames (each distinct), JPEG quality 90, {frames} frames, zstd chunks of 4 MiB");
     println!(
         "JPEG encode (both variants): {:.2} ms CPU/frame, {:.1} KiB/frame",
         jpeg_cpu.as_secs_f64() * 1e3,

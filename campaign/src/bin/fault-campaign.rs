@@ -69,6 +69,9 @@ fn main() -> ExitCode {
                     r.min_separation_m
                 );
                 if verbose {
+                    for (i, t, from, to, why) in &r.transitions {
+                        eprintln!("    t = {t:.2} s MAV {}: {from:?} → {to:?} ({why})", i + 1);
+                    }
                     for v in &r.violations {
                         eprintln!(
                             "    t = {:.2} s {:?}: {} — {}",

@@ -179,12 +179,13 @@ impl Companion {
         self.mission.state()
     }
 
-    /// Something arrived from the network (ground station or a teammate).
+    /// The ground station was heard (its heartbeat). Teammates' traffic does not count, as
+    /// in the daemon: a ground station lost while the teammates are up must be noticed.
     pub fn heard_network(&mut self, now_s: f64) {
         self.last_network_s = Some(now_s);
     }
 
-    pub fn on_teammate_state(&mut self, s: &VehicleState, now_s: f64) {
+    pub fn on_teammate_state(&mut self, s: &VehicleState) {
         self.teammates.insert(
             s.mav,
             Teammate {
@@ -192,12 +193,10 @@ impl Companion {
                 stamp: s.stamp,
             },
         );
-        self.heard_network(now_s);
     }
 
-    pub fn on_teammate_detections(&mut self, d: &PersonDetections, state: Option<&VehicleState>, now_s: f64) {
+    pub fn on_teammate_detections(&mut self, d: &PersonDetections, state: Option<&VehicleState>) {
         self.perception.on_teammate_detections(d, state);
-        self.heard_network(now_s);
     }
 
     /// The link: a fresh state from the autopilot unless its link is down.

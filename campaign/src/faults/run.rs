@@ -13,7 +13,9 @@
 //! * true speed ≤ limit + 1.5 m/s horizontally (gusts and tracking lag), + 1 m/s vertically;
 //! * failsafes reach their state by their deadline ([`failsafe_expectation`]): link loss →
 //!   `Failsafe` within the heartbeat timeout + 0.25 s; low battery → `Landing` within 0.25 s;
-//!   a network dropout longer than `network_hold_s` → `Holding` within it + 0.25 s;
+//!   a network dropout whose silence (from the last 1 Hz ground heartbeat before it) is
+//!   longer than `network_hold_s` → `Holding` within it + 0.25 s, and holding until the
+//!   operator re-engages (the ground link's defined behaviour: no automatic resume);
 //! * re-acquisition: after an occlusion (or any fault) ends, every MAV that still flies the
 //!   mission is `Following` again within [`REACQUIRE_BOUND_S`] (a full recording disk
 //!   included: flight does not depend on recording);
@@ -66,6 +68,8 @@ pub struct RunResult {
     pub recover_s: Option<f64>,
     pub min_separation_m: f64,
     pub steps: u64,
+    /// Every MAV's mission transitions: (MAV index, time s, from, to, why), for `--verbose`.
+    pub transitions: Vec<(usize, f64, MissionState, MissionState, String)>,
 }
 
 impl RunResult {
@@ -107,11 +111,26 @@ fn failsafe_expectation(fault: &Fault, c: &Companion) -> Option<(f64, &'static s
         }
         FaultKind::LowBattery => Some((slack, "Landing")),
         FaultKind::MavDropout => {
+            // The silence the MAV hears is from the last ground heartbeat before the
+            // dropout (1 Hz), not from the dropout's start.
             let hold = c.cfg.failsafe.network_hold_s?;
-            (fault.duration_s > hold + slack).then_some((hold + slack, "Holding"))
+            let since_hb = fault.start_s - last_ground_heartbeat_s(fault.start_s);
+            (dropout_silence_s(fault) > hold + CONTROL_DT_S).then_some((hold - since_hb + slack, "Holding"))
         }
         _ => None,
     }
+}
+
+/// When the campaign's ground station heartbeat (1 Hz, the first control step of each
+/// second) was last sent at or before `t_s`.
+fn last_ground_heartbeat_s(t_s: f64) -> f64 {
+    CONTROL_DT_S + (t_s - CONTROL_DT_S).max(0.0).floor()
+}
+
+/// How long a dropped-out MAV hears no ground station: from the last heartbeat before the
+/// dropout to its end.
+fn dropout_silence_s(fault: &Fault) -> f64 {
+    fault.end_s() - last_ground_heartbeat_s(fault.start_s)
 }
 
 fn failsafe_reached(fault: &Fault, s: MissionState) -> bool {
@@ -231,7 +250,7 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
         for (from, d) in &published {
             for (j, c) in fleet.iter_mut().enumerate() {
                 if j != *from && !inj[j].dropped_out && !inj[*from].dropped_out && deliver(&mut net) {
-                    c.on_teammate_detections(d, states[*from].as_ref(), t);
+                    c.on_teammate_detections(d, states[*from].as_ref());
                 }
             }
         }
@@ -244,7 +263,7 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
                 };
                 for (j, c) in fleet.iter_mut().enumerate() {
                     if j != from && !inj[j].dropped_out && deliver(&mut net) {
-                        c.on_teammate_state(s, t);
+                        c.on_teammate_state(s);
                     }
                 }
             }
@@ -375,8 +394,23 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
                     && fault.kind == FaultKind::GpsLoss
                     && matches!(c.mission_state(), MissionState::Landing | MissionState::Landed)
             };
+            // A dropout whose silence ends within a control step of `network_hold_s` may or
+            // may not have tripped the hold (T1); after T1 the MAV holds until the operator
+            // re-engages (the defined behaviour), so holding is an accepted end state there.
+            let borderline_hold = |i: usize, c: &Companion| {
+                i == k
+                    && fault.kind == FaultKind::MavDropout
+                    && c.cfg
+                        .failsafe
+                        .network_hold_s
+                        .is_some_and(|h| dropout_silence_s(&fault) > h - CONTROL_DT_S)
+                    && c.mission_state() == MissionState::Holding
+            };
             let all = fleet.iter().enumerate().all(|(i, c)| {
-                (failsafed && i == k) || ekf_landed(i, c) || c.mission_state() == MissionState::Following
+                (failsafed && i == k)
+                    || ekf_landed(i, c)
+                    || borderline_hold(i, c)
+                    || c.mission_state() == MissionState::Following
             });
             if all {
                 all_following_since_end = Some(t);
@@ -417,5 +451,10 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
         recover_s,
         min_separation_m: min_sep,
         steps,
+        transitions: fleet
+            .iter()
+            .enumerate()
+            .flat_map(|(i, c)| c.transitions.iter().map(move |(t, a, b, w)| (i, *t, *a, *b, w.clone())))
+            .collect(),
     })
 }
