@@ -3,9 +3,13 @@
 //! `cargo run -p aircap-campaign --release --bin fault-campaign -- [--seeds N] [--first S]
 //!  [--seed S --kind KIND] [--report FILE] [--verbose]`
 //!
-//! Runs seeds S..S+N (default 0..100; seed s draws fault kind s mod 10), prints and writes
+//! Runs seeds S..S+N (default 0..100; seed s draws fault kind s mod 11), prints and writes
 //! the per-fault table, and for every run with a violation the command that replays it.
 //! Exit 1 when any invariant was violated.
+//!
+//! Soak: `--soak-s 3600 [--first S] [--keep DIR] [--battery-mah C]` flies seed S without a
+//! fault for that long (simulated), recording, and prints the process's resident memory
+//! every simulated minute; exit 1 on a violation.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -17,6 +21,7 @@ fn main() -> ExitCode {
     let mut args = std::env::args().skip(1);
     let (mut seeds, mut first, mut one, mut kind, mut report, mut verbose) =
         (100u64, 0u64, None, None, None::<PathBuf>, false);
+    let (mut soak_s, mut keep, mut battery_mah) = (None::<f64>, None::<PathBuf>, None::<f64>);
     while let Some(a) = args.next() {
         let mut val = || args.next().unwrap_or_else(|| panic!("{a} needs a value"));
         match a.as_str() {
@@ -29,6 +34,9 @@ fn main() -> ExitCode {
             }
             "--report" => report = Some(PathBuf::from(val())),
             "--verbose" => verbose = true,
+            "--soak-s" => soak_s = Some(val().parse().expect("--soak-s SECONDS")),
+            "--keep" => keep = Some(PathBuf::from(val())),
+            "--battery-mah" => battery_mah = Some(val().parse().expect("--battery-mah MAH")),
             "-h" | "--help" => {
                 println!("fault-campaign [--seeds N] [--first S] [--seed S --kind KIND] [--report FILE] [--verbose]");
                 println!("kinds: {}", FaultKind::ALL.map(|k| k.name()).join(", "));
@@ -41,6 +49,9 @@ fn main() -> ExitCode {
         }
     }
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    if let Some(s) = soak_s {
+        return soak(first, s, keep, battery_mah, &workspace);
+    }
     let list: Vec<u64> = match one {
         Some(s) => vec![s],
         None => (first..first + seeds).collect(),
@@ -110,5 +121,97 @@ fn main() -> ExitCode {
         ExitCode::FAILURE
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+/// Resident memory of this process (kB), from /proc/self/status.
+fn rss_kb() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+fn soak(seed: u64, seconds: f64, keep: Option<PathBuf>, battery_mah: Option<f64>, workspace: &Path) -> ExitCode {
+    use aircap_campaign::faults::{RunOptions, run_seed_with};
+    let opts = RunOptions {
+        end_s: Some(seconds),
+        keep_recordings: keep.clone(),
+        battery_capacity_mah: battery_mah,
+    };
+    let t0 = std::time::Instant::now();
+    let mut samples: Vec<(f64, u64)> = Vec::new();
+    println!("simulated min | RSS MiB | states recorded per MAV");
+    let result = run_seed_with(
+        seed,
+        draw_kind(seed, FaultKind::None),
+        workspace,
+        &opts,
+        &mut |t, counts| {
+            let rss = rss_kb().unwrap_or(0);
+            samples.push((t, rss));
+            println!("{:>13.0} | {:>7.1} | {counts:?}", t / 60.0, rss as f64 / 1024.0);
+        },
+    );
+    let r = match result {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("soak did not start: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let wall = t0.elapsed().as_secs_f64();
+    // Growth after warm-up: the median of the last ten minutes against the median of minutes 5–15.
+    let median = |xs: &mut Vec<u64>| {
+        xs.sort_unstable();
+        xs.get(xs.len() / 2).copied().unwrap_or(0)
+    };
+    let mut early: Vec<u64> = samples
+        .iter()
+        .filter(|(t, _)| (300.0..=900.0).contains(t))
+        .map(|s| s.1)
+        .collect();
+    let mut late: Vec<u64> = samples
+        .iter()
+        .filter(|(t, _)| *t >= seconds - 600.0)
+        .map(|s| s.1)
+        .collect();
+    let max = samples.iter().map(|s| s.1).max().unwrap_or(0);
+    println!(
+        "{seconds:.0} s simulated in {wall:.1} s wall ({:.0}× real time); RSS median min 5–15 {:.1} MiB, last 10 min {:.1} MiB, max {:.1} MiB; states missing from the files: {}; final states {:?}",
+        seconds / wall,
+        median(&mut early) as f64 / 1024.0,
+        median(&mut late) as f64 / 1024.0,
+        max as f64 / 1024.0,
+        r.violations
+            .iter()
+            .filter(|v| v.invariant.contains("recorded") || v.invariant.contains("crash"))
+            .count(),
+        r.transitions
+            .iter()
+            .rev()
+            .take(6)
+            .map(|(i, t, _, to, _)| (i + 1, (*t as i64), *to))
+            .collect::<Vec<_>>(),
+    );
+    if let Some(k) = &keep {
+        println!(
+            "recordings kept in {} (read them: python3 scripts/read_mcap.py {}/*.mcap)",
+            k.display(),
+            k.display()
+        );
+    }
+    for v in &r.violations {
+        eprintln!(
+            "violation t = {:.2} s {:?}: {} — {}",
+            v.t_s,
+            v.mav_index.map(|i| i + 1),
+            v.invariant,
+            v.detail
+        );
+    }
+    if r.violations.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
     }
 }

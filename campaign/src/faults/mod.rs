@@ -20,5 +20,5 @@ pub mod run;
 pub mod schedule;
 
 pub use report::{Report, render_table};
-pub use run::{RunResult, Violation, run_seed};
+pub use run::{RunOptions, RunResult, Violation, run_seed, run_seed_with};
 pub use schedule::{Fault, FaultKind, draw};

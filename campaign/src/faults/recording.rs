@@ -37,6 +37,8 @@ struct MavRecording {
 /// Every MAV's recording in one run.
 pub struct FleetRecording {
     dir: PathBuf,
+    /// Keep the files (the soak reads them with an independent reader).
+    keep: bool,
     mavs: Vec<MavRecording>,
     /// (MAV index, copy of its current file at the crash point, states recorded by then).
     crash_copies: Vec<(usize, Vec<u8>, usize)>,
@@ -89,13 +91,24 @@ pub fn state_stamps_ns(bytes: &[u8]) -> Result<Vec<i64>, String> {
 }
 
 impl FleetRecording {
-    pub fn start(seed: u64, num_mavs: usize) -> Result<Self, String> {
-        let dir = std::env::temp_dir().join(format!("aircap-campaign-{}-{seed}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+    /// Start every MAV's recorder in a scratch directory, or in `keep` (files kept).
+    pub fn start(seed: u64, num_mavs: usize, keep: Option<PathBuf>) -> Result<Self, String> {
+        let kept = keep.is_some();
+        let dir =
+            keep.unwrap_or_else(|| std::env::temp_dir().join(format!("aircap-campaign-{}-{seed}", std::process::id())));
+        if !kept {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let mut mavs = Vec::new();
         for i in 0..num_mavs {
             let path = dir.join(format!("mav{}.mcap", i + 1));
+            if kept && path.exists() {
+                return Err(format!(
+                    "{} exists: keep the recordings in a new directory",
+                    path.display()
+                ));
+            }
             let recorder = Recorder::start(&path, &options(), None).map_err(|e| e.to_string())?;
             mavs.push(MavRecording {
                 recorder: Some(recorder),
@@ -108,6 +121,7 @@ impl FleetRecording {
         }
         Ok(FleetRecording {
             dir,
+            keep: kept,
             mavs,
             crash_copies: Vec::new(),
         })
@@ -120,6 +134,14 @@ impl FleetRecording {
             r.record_vehicle_state(s);
             f.recorded_ns.push(s.stamp.as_nanos());
         }
+    }
+
+    /// States recorded so far per MAV (all files).
+    pub fn recorded_counts(&self) -> Vec<usize> {
+        self.mavs
+            .iter()
+            .map(|m| m.files.iter().map(|f| f.recorded_ns.len()).sum())
+            .collect()
     }
 
     /// Copy every MAV's current file as it lies on disk now.
@@ -230,7 +252,9 @@ impl Drop for FleetRecording {
         for m in &mut self.mavs {
             m.recorder.take();
         }
-        let _ = std::fs::remove_dir_all(&self.dir);
+        if !self.keep {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
     }
 }
 
@@ -257,7 +281,7 @@ mod tests {
     #[test]
     fn crash_copies_and_files_hold_what_was_recorded_and_a_full_disk_fails() {
         let s = states(300);
-        let mut r = FleetRecording::start(9_000_001, 2).unwrap();
+        let mut r = FleetRecording::start(9_000_001, 2, None).unwrap();
         for x in &s[..100] {
             r.record(0, x);
             r.record(1, x);
@@ -285,7 +309,7 @@ mod tests {
     #[test]
     fn a_lost_state_and_a_disk_that_did_not_fail_are_violations() {
         let s = states(50);
-        let mut r = FleetRecording::start(9_000_002, 1).unwrap();
+        let mut r = FleetRecording::start(9_000_002, 1, None).unwrap();
         for x in &s {
             r.record(0, x);
         }

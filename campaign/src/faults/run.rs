@@ -142,8 +142,35 @@ fn failsafe_reached(fault: &Fault, s: MissionState) -> bool {
     }
 }
 
+/// How long a run flies and what it keeps (the soak: an hour, the files kept).
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Simulated seconds; `None`: [`END_S`].
+    pub end_s: Option<f64>,
+    /// Keep the recordings here instead of deleting them.
+    pub keep_recordings: Option<std::path::PathBuf>,
+    /// Battery capacity override (mAh): the soak flies longer than one pack.
+    pub battery_capacity_mah: Option<f64>,
+}
+
 pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, String> {
+    run_seed_with(seed, fault, workspace, &RunOptions::default(), &mut |_, _| {})
+}
+
+/// [`run_seed`] with options; `every_minute(t_s, recorded_states_per_mav)` is called once
+/// per simulated minute (the soak samples memory there).
+pub fn run_seed_with(
+    seed: u64,
+    fault: Fault,
+    workspace: &Path,
+    opts: &RunOptions,
+    every_minute: &mut dyn FnMut(f64, Vec<usize>),
+) -> Result<RunResult, String> {
+    let end_s = opts.end_s.unwrap_or(END_S);
     let mut scenario = Scenario::default_scenario();
+    if let Some(mah) = opts.battery_capacity_mah {
+        scenario.vehicle.battery_capacity_mah = mah;
+    }
     scenario.seed = seed;
     scenario.gps.fix_after_s = 1.0;
     // The recorded motion clips need models/cache; the procedural walk needs nothing.
@@ -175,7 +202,8 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
     let mut took_off = false;
     let mut followed = false;
     let mut prev_out: Vec<Option<aircap_companion::safety::SafeOutput>> = vec![None; n];
-    let mut recording = super::recording::FleetRecording::start(seed, n)?;
+    let mut recording = super::recording::FleetRecording::start(seed, n, opts.keep_recordings.clone())?;
+    let mut next_minute_s = 60.0;
     let crash_at_s = if fault.kind == FaultKind::None {
         30.0
     } else {
@@ -185,10 +213,14 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
     let mut disk_filled = false;
     // The stamp of the last state recorded per MAV: each state the link delivered, once.
     let mut recording_stamps = vec![i64::MIN; n];
-    while world.elapsed_s() < END_S {
+    while world.elapsed_s() < end_s {
         let events = world.advance(CONTROL_DT_S);
         let t = world.elapsed_s();
         steps += 1;
+        if t >= next_minute_s {
+            next_minute_s += 60.0;
+            every_minute(t, recording.recorded_counts());
+        }
         let inj: Vec<Injected> = (0..n)
             .map(|i| Injected {
                 dropped_out: fault.kind == FaultKind::MavDropout && fault.mav_index == i && fault.active(t),
@@ -420,7 +452,7 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
     let (recording_violations, _) = recording.finish();
     for (i, invariant, detail) in recording_violations {
         violations.push(Violation {
-            t_s: END_S,
+            t_s: end_s,
             mav_index: Some(i),
             invariant,
             detail,
@@ -431,9 +463,9 @@ pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, 
     } else {
         let from = fault.end_s().max(FOLLOW_AT_S);
         let r = all_following_since_end.map(|t| t - from);
-        if r.is_none_or(|r| r > REACQUIRE_BOUND_S) && from + REACQUIRE_BOUND_S < END_S {
+        if r.is_none_or(|r| r > REACQUIRE_BOUND_S) && from + REACQUIRE_BOUND_S < end_s {
             violations.push(Violation {
-                t_s: END_S,
+                t_s: end_s,
                 mav_index: None,
                 invariant: "re-acquisition",
                 detail: format!(
