@@ -19,7 +19,6 @@ use aircap_transport::{TypedPublisher, TypedSubscriber, open_session};
 use anyhow::Context;
 use tokio::sync::{Notify, mpsc};
 
-use crate::autopilot::command::CommandError;
 use crate::autopilot::link::{AutopilotLink, wall_now};
 use crate::autopilot::mav::MavState;
 use crate::camera::CapturedFrame;
@@ -61,6 +60,7 @@ pub fn snapshot(s: &VehicleState) -> VehicleSnapshot {
         custom_mode: s.autopilot.custom_mode,
         battery_frac: s.battery.remaining_frac,
         battery_v: s.battery.voltage_v,
+        landed: None,
     }
 }
 
@@ -359,7 +359,8 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
 
     let observe = |link: &AutopilotLink| -> Observation {
         let now = wall_now();
-        let vehicle = state_rx.borrow().as_ref().map(snapshot);
+        let landed = link.landed_state();
+        let vehicle = state_rx.borrow().as_ref().map(|s| VehicleSnapshot { landed, ..snapshot(s) });
         let person = lock(&person)
             .as_ref()
             .filter(|p| p.status != TrackStatus::Searching)
@@ -571,22 +572,11 @@ async fn handle_output(
             }
         }
         MissionOutput::Autopilot(req) => {
-            let link = link.clone();
             let tx = ap_tx.clone();
-            // The command epoch, now, in the mission's order (M4): Land/RTL/Disarm cancel
-            // every Arm/SetGuided/Takeoff dispatched before them, started or not.
-            let epoch = match req {
-                AutopilotRequest::Land | AutopilotRequest::ReturnToLaunch | AutopilotRequest::Disarm => {
-                    link.bump_epoch()
-                }
-                _ => link.command_epoch(),
-            };
+            // The intent epoch is taken now, in the mission's order (crate::autopilot::dispatch).
+            let task = crate::autopilot::dispatch::dispatch(link, req);
             tokio::spawn(async move {
-                let r = execute(&link, req, epoch).await.map_err(|e| RequestFailure {
-                    reason: e.to_string(),
-                    maybe_executed: e.maybe_executed(),
-                    transient: e.is_transient_refusal(),
-                });
+                let r = task.await;
                 if let Err(e) = &r {
                     tracing::warn!(?req, %e, "autopilot request failed");
                 }
@@ -614,18 +604,6 @@ async fn handle_output(
                 );
             }
         }
-    }
-}
-
-async fn execute(link: &AutopilotLink, req: AutopilotRequest, epoch: u64) -> Result<(), CommandError> {
-    use crate::autopilot::command::Command;
-    match req {
-        AutopilotRequest::SetGuided => link.set_guided_in(epoch).await,
-        AutopilotRequest::Arm => link.arm_in(epoch).await,
-        AutopilotRequest::Disarm => link.disarm_in().await,
-        AutopilotRequest::Takeoff { altitude_m } => link.takeoff_in(epoch, altitude_m).await,
-        AutopilotRequest::Land => link.command(Command::Land).await,
-        AutopilotRequest::ReturnToLaunch => link.command(Command::ReturnToLaunch).await,
     }
 }
 

@@ -32,6 +32,7 @@ fn settings() -> MissionSettings {
             control_rate_hz: 20.0,
             goto_reached_m: 1.0,
             max_person_age_s: 1.0,
+            px4_takeoff_verify_s: 6.0,
         },
         failsafe: FailsafeConfig {
             autopilot_link_lost_s: 3.0,
@@ -66,6 +67,7 @@ fn vehicle(p: [f64; 3], armed: bool, mode: FlightMode) -> VehicleSnapshot {
         mode,
         battery_frac: Some(0.9),
         battery_v: 16.0,
+        landed: None,
         custom_mode: 0,
     }
 }

@@ -392,6 +392,7 @@ fn vehicle(p: [f64; 3]) -> VehicleSnapshot {
         mode: FlightMode::Guided,
         battery_frac: None,
         battery_v: 16.0,
+        landed: None,
         custom_mode: 0,
     }
 }

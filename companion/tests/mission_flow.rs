@@ -20,6 +20,7 @@ fn settings(action: NetworkLostAction) -> MissionSettings {
             control_rate_hz: 20.0,
             goto_reached_m: 1.0,
             max_person_age_s: 1.0,
+            px4_takeoff_verify_s: 6.0,
         },
         failsafe: FailsafeConfig {
             autopilot_link_lost_s: 3.0,
@@ -62,6 +63,7 @@ fn vehicle(z: f64, armed: bool, mode: FlightMode) -> VehicleSnapshot {
         custom_mode: FILL_CUSTOM_MODE,
         battery_frac: Some(0.9),
         battery_v: 16.0,
+        landed: None,
     }
 }
 

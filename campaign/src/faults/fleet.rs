@@ -228,6 +228,7 @@ impl Companion {
             custom_mode: s.autopilot.custom_mode,
             battery_frac: s.battery.remaining_frac,
             battery_v: s.battery.voltage_v,
+            landed: None,
         });
         let timeout = self.cfg.autopilot.heartbeat_timeout_s;
         let person = self

@@ -191,6 +191,11 @@ impl AutopilotLink {
         lock(&self.sh.builder).estimator_at(wall_now())
     }
 
+    /// The autopilot's landed state (EXTENDED_SYS_STATE); `None` when unknown or stale.
+    pub fn landed_state(&self) -> Option<crate::mission::LandedState> {
+        lock(&self.sh.builder).landed_at(wall_now())
+    }
+
     /// Autopilots heard with a system/component id other than the configured one.
     pub fn foreign_autopilots(&self) -> Vec<(u8, u8)> {
         lock(&self.sh.foreign).iter().copied().collect()

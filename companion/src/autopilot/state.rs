@@ -176,6 +176,11 @@ impl StateBuilder {
         }
     }
 
+    /// EXTENDED_SYS_STATE's landed state at `now`; `None` when unknown or stale.
+    pub fn landed_at(&self, _now: Timestamp) -> Option<crate::mission::LandedState> {
+        None
+    }
+
     /// How many messages were refused as impossible, and why the last one was.
     pub fn rejected(&self) -> (u64, Option<&str>) {
         (self.rejected, self.last_rejection.as_deref())

@@ -284,6 +284,15 @@ pub struct MissionConfig {
     /// older (up to `failsafe.person_lost_s`) the MAV holds where it is, then searches.
     #[serde(default = "default_max_person_age_s")]
     pub max_person_age_s: f64,
+    /// How long a PX4 NAV_TAKEOFF without a clear answer is watched for its climb: motor
+    /// spool-up (COM_SPOOLUP_TIME, 1 s) plus the takeoff ramp (MPC_TKO_RAMP_T, 3 s) by
+    /// default; a heavy vehicle with a longer ramp needs more.
+    #[serde(default = "default_px4_takeoff_verify_s")]
+    pub px4_takeoff_verify_s: f64,
+}
+
+fn default_px4_takeoff_verify_s() -> f64 {
+    6.0
 }
 
 fn default_max_person_age_s() -> f64 {

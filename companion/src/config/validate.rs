@@ -366,6 +366,7 @@ impl CompanionConfig {
             ));
         }
         positive("mission.goto_reached_m", m.goto_reached_m)?;
+        duration_s("mission.px4_takeoff_verify_s", m.px4_takeoff_verify_s, 1.0, 60.0)?;
         Ok(())
     }
 }

@@ -18,6 +18,19 @@ pub struct VehicleSnapshot {
     pub custom_mode: u32,
     pub battery_frac: Option<f64>,
     pub battery_v: f64,
+    /// EXTENDED_SYS_STATE.landed_state (both families send it at 1 Hz once asked); `None`
+    /// when unknown or stale. The autopilot's own verdict (ArduCopter `land_complete`, PX4's
+    /// land detector): what "known landed" means.
+    pub landed: Option<LandedState>,
+}
+
+/// MAV_LANDED_STATE, as the mission needs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LandedState {
+    OnGround,
+    Takeoff,
+    InAir,
+    Landing,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,6 +85,9 @@ pub struct RequestFailure {
     /// A refusal that usually clears by itself (PX4 TEMPORARILY_REJECTED, e.g. OFFBOARD
     /// before enough setpoints; ArduPilot FAILED): worth asking again.
     pub transient: bool,
+    /// A newer request superseded it before it finished (the intent epoch moved): nothing
+    /// to judge, the newer request's result follows.
+    pub cancelled: bool,
 }
 
 impl RequestFailure {
@@ -81,6 +97,7 @@ impl RequestFailure {
             reason: reason.into(),
             maybe_executed: false,
             transient: false,
+            cancelled: false,
         }
     }
     /// An outcome only the vehicle's state can decide.
@@ -89,6 +106,7 @@ impl RequestFailure {
             reason: reason.into(),
             maybe_executed: true,
             transient: false,
+            cancelled: false,
         }
     }
     /// A refusal that may clear by itself (asked again).
@@ -97,6 +115,16 @@ impl RequestFailure {
             reason: reason.into(),
             maybe_executed: false,
             transient: true,
+            cancelled: false,
+        }
+    }
+    /// Superseded by a newer request (see [`RequestFailure::cancelled`]).
+    pub fn superseded(reason: impl Into<String>) -> Self {
+        RequestFailure {
+            reason: reason.into(),
+            maybe_executed: false,
+            transient: false,
+            cancelled: true,
         }
     }
 }
