@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 
 use aircap_companion::config::{FailsafeConfig, FollowMode, MissionConfig, NetworkLostAction};
 use aircap_companion::control::health::HealthSample;
-use aircap_companion::control::inbox::ORDINARY_CAPACITY;
+use aircap_companion::control::inbox::{ORDINARY_CAPACITY, SAFETY_CAPACITY};
 use aircap_companion::control::{
     CommandInbox, ControlLoop, DaemonAction, HealthBudgets, HealthMonitor, LinkWatch, LoopInput,
 };
@@ -328,6 +328,39 @@ fn a_command_flood_never_drops_a_land() {
         2000 - ORDINARY_CAPACITY as u64,
         "the newest kept"
     );
+}
+
+/// s4 (flight review s4): without `[command_auth]` the safety lane is bounded too (a flood of
+/// distinct Lands cannot grow it without limit), dropped ones are answered, the newest kept,
+/// and a repeated request id is still added once. Before: unbounded, O(n) dedup per push.
+#[test]
+fn s4_the_safety_lane_is_bounded_and_answers_what_it_drops() {
+    let mut inbox = CommandInbox::new();
+    let cmd = |id: u64, kind: CommandKind| OperatorCommand {
+        request_id: id,
+        target: CommandTarget::AllMavs,
+        issued: Timestamp::ZERO,
+        kind,
+    };
+    for id in 0..20_000u64 {
+        inbox.push(cmd(id, CommandKind::Land));
+    }
+    assert_eq!(inbox.len(), SAFETY_CAPACITY);
+    let dropped = inbox.take_dropped();
+    assert_eq!(dropped.len(), 20_000 - SAFETY_CAPACITY);
+    assert!(
+        dropped
+            .iter()
+            .all(|(_, r)| matches!(r, AckResult::Rejected { reason } if reason.contains("dropped")))
+    );
+    let newest = 20_000 - 1;
+    inbox.push(cmd(newest, CommandKind::Land));
+    assert_eq!(inbox.len(), SAFETY_CAPACITY, "a repeated id is added once");
+    assert_eq!(inbox.pop().unwrap().request_id, (20_000 - SAFETY_CAPACITY) as u64);
+    // Popped, its id may come again (a resend after it was served).
+    let first = (20_000 - SAFETY_CAPACITY) as u64;
+    inbox.push(cmd(first, CommandKind::Abort));
+    assert_eq!(inbox.len(), SAFETY_CAPACITY);
 }
 
 /// Defect 7: teammates' traffic does not hide a silent ground station.

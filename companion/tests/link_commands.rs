@@ -45,6 +45,10 @@ struct Fake {
     boot: Option<Instant>,
     /// The HEARTBEAT says armed (whatever the commands did).
     armed_hb: bool,
+    /// Commands never answered (no COMMAND_ACK).
+    silent: Vec<MavCmd>,
+    /// EXTENDED_SYS_STATE's landed state, sent once asked for (SET_MESSAGE_INTERVAL 245).
+    landed: Option<mav::MavLandedState>,
 }
 
 fn encode(sysid: u8, msg: &MavMessage) -> Vec<u8> {
@@ -85,9 +89,21 @@ async fn fake_autopilot(sock: Arc<UdpSocket>, fake: Arc<Mutex<Fake>>) {
                 tick.tick().await;
                 n += 1;
                 let Some(to) = *peer.lock().unwrap() else { continue };
-                let (sysid, px4, ekf, offboard, boot, armed_hb) = {
+                let (sysid, px4, ekf, offboard, boot, armed_hb, landed) = {
                     let f = fake.lock().unwrap();
-                    (f.sysid, f.px4, f.ekf_flags, f.offboard, f.boot.unwrap(), f.armed_hb)
+                    let asked = f
+                        .commands
+                        .iter()
+                        .any(|c| c.0 == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL && c.1 == 245.0);
+                    (
+                        f.sysid,
+                        f.px4,
+                        f.ekf_flags,
+                        f.offboard,
+                        f.boot.unwrap(),
+                        f.armed_hb,
+                        f.landed.filter(|_| asked),
+                    )
                 };
                 let t_ms = boot.elapsed().as_millis() as u32;
                 let mut out = vec![MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
@@ -123,6 +139,12 @@ async fn fake_autopilot(sock: Arc<UdpSocket>, fake: Arc<Mutex<Fake>>) {
                         system_status: MavState::MAV_STATE_STANDBY,
                         mavlink_version: 3,
                     }));
+                    if let Some(l) = landed {
+                        out.push(MavMessage::EXTENDED_SYS_STATE(mav::EXTENDED_SYS_STATE_DATA {
+                            vtol_state: mav::MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                            landed_state: l,
+                        }));
+                    }
                     if let Some(flags) = ekf {
                         out.push(MavMessage::EKF_STATUS_REPORT(mav::EKF_STATUS_REPORT_DATA {
                             flags: EkfStatusFlags::from_bits_truncate(flags),
@@ -162,6 +184,7 @@ async fn fake_autopilot(sock: Arc<UdpSocket>, fake: Arc<Mutex<Fake>>) {
                     MavMessage::COMMAND_LONG(c) => {
                         f.commands.push((c.command, c.param1, c.param2, Instant::now()));
                         match c.command {
+                            cmd if f.silent.contains(&cmd) => {}
                             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if c.param1 == 1.0 => {
                                 replies.push(ack(c.command, f.arm_refusal.unwrap_or(MavResult::MAV_RESULT_ACCEPTED)));
                             }
@@ -550,4 +573,161 @@ fn estimator_flags_judged_and_a_silent_report_expires() {
         !stale.position_ok && stale.why.contains("no estimator report"),
         "{stale:?}"
     );
+}
+
+// ---- Session-5 review fixes (docs/flight-review-s4.md). ----
+
+use aircap_companion::autopilot::dispatch::{dispatch, request_failure};
+use aircap_companion::mission::{AutopilotRequest, LandedState};
+
+fn count(f: &Fake, cmd: MavCmd, p1: Option<f32>) -> usize {
+    f.commands
+        .iter()
+        .filter(|c| c.0 == cmd && p1.is_none_or(|p| c.1 == p))
+        .count()
+}
+
+/// S6: a LAND whose ACK does not come is re-sent (command_attempts); a newer request (Hold's
+/// SetGuided) cancels it mid-retry: no NAV_LAND after the SetGuided went out, and the Land's
+/// result says cancelled. Before: SetGuided did not bump the epoch and Land did not watch it,
+/// so the stale LAND went on retrying and could undo the Hold. Also breaks if the bump in
+/// `dispatch` is deleted.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn s6_a_newer_request_cancels_a_land_mid_retry() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            silent: vec![MavCmd::MAV_CMD_NAV_LAND],
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up() && link.family().is_some()).await;
+    let land = tokio::spawn(dispatch(&link, AutopilotRequest::Land));
+    wait_for("the first NAV_LAND", || {
+        count(&fake.lock().unwrap(), MavCmd::MAV_CMD_NAV_LAND, None) == 1
+    })
+    .await;
+    let guided = tokio::spawn(dispatch(&link, AutopilotRequest::SetGuided));
+    let r = tokio::time::timeout(Duration::from_secs(3), land)
+        .await
+        .expect("the Land task ends")
+        .unwrap();
+    assert!(r.as_ref().is_err_and(|e| e.cancelled), "{r:?}");
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    assert_eq!(
+        count(&fake.lock().unwrap(), MavCmd::MAV_CMD_NAV_LAND, None),
+        1,
+        "no NAV_LAND re-sent after the SetGuided"
+    );
+    assert_eq!(guided.await.unwrap(), Ok(()));
+}
+
+/// S6: a disarm's confirmation (up to 2 × (ACK + 2.5 s), re-sent once) stops when a newer
+/// request is dispatched (a Takeoff's Arm): no second DISARM during the new takeoff. Before:
+/// `disarm_in` ignored the epoch and disarmed the vehicle again ≈ 2.5 s later.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn s6_a_disarm_confirmation_stops_at_a_newer_request() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            armed_hb: true,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up()).await;
+    let disarm = tokio::spawn(dispatch(&link, AutopilotRequest::Disarm));
+    wait_for("the first DISARM", || {
+        count(&fake.lock().unwrap(), MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, Some(0.0)) == 1
+    })
+    .await;
+    let arm = tokio::spawn(dispatch(&link, AutopilotRequest::Arm));
+    let r = tokio::time::timeout(Duration::from_secs(8), disarm).await.unwrap().unwrap();
+    assert!(r.as_ref().is_err_and(|e| e.cancelled), "{r:?}");
+    tokio::time::sleep(Duration::from_millis(3000)).await;
+    assert_eq!(
+        count(&fake.lock().unwrap(), MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, Some(0.0)),
+        1,
+        "the old disarm was not re-sent"
+    );
+    assert_eq!(arm.await.unwrap(), Ok(()));
+}
+
+/// S6 / M4: the epoch is taken when the mission asks (at `dispatch`), not when the task runs:
+/// an Arm asked before a Disarm is cancelled even if its task starts after. Deleting the
+/// bump in `dispatch` breaks this.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn s6_dispatch_takes_the_epoch_before_the_task_runs() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up()).await;
+    let arm = dispatch(&link, AutopilotRequest::Arm);
+    let disarm = dispatch(&link, AutopilotRequest::Disarm);
+    let r = arm.await;
+    assert!(r.as_ref().is_err_and(|e| e.cancelled), "{r:?}");
+    drop(disarm);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(
+        count(&fake.lock().unwrap(), MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, Some(1.0)),
+        0
+    );
+}
+
+/// S4: the link asks for EXTENDED_SYS_STATE at 1 Hz (both families) and tracks its landed
+/// state. Before: never asked, never read.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn s4_extended_sys_state_is_requested_and_tracked() {
+    for px4 in [false, true] {
+        let (link, fake) = start(
+            Fake {
+                sysid: 1,
+                px4,
+                landed: Some(mav::MavLandedState::MAV_LANDED_STATE_ON_GROUND),
+                ..Default::default()
+            },
+            1,
+        )
+        .await;
+        wait_for("link up", || link.is_up()).await;
+        wait_for("ON_GROUND", || link.landed_state() == Some(LandedState::OnGround)).await;
+        let asked: Vec<f32> = fake
+            .lock()
+            .unwrap()
+            .commands
+            .iter()
+            .filter(|c| c.0 == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL && c.1 == 245.0)
+            .map(|c| c.2)
+            .collect();
+        assert!(asked.contains(&1e6), "px4 {px4}: interval {asked:?} µs");
+        fake.lock().unwrap().landed = Some(mav::MavLandedState::MAV_LANDED_STATE_IN_AIR);
+        wait_for("IN_AIR", || link.landed_state() == Some(LandedState::InAir)).await;
+    }
+}
+
+/// s7: ArduPilot answers a refused DO_SET_MODE with FAILED; only PX4's TEMPORARILY_REJECTED
+/// is worth asking again for a mode change (FAILED stays transient for arming: pre-arm
+/// checks clear). Before: every FAILED was "transient", so a refused GUIDED was asked 3×.
+#[test]
+fn s7_only_temporarily_rejected_mode_changes_are_transient() {
+    let refused = |command, result| CommandError::Refused {
+        command,
+        result,
+        after_retry: false,
+    };
+    let set_mode = MavCmd::MAV_CMD_DO_SET_MODE;
+    let arm = MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
+    assert!(!request_failure(&refused(set_mode, MavResult::MAV_RESULT_FAILED)).transient);
+    assert!(request_failure(&refused(set_mode, MavResult::MAV_RESULT_TEMPORARILY_REJECTED)).transient);
+    assert!(request_failure(&refused(arm, MavResult::MAV_RESULT_FAILED)).transient);
+    assert!(!request_failure(&refused(arm, MavResult::MAV_RESULT_DENIED)).transient);
+    assert!(request_failure(&CommandError::Cancelled(Command::Land)).cancelled);
 }

@@ -2,7 +2,7 @@
 
 use aircap_companion::config::{FailsafeConfig, MissionConfig, NetworkLostAction};
 use aircap_companion::mission::{
-    AutopilotRequest, CompanionStatus, FixedViewpointPlanner, Mission, MissionOutput, MissionSettings, Observation,
+    AutopilotRequest, CompanionStatus, FixedViewpointPlanner, LandedState, Mission, MissionOutput, MissionSettings, Observation,
     PersonSnapshot, RequestFailure, VehicleSnapshot,
 };
 use aircap_companion::safety::{Fence, Limits};
@@ -91,7 +91,9 @@ fn custom_mode_of(family: AutopilotFamily, mode: FlightMode) -> u32 {
 
 impl Sim {
     fn new(action: NetworkLostAction) -> Self {
-        let s = settings(action);
+        Self::with_settings(settings(action))
+    }
+    fn with_settings(s: MissionSettings) -> Self {
         let m = Mission::new(
             s,
             Box::new(FixedViewpointPlanner {
@@ -867,10 +869,17 @@ fn a_refused_disarm_of_an_armed_vehicle_becomes_a_land() {
     s.ap(AutopilotRequest::SetGuided, Ok(()));
     s.cmd(CommandKind::Abort);
     s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    // Each disarm's result comes back before the next one goes out (s6).
+    let no_ack = || Err(RequestFailure::unknown("no COMMAND_ACK"));
+    s.ap(AutopilotRequest::Disarm, no_ack());
     let mut sent = vec![];
     for _ in 0..5 {
         s.tick(1.05);
-        sent.extend(s.requests());
+        let r = s.requests();
+        sent.extend(r.iter().copied());
+        if r.contains(&AutopilotRequest::Disarm) {
+            s.ap(AutopilotRequest::Disarm, no_ack());
+        }
     }
     assert_eq!(
         sent,
@@ -1175,4 +1184,312 @@ fn hold_during_an_obeyed_land_waits_for_guided_instead_of_following_the_old_land
     set_mode(&mut s, FlightMode::Land);
     s.tick(0.05);
     assert_eq!(s.m.state(), MissionState::Landing);
+}
+
+// ---- Session-5 review fixes (docs/flight-review-s4.md): each test failed before its fix. ----
+
+fn landed(s: &mut Sim, l: Option<LandedState>) {
+    let mut v = s.obs.vehicle.unwrap();
+    v.landed = l;
+    s.obs.vehicle = Some(v);
+}
+
+fn link_blip(s: &mut Sim, back_in: FlightMode) {
+    s.obs.autopilot_link_ok = false;
+    s.obs.autopilot_silence_s = Some(3.5);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+    s.obs.autopilot_link_ok = true;
+    s.obs.autopilot_silence_s = Some(0.2);
+    set_mode(s, back_in);
+    s.tick(0.05);
+}
+
+/// S3: a LAND the mission *follows* (the autopilot's failsafe, a pilot's switch) is tracked
+/// like an ordered one: a later switch to LOITER is a pilot taking over. Before: the mission
+/// stayed `Landing` while the pilot flew (battery failsafe skipped, GCS shows "landing").
+#[test]
+fn s3_a_followed_land_then_a_pilot_switch_is_a_handover() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.tick(0.05);
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert!(s.requests().is_empty(), "the autopilot's LAND is followed, not re-ordered");
+    set_mode(&mut s, FlightMode::Loiter);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(s.alert_codes().contains(&"mission.pilot_control".to_string()));
+    for _ in 0..5 {
+        s.tick(1.0);
+        assert!(s.requests().is_empty());
+    }
+    // The battery failsafe is live again (a pilot flies: said loudly).
+    let mut v = s.obs.vehicle.unwrap();
+    v.battery_frac = Some(0.1);
+    s.obs.vehicle = Some(v);
+    s.tick(0.05);
+    assert!(s.alert_codes().contains(&"failsafe.battery".to_string()));
+}
+
+/// S3: the battery failsafe is skipped only during an obeyed landing. A followed RTL that
+/// the pilot then leaves is a handover too.
+#[test]
+fn s3_a_followed_rtl_then_a_pilot_switch_is_a_handover() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.tick(0.05);
+    set_mode(&mut s, FlightMode::Rtl);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::ReturningToLaunch);
+    set_mode(&mut s, FlightMode::AltHold);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+}
+
+/// S4: Takeoff is refused while the vehicle is armed unless the autopilot says it is on the
+/// ground. Before: accepted in Idle whatever the vehicle did (after a companion restart in
+/// flight: SetGuided took the vehicle from the pilot, PX4 climbed `altitude_m` above it).
+#[test]
+fn s4_takeoff_is_refused_while_armed_unless_known_on_the_ground() {
+    for l in [None, Some(LandedState::InAir), Some(LandedState::Landing)] {
+        let mut s = Sim::new(NetworkLostAction::Land);
+        s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+        landed(&mut s, l);
+        let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+        assert!(
+            matches!(&s.acks(id)[..], [AckResult::Rejected { reason }] if reason.contains("armed")),
+            "{l:?}: {:?}",
+            s.acks(id)
+        );
+        assert!(s.requests().is_empty(), "{l:?}");
+    }
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    landed(&mut s, Some(LandedState::OnGround));
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    assert_eq!(s.acks(id), vec![AckResult::Accepted], "armed on the ground: fine");
+}
+
+/// S4: the first snapshot shows the vehicle armed and in the air (a companion restarted in
+/// flight): a pilot (or the autopilot) flies; the mission says so and the failsafes act.
+/// Before: `Idle`.
+#[test]
+fn s4_armed_in_the_air_at_start_is_pilot_control() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.vehicle = Some(vehicle(10.0, true, FlightMode::Loiter));
+    landed(&mut s, Some(LandedState::InAir));
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(s.requests().is_empty(), "nothing commanded over the pilot");
+    assert!(s.m.may_be_flying(s.obs.vehicle.as_ref()));
+    // The operator can engage from here (Hold), never a Takeoff.
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    assert!(matches!(&s.acks(id)[..], [AckResult::Rejected { .. }]));
+}
+
+/// S4: `may_be_flying` follows the autopilot's landed state: in the air → true even with no
+/// climb seen (Idle); on the ground → false (an armed vehicle on the ground in Idle is not
+/// flying: no link failsafe, Abort disarms). Before: armed in Idle was always "flying", and
+/// IN_AIR without a climb in the takeoff sequence was not.
+#[test]
+fn s4_landed_state_decides_may_be_flying() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.05);
+    assert!(!s.m.may_be_flying(s.obs.vehicle.as_ref()));
+    s.obs.autopilot_link_ok = false;
+    s.obs.autopilot_silence_s = Some(3.5);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Idle, "no link failsafe on the ground");
+    s.obs.autopilot_link_ok = true;
+    s.obs.autopilot_silence_s = Some(0.2);
+    s.tick(0.05);
+    let id = s.cmd(CommandKind::Abort);
+    assert_eq!(s.acks(id), vec![AckResult::Accepted, AckResult::Completed]);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm], "on the ground: disarm");
+}
+
+/// S4: a vehicle landed but still armed (PX4 COM_DISARM_LAND ≤ 0, a lost disarm) can be
+/// disarmed by Abort once the autopilot has said ON_GROUND for ≥ 2 s. Before: Abort only
+/// re-sent LAND for ever.
+#[test]
+fn s4_abort_disarms_a_landed_armed_vehicle_after_two_seconds_on_the_ground() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    let land = s.cmd(CommandKind::Land);
+    s.ap(AutopilotRequest::Land, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Land));
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.05);
+    s.tick(1.0);
+    let early = s.cmd(CommandKind::Abort);
+    assert_eq!(s.acks(early), vec![AckResult::Accepted]);
+    assert!(!s.requests().contains(&AutopilotRequest::Disarm), "1 s on the ground: not yet");
+    s.tick(1.5);
+    let abort = s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+    assert!(s.acks(abort).contains(&AckResult::Accepted));
+    assert_eq!(s.m.state(), MissionState::Landing);
+    s.ap(AutopilotRequest::Disarm, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Land));
+    s.tick(3.5);
+    assert_eq!(s.m.state(), MissionState::Landed);
+    assert_eq!(s.acks(abort), vec![AckResult::Completed]);
+    let _ = land;
+}
+
+/// S5: a handover sticks across an autopilot-link loss even when the vehicle comes back in
+/// GUIDED (another GCS's "fly here"). Before: `Holding` + `Held`, the companion took it.
+#[test]
+fn s5_a_handover_sticks_across_a_link_loss_even_in_guided() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Follow);
+    s.tick(0.05);
+    set_mode(&mut s, FlightMode::Loiter);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    link_blip(&mut s, FlightMode::Guided);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(!s.m.wants_setpoints());
+    assert!(s.requests().is_empty());
+    // A LAND chosen meanwhile is followed; disarmed is Landed.
+    link_blip(&mut s, FlightMode::Land);
+    assert_eq!(s.m.state(), MissionState::Landing);
+}
+
+/// S5: LAND obeyed, then a pilot takes over during a link blip: a handover when the link is
+/// back, not a LAND re-sent over the pilot. Before: `obeyed` was recomputed from the mode
+/// and the LAND went out at once.
+#[test]
+fn s5_a_pilot_takeover_during_a_link_blip_after_an_obeyed_land_is_a_handover() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Land);
+    s.ap(AutopilotRequest::Land, Ok(()));
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    link_blip(&mut s, FlightMode::Loiter);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(s.requests().is_empty(), "no LAND over the pilot");
+    s.tick(2.0);
+    assert!(s.requests().is_empty());
+}
+
+/// s1: the link failsafe interrupting an armed vehicle on the ground (landed state unknown)
+/// returns to the ground state, not to Holding (from which Follow was allowed: PX4 OFFBOARD
+/// would take off toward the planner's setpoint).
+#[test]
+fn s1_a_link_loss_on_the_ground_returns_to_the_ground_state() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    s.tick(0.05);
+    link_blip(&mut s, FlightMode::Guided);
+    assert_eq!(s.m.state(), MissionState::Idle);
+    let id = s.cmd(CommandKind::Follow);
+    assert!(matches!(&s.acks(id)[..], [AckResult::Rejected { .. }]));
+    assert!(!s.m.wants_setpoints());
+}
+
+/// s2: GUIDED after an obeyed LAND of ours is our own racing SET_MODE or a GCS's, never a
+/// pilot's stick: LAND again. Before: `PilotControl`, the vehicle left hovering in GUIDED.
+#[test]
+fn s2_guided_after_an_obeyed_land_resends_the_land() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Land);
+    s.ap(AutopilotRequest::Land, Ok(()));
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    set_mode(&mut s, FlightMode::Guided);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+}
+
+/// S6: no Takeoff while a disarm is in flight (its confirmation would disarm the new
+/// takeoff). Before: accepted at once.
+#[test]
+fn s6_takeoff_is_refused_while_a_disarm_is_in_flight() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+    s.tick(0.5);
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    assert!(
+        matches!(&s.acks(id)[..], [AckResult::Rejected { reason }] if reason.contains("disarm")),
+        "{:?}",
+        s.acks(id)
+    );
+    s.ap(AutopilotRequest::Disarm, Ok(()));
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    assert_eq!(s.acks(id), vec![AckResult::Accepted]);
+}
+
+/// s6: the disarm watch waits for the previous disarm's result before sending another (the
+/// link confirms each for up to 2.5 s). Before: one per second, piling up on one slot.
+#[test]
+fn s6_the_disarm_watch_waits_for_the_previous_disarm() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    for _ in 0..3 {
+        s.tick(1.05);
+        assert!(s.requests().is_empty(), "the first disarm is still being confirmed");
+    }
+    s.ap(AutopilotRequest::Disarm, Err(RequestFailure::unknown("no COMMAND_ACK")));
+    s.tick(1.05);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+}
+
+/// s6: a request cancelled by a newer one (the intent epoch) is no failure: no alert. Before:
+/// a Warning `autopilot.request_failed` on every abort.
+#[test]
+fn s6_a_cancelled_request_raises_no_alert() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Land);
+    s.cmd(CommandKind::Hold);
+    s.ap(AutopilotRequest::Land, Err(RequestFailure::superseded("cancelled")));
+    assert!(s.alert_codes().is_empty(), "{:?}", s.alert_codes());
+    s.ap(AutopilotRequest::SetGuided, Err(RequestFailure::superseded("cancelled")));
+    assert!(s.alert_codes().is_empty(), "{:?}", s.alert_codes());
+    assert_eq!(s.m.state(), MissionState::Holding);
+}
+
+/// s5: the PX4 takeoff watch window is a config value (a heavy vehicle's longer ramp), and
+/// EKF vertical-speed noise on the ground (the autopilot says ON_GROUND) is no climb.
+#[test]
+fn s5_the_px4_takeoff_window_is_configured_and_vz_noise_on_the_ground_is_no_climb() {
+    let mut cfg = settings(NetworkLostAction::Land);
+    cfg.mission.px4_takeoff_verify_s = 9.0;
+    let mut s = Sim::with_settings(cfg);
+    s.obs.autopilot_family = AutopilotFamily::Px4;
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    landed(&mut s, Some(LandedState::OnGround));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(
+        AutopilotRequest::Takeoff { altitude_m: 8.0 },
+        Err(RequestFailure::unknown("no COMMAND_ACK")),
+    );
+    let mut v = vehicle(0.1, true, FlightMode::Auto);
+    v.velocity_enu_mps = [0.0, 0.0, 0.4];
+    v.landed = Some(LandedState::OnGround);
+    s.obs.vehicle = Some(v);
+    s.tick(0.5);
+    assert_eq!(s.m.state(), MissionState::Armed, "0.4 m/s of EKF noise on the ground");
+    s.tick(6.5);
+    assert!(s.acks(id).is_empty(), "still watched at 7 s (window 9 s)");
+    s.tick(2.2);
+    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { .. }]), "{:?}", s.acks(id));
 }

@@ -9,6 +9,9 @@ use aircap_protocol::{AckResult, CommandKind, OperatorCommand};
 
 /// Ordinary commands kept at most (a flood beyond this drops the oldest, answered).
 pub const ORDINARY_CAPACITY: usize = 64;
+/// Safety commands kept at most (without `[command_auth]` anyone on the network can send
+/// them; a flood beyond this drops the oldest, answered — the newest Land/Abort/RTL wins).
+pub const SAFETY_CAPACITY: usize = 256;
 
 pub fn is_safety_command(kind: &CommandKind) -> bool {
     matches!(

@@ -271,3 +271,60 @@ fn full_flight_over_mavlink_messages() {
     assert!(out.iter().any(|m| matches!(m, MavMessage::HOME_POSITION(_))));
     assert_eq!(link.rejected_setpoints, 0);
 }
+
+/// Review S4 (flight-review-s4.md): both personalities send EXTENDED_SYS_STATE (ArduCopter
+/// once asked, PX4 in its default set at 1 Hz) with the landed state: ON_GROUND before the
+/// takeoff, IN_AIR after it. Before: not streamable at all.
+#[test]
+fn extended_sys_state_reports_the_landed_state_for_both_personalities() {
+    use crate::world::vehicle::autopilot::Personality;
+    for personality in [Personality::ArduPilot, Personality::Px4] {
+        let mut scenario = Scenario::default_scenario();
+        for m in &mut scenario.mavs {
+            m.autopilot = personality;
+        }
+        let mut w = World::new(&scenario, BodyModel::embedded_default(), Path::new("/x")).unwrap();
+        let mut link = LinkState::new(&w, 0);
+        let r = handle_inbound(
+            &mut w,
+            &mut link,
+            &cmd_long(
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                [245.0, 1_000_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ),
+        );
+        assert_eq!(
+            ack_of(&r).unwrap().1,
+            MavResult::MAV_RESULT_ACCEPTED,
+            "{personality:?}"
+        );
+        let landed = |out: &[MavMessage]| {
+            out.iter()
+                .filter_map(|m| match m {
+                    MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
+                    _ => None,
+                })
+                .collect::<Vec<_>>()
+        };
+        let out = run(&mut w, &mut link, 3.0);
+        let l = landed(&out);
+        assert!((2..=4).contains(&l.len()), "{personality:?}: 1 Hz, got {}", l.len());
+        assert!(
+            l.iter().all(|s| *s == ap::MavLandedState::MAV_LANDED_STATE_ON_GROUND),
+            "{personality:?}: {l:?}"
+        );
+        if personality == Personality::ArduPilot {
+            run(&mut w, &mut link, 2.0); // a 3D fix
+            for (c, p) in [
+                (MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                (MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 8.0]),
+            ] {
+                let r = handle_inbound(&mut w, &mut link, &cmd_long(c, p));
+                assert_eq!(ack_of(&r).unwrap().1, MavResult::MAV_RESULT_ACCEPTED, "{c:?}");
+            }
+            let l = landed(&run(&mut w, &mut link, 6.0));
+            assert_eq!(l.last(), Some(&ap::MavLandedState::MAV_LANDED_STATE_IN_AIR), "{l:?}");
+        }
+    }
+}
