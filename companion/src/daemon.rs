@@ -124,7 +124,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let plan_pub = TypedPublisher::<PlannedTrajectory>::new(&session, keys.mav(mav, Topic::Plan)).await?;
 
     // (2) Inputs from the network. Commands never wait in a bounded channel: each one goes
-    // straight into the inbox (Land/Abort/RTL are never dropped there).
+    // straight into the inbox (Land/Abort/RTL first; never pushed out by ordinary ones).
     let inbox: Arc<Mutex<CommandInbox>> = Arc::new(Mutex::new(CommandInbox::new()));
     let inbox_ready = Arc::new(Notify::new());
     let watch: Arc<Mutex<LinkWatch>> = Arc::new(Mutex::new(LinkWatch::new()));

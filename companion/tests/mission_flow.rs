@@ -506,7 +506,11 @@ fn abort_during_arming_disarms_and_undoes_a_late_arm() {
     assert_eq!(s.requests(), vec![AutopilotRequest::Disarm], "a late arm is undone");
     assert!(s.alert_codes().contains(&"mission.late_arm".to_string()));
     assert_eq!(s.m.state(), MissionState::Idle);
-    // Still armed a while later (that disarm was lost): disarmed again, at most once a second.
+    // Still armed a while later (that disarm was lost): disarmed again, at most once a second
+    // and only after the previous disarm's result (s6): the abort's was cancelled by the
+    // late-arm disarm (intent epoch), which got no ACK.
+    s.ap(AutopilotRequest::Disarm, Err(RequestFailure::superseded("cancelled")));
+    s.ap(AutopilotRequest::Disarm, Err(RequestFailure::unknown("no COMMAND_ACK")));
     s.tick(1.1);
     assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
     s.tick(0.1);

@@ -53,17 +53,23 @@ fn retry_note(after_retry: &bool) -> &'static str {
 }
 
 impl CommandError {
-    /// Arming refusals that usually clear by themselves: PX4 answers a failed pre-arm check
-    /// TEMPORARILY_REJECTED, ArduPilot FAILED ("PreArm: GPS not ready"). DENIED (not
-    /// allowed at all) and UNSUPPORTED are final.
+    /// Refusals that usually clear by themselves: TEMPORARILY_REJECTED (PX4: a pre-arm check,
+    /// OFFBOARD before enough setpoints), and for arming also FAILED (ArduPilot "PreArm: GPS
+    /// not ready"). ArduPilot answers *every* refused DO_SET_MODE with FAILED, so that one is
+    /// final for a mode change (review s7). DENIED and UNSUPPORTED are final.
     pub fn is_transient_refusal(&self) -> bool {
-        matches!(
-            self,
+        match self {
             CommandError::Refused {
-                result: MavResult::MAV_RESULT_TEMPORARILY_REJECTED | MavResult::MAV_RESULT_FAILED,
+                result: MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
                 ..
-            }
-        )
+            } => true,
+            CommandError::Refused {
+                command,
+                result: MavResult::MAV_RESULT_FAILED,
+                ..
+            } => *command != MavCmd::MAV_CMD_DO_SET_MODE,
+            _ => false,
+        }
     }
 
     /// Whether the command may have been executed despite the error (no ACK, or a refusal

@@ -10,11 +10,11 @@ use crate::mission::{AutopilotRequest, RequestFailure, RequestResult};
 
 /// Start `req`: the epoch is taken before this returns; the future does the I/O.
 pub fn dispatch(link: &AutopilotLink, req: AutopilotRequest) -> impl Future<Output = RequestResult> + Send + 'static {
-    // Land/RTL/Disarm cancel every Arm/SetGuided/Takeoff dispatched before them (M4).
-    let epoch = match req {
-        AutopilotRequest::Land | AutopilotRequest::ReturnToLaunch | AutopilotRequest::Disarm => link.bump_epoch(),
-        _ => link.command_epoch(),
-    };
+    // One intent epoch (S6): every request cancels every one dispatched before it, in both
+    // directions (a Hold's SetGuided stops a retrying LAND, a takeoff's Arm stops a disarm's
+    // confirmation). The mission sends one request at a time per intent, so nothing it still
+    // wants is cancelled.
+    let epoch = link.bump_epoch();
     let link = link.clone();
     async move { execute(&link, req, epoch).await.map_err(|e| request_failure(&e)) }
 }
@@ -23,10 +23,10 @@ async fn execute(link: &AutopilotLink, req: AutopilotRequest, epoch: u64) -> Res
     match req {
         AutopilotRequest::SetGuided => link.set_guided_in(epoch).await,
         AutopilotRequest::Arm => link.arm_in(epoch).await,
-        AutopilotRequest::Disarm => link.disarm_in().await,
+        AutopilotRequest::Disarm => link.disarm_in(epoch).await,
         AutopilotRequest::Takeoff { altitude_m } => link.takeoff_in(epoch, altitude_m).await,
-        AutopilotRequest::Land => link.command(Command::Land).await,
-        AutopilotRequest::ReturnToLaunch => link.command(Command::ReturnToLaunch).await,
+        AutopilotRequest::Land => link.land_in(epoch, Command::Land).await,
+        AutopilotRequest::ReturnToLaunch => link.land_in(epoch, Command::ReturnToLaunch).await,
     }
 }
 
@@ -36,6 +36,6 @@ pub fn request_failure(e: &CommandError) -> RequestFailure {
         reason: e.to_string(),
         maybe_executed: e.maybe_executed(),
         transient: e.is_transient_refusal(),
-        cancelled: false,
+        cancelled: matches!(e, CommandError::Cancelled(_)),
     }
 }

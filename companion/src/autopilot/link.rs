@@ -48,6 +48,8 @@ pub mod msg_id {
     pub const EKF_STATUS_REPORT: u32 = 193;
     /// PX4's estimator flags.
     pub const ESTIMATOR_STATUS: u32 = 230;
+    /// The landed state (both families).
+    pub const EXTENDED_SYS_STATE: u32 = 245;
 }
 
 /// Setpoint send times, for rate and jitter figures.
@@ -91,7 +93,9 @@ struct Shared {
     /// in this dialect build (its target/request fields are undecoded extensions), so two
     /// concurrent ARM_DISARMs (arm and disarm) could otherwise take each other's ACK.
     inflight: Mutex<HashMap<u32, Arc<tokio::sync::Mutex<()>>>>,
-    /// Bumped by every disarm: an arming retry loop started before stops.
+    /// The intent epoch, bumped by every request the mission dispatches (arm, disarm, guided,
+    /// takeoff, land, RTL): a request started under an older epoch stops before its next
+    /// (re)send or confirmation.
     arm_epoch: watch::Sender<u64>,
     builder: Mutex<StateBuilder>,
     last_heartbeat: Mutex<Option<Instant>>,
@@ -472,6 +476,8 @@ impl AutopilotLink {
             (msg_id::GPS_RAW_INT, status),
             (msg_id::SYS_STATUS, status),
             (msg_id::BATTERY_STATUS, status),
+            // 1 Hz is what both autopilots send by default; "known landed" comes from here.
+            (msg_id::EXTENDED_SYS_STATE, 1.0),
         ] {
             if let Err(e) = self
                 .command(Command::MessageInterval {
@@ -644,16 +650,16 @@ impl AutopilotLink {
         }
     }
 
-    /// Disarm; first stops any arming still being retried (so an abort on the ground cannot
-    /// be followed by a late arm), then confirms by HEARTBEAT ([`Self::disarm_in`]).
+    /// Disarm; first stops any request still running (so an abort on the ground cannot be
+    /// followed by a late arm), then confirms by HEARTBEAT ([`Self::disarm_in`]).
     pub async fn disarm(&self) -> Result<(), CommandError> {
-        self.bump_epoch();
-        self.disarm_in().await
+        let epoch = self.bump_epoch();
+        self.disarm_in(epoch).await
     }
 
-    /// The command epoch. Land, RTL and Disarm bump it when they are dispatched (the daemon
-    /// does it synchronously, before any task runs); an Arm, SetGuided or Takeoff started
-    /// under an older epoch is cancelled — also one whose task had not yet started (M4).
+    /// The intent epoch. Every mission request bumps it when it is dispatched
+    /// ([`super::dispatch::dispatch`], synchronously, before any task runs); a request started
+    /// under an older epoch is cancelled — also one whose task had not yet started (M4, S6).
     pub fn command_epoch(&self) -> u64 {
         *self.sh.arm_epoch.borrow()
     }
@@ -696,11 +702,21 @@ impl AutopilotLink {
             .await
     }
 
-    /// Disarm (the epoch already bumped by the dispatcher), confirmed by a HEARTBEAT received
-    /// after the ACK that shows the vehicle disarmed; re-sent once if not. Arm and disarm are
-    /// one MAV_CMD and COMMAND_ACK's target ids are not decoded by this dialect build, so an
-    /// ACCEPTED alone may be a dropped arm's late answer.
-    pub async fn disarm_in(&self) -> Result<(), CommandError> {
+    /// A NAV_LAND / RTL dispatched under `epoch0`: a newer request (Hold's SetGuided, a
+    /// takeoff) stops its retries, so a stale LAND cannot undo it (S6).
+    pub async fn land_in(&self, epoch0: u64, cmd: Command) -> Result<(), CommandError> {
+        self.in_epoch(epoch0, cmd, self.command(cmd)).await
+    }
+
+    /// Disarm dispatched under `epoch0`, confirmed by a HEARTBEAT received after the ACK that
+    /// shows the vehicle disarmed; re-sent once if not. Arm and disarm are one MAV_CMD, so an
+    /// ACCEPTED alone may be a dropped arm's late answer. A newer request (a takeoff's arm)
+    /// stops the confirmation and its re-send: it must not disarm the new takeoff (S6).
+    pub async fn disarm_in(&self, epoch0: u64) -> Result<(), CommandError> {
+        self.in_epoch(epoch0, Command::Disarm, self.disarm_confirmed()).await
+    }
+
+    async fn disarm_confirmed(&self) -> Result<(), CommandError> {
         const CONFIRM: Duration = Duration::from_millis(2500);
         for _ in 0..2 {
             self.command(Command::Disarm).await?;

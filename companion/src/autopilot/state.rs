@@ -14,6 +14,7 @@ use nalgebra::Vector3;
 
 use super::family::{family_of, flight_mode, is_armed};
 use super::mav::{self, GpsFixType, MavMessage};
+use crate::mission::LandedState;
 
 /// Offset between the fleet frame and the vehicle's local NED frame:
 /// `fleet_ned = local_ned + offset_ned_m`.
@@ -38,6 +39,8 @@ pub struct StateBuilder {
     estimator: Option<EstimatorHealth>,
     /// When the last estimator report arrived.
     estimator_at: Timestamp,
+    /// EXTENDED_SYS_STATE's landed state and when it came.
+    landed: Option<(LandedState, Timestamp)>,
     /// Messages refused as physically impossible (NaN angles, …): count and the last why.
     rejected: u64,
     last_rejection: Option<String>,
@@ -131,6 +134,21 @@ pub fn judge_estimator(flags: u32, report: EstimatorReport) -> EstimatorHealth {
     }
 }
 
+/// A landed state older than this is unknown (it is streamed at 1 Hz).
+pub const LANDED_STATE_STALE_S: f64 = 3.0;
+
+/// MAV_LANDED_STATE → the mission's; UNDEFINED is `None`.
+pub fn landed_state(l: mav::MavLandedState) -> Option<LandedState> {
+    use mav::MavLandedState as L;
+    match l {
+        L::MAV_LANDED_STATE_ON_GROUND => Some(LandedState::OnGround),
+        L::MAV_LANDED_STATE_IN_AIR => Some(LandedState::InAir),
+        L::MAV_LANDED_STATE_TAKEOFF => Some(LandedState::Takeoff),
+        L::MAV_LANDED_STATE_LANDING => Some(LandedState::Landing),
+        L::MAV_LANDED_STATE_UNDEFINED => None,
+    }
+}
+
 /// Offset estimates further apart than this mean the EKF origin was reset: start over.
 const ORIGIN_RESET_JUMP_M: f64 = 5.0;
 /// Pair GLOBAL_POSITION_INT and LOCAL_POSITION_NED only when this close in autopilot time.
@@ -176,9 +194,11 @@ impl StateBuilder {
         }
     }
 
-    /// EXTENDED_SYS_STATE's landed state at `now`; `None` when unknown or stale.
-    pub fn landed_at(&self, _now: Timestamp) -> Option<crate::mission::LandedState> {
-        None
+    /// EXTENDED_SYS_STATE's landed state at `now`; `None` when unknown (UNDEFINED) or older
+    /// than [`LANDED_STATE_STALE_S`].
+    pub fn landed_at(&self, now: Timestamp) -> Option<LandedState> {
+        let (l, at) = self.landed?;
+        (now.seconds_since(at) <= LANDED_STATE_STALE_S).then_some(l)
     }
 
     /// How many messages were refused as impossible, and why the last one was.
@@ -232,6 +252,9 @@ impl StateBuilder {
             MavMessage::GPS_RAW_INT(g) => self.gps = Some(g.clone()),
             MavMessage::SYS_STATUS(s) => self.sys = Some(s.clone()),
             MavMessage::BATTERY_STATUS(b) if b.id == 0 => self.battery = Some(b.clone()),
+            MavMessage::EXTENDED_SYS_STATE(e) => {
+                self.landed = landed_state(e.landed_state).map(|l| (l, now));
+            }
             MavMessage::EKF_STATUS_REPORT(e) => {
                 self.estimator = Some(judge_estimator(e.flags.bits() as u32, EstimatorReport::ArduPilotEkf));
                 self.estimator_at = now;

@@ -1,9 +1,10 @@
 //! Operator commands waiting for the control loop. Land, Abort and RTL are safety commands:
-//! they are never dropped and always come out first. Other commands wait in a bounded queue;
+//! they always come out first and are dropped only beyond [`SAFETY_CAPACITY`] waiting (a
+//! flood; the newest are kept, the dropped answered). Other commands wait in a bounded queue;
 //! when it is full the oldest is dropped *and answered* (Rejected, "dropped: queue full"),
 //! never silently.
 
-use std::collections::VecDeque;
+use std::collections::{HashSet, VecDeque};
 
 use aircap_protocol::{AckResult, CommandKind, OperatorCommand};
 
@@ -23,6 +24,8 @@ pub fn is_safety_command(kind: &CommandKind) -> bool {
 #[derive(Debug, Default)]
 pub struct CommandInbox {
     safety: VecDeque<OperatorCommand>,
+    /// Request ids in `safety` (a repeated id adds nothing; O(1) per push).
+    safety_ids: HashSet<u64>,
     ordinary: VecDeque<OperatorCommand>,
     /// Dropped ordinary commands whose Rejected ack is still to be sent.
     dropped: Vec<(u64, AckResult)>,
@@ -35,10 +38,22 @@ impl CommandInbox {
 
     pub fn push(&mut self, cmd: OperatorCommand) {
         if is_safety_command(&cmd.kind) {
-            // Unbounded by design, but a repeated request id adds nothing.
-            if !self.safety.iter().any(|c| c.request_id == cmd.request_id) {
-                self.safety.push_back(cmd);
+            // A repeated request id (the GCS re-sends every 0.7 s) adds nothing.
+            if !self.safety_ids.insert(cmd.request_id) {
+                return;
             }
+            if self.safety.len() >= SAFETY_CAPACITY
+                && let Some(old) = self.safety.pop_front()
+            {
+                self.safety_ids.remove(&old.request_id);
+                self.dropped.push((
+                    old.request_id,
+                    AckResult::Rejected {
+                        reason: format!("dropped: more than {SAFETY_CAPACITY} safety commands waiting"),
+                    },
+                ));
+            }
+            self.safety.push_back(cmd);
             return;
         }
         if self.ordinary.len() >= ORDINARY_CAPACITY
@@ -56,7 +71,13 @@ impl CommandInbox {
 
     /// The next command: safety commands first.
     pub fn pop(&mut self) -> Option<OperatorCommand> {
-        self.safety.pop_front().or_else(|| self.ordinary.pop_front())
+        match self.safety.pop_front() {
+            Some(c) => {
+                self.safety_ids.remove(&c.request_id);
+                Some(c)
+            }
+            None => self.ordinary.pop_front(),
+        }
     }
 
     /// Acks owed for dropped commands.

@@ -1,7 +1,8 @@
 //! The companion's control loop as synchronous code (quinn-proto style): the daemon moves
 //! bytes and time in and out, every decision is made here, testable without processes.
 //!
-//! [`inbox`] (operator commands queued by priority: Land/Abort/RTL are never dropped),
+//! [`inbox`] (operator commands queued by priority: Land/Abort/RTL first, never dropped
+//! for ordinary commands),
 //! [`watch`] (who was heard when: the ground station apart from teammates), [`control_loop`]
 //! (mission → safety → setpoint, formation planning, command dispatch), [`health`]
 //! (budgets and the companion's health figures).

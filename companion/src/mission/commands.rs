@@ -2,8 +2,8 @@
 
 use aircap_protocol::{AckResult, CommandKind, MissionState, OperatorCommand};
 
-use super::machine::{FailsafeCause, Mission, Pending, PendingKind, airborne, steering};
-use super::types::{AutopilotRequest, MissionOutput, Observation};
+use super::machine::{FailsafeCause, LANDED_DISARM_S, Mission, Pending, PendingKind, airborne, steering};
+use super::types::{AutopilotRequest, LandedState, MissionOutput, Observation};
 
 impl Mission {
     /// Whether the operator may put us in control now: airborne and steering, handed over
@@ -35,6 +35,16 @@ impl Mission {
                     )));
                 } else if !obs.autopilot_link_ok || obs.vehicle.is_none() {
                     out.push(reject("no autopilot link / vehicle state yet"));
+                } else if let Some(v) = obs.vehicle.filter(|v| v.armed && v.landed != Some(LandedState::OnGround)) {
+                    // S4: it may be in the air (a companion restarted in flight, a takeoff
+                    // judged failed while it climbed): never a takeoff sequence over it.
+                    out.push(reject(&format!(
+                        "the vehicle is armed and not known to be on the ground (landed state {:?})",
+                        v.landed
+                    )));
+                } else if self.disarms_in_flight > 0 {
+                    // S6: the disarm's confirmation would meet the new takeoff.
+                    out.push(reject("a disarm is still in flight; try again in a few seconds"));
                 } else if obs.estimator_ok == Some(false) {
                     out.push(reject("the autopilot's estimator does not trust the position"));
                 } else if self.takeoff.is_some() {
@@ -99,7 +109,23 @@ impl Mission {
                 };
                 let v = obs.vehicle.as_ref();
                 let flying = self.may_be_flying(v);
-                if !flying && (s == MissionState::Armed || self.takeoff.is_some()) {
+                let armed_on_ground = v.is_some_and(|v| v.armed && v.landed == Some(LandedState::OnGround));
+                if matches!(cmd.kind, CommandKind::Abort)
+                    && matches!(s, MissionState::Landing | MissionState::ReturningToLaunch)
+                    && armed_on_ground
+                    && self.on_ground_for(obs.now, LANDED_DISARM_S)
+                {
+                    // S4: landed but still armed (PX4 COM_DISARM_LAND ≤ 0, a lost disarm):
+                    // the autopilot says ON_GROUND for ≥ 2 s, so a disarm is safe (and it
+                    // refuses one in the air anyway). Completed once the vehicle disarms.
+                    self.supersede(what, &mut out);
+                    out.push(ack(AckResult::Accepted));
+                    self.pending = Some(Pending {
+                        request_id: id,
+                        kind: PendingKind::Land,
+                    });
+                    self.send_disarm(&mut out);
+                } else if !flying && (s == MissionState::Armed || self.takeoff.is_some() || armed_on_ground) {
                     // On the ground in the takeoff sequence (no NAV_TAKEOFF out, no climb):
                     // stop it and disarm; an arm still in flight is cancelled by the shell's
                     // disarm, a late one is disarmed again (disarm watch), and a disarm the

@@ -66,20 +66,44 @@ impl Mission {
         }
     }
 
+    /// Entering the link/estimator failsafe: remember what it interrupts (`resume`).
+    pub(super) fn enter_failsafe(&mut self, cause: FailsafeCause, why: &str, out: &mut Vec<MissionOutput>) {
+        let pre = (self.state != MissionState::Failsafe).then_some(self.state);
+        let pre = pre.or(self.pre_failsafe);
+        self.go(MissionState::Failsafe, why, out);
+        self.cause = Some(cause);
+        self.pre_failsafe = pre;
+    }
+
+    /// The failsafe ended: back to what it interrupted where that still holds (S5, s1), else
+    /// who flies now decides the state.
     pub(super) fn resume(&mut self, v: Option<VehicleSnapshot>, why: &str, out: &mut Vec<MissionOutput>) {
+        let pre = self.pre_failsafe.take();
         if let Some((state, order)) = self.landing_intent.take() {
             match v {
-                Some(v) if v.armed => {
-                    // The landing goes on: re-sent at once unless the vehicle shows it.
-                    let obeyed = v.mode == super::landing::target_mode(order.req);
-                    if !obeyed {
-                        self.hold_here(Some(&v));
+                Some(v) if v.armed && matches!(v.mode, FlightMode::Land | FlightMode::Rtl) => {
+                    // Still landing (or the autopilot changed LAND↔RTL): followed.
+                    if v.mode == super::landing::target_mode(order.req) {
+                        self.go(state, why, out);
+                        self.land = Some(super::landing::LandOrder { obeyed: true, ..order });
+                        self.control = super::handover::Control::Off;
+                    } else {
+                        self.follow_land(v.mode, why, out);
                     }
+                }
+                // Obeyed before the blip, another mode now: a pilot took over meanwhile, not
+                // to be fought with another LAND (S5); GUIDED after our own LAND is ours (s2).
+                Some(v) if v.armed && order.obeyed && !(v.mode == FlightMode::Guided && order.ours) => {
+                    self.hand_over(v.mode, "a pilot took over from the landing during the failsafe", out);
+                }
+                Some(v) if v.armed => {
+                    // The landing goes on: re-sent at once.
+                    self.hold_here(Some(&v));
                     self.go(state, why, out);
                     self.land = Some(super::landing::LandOrder {
                         awaiting: false,
                         next_at: self.last_now,
-                        obeyed,
+                        obeyed: false,
                         ..order
                     });
                     self.control = super::handover::Control::Off;
@@ -91,15 +115,29 @@ impl Mission {
             }
             return;
         }
-        match v {
-            Some(v) if v.armed && v.mode == FlightMode::Land => self.go(MissionState::Landing, why, out),
-            Some(v) if v.armed && v.mode == FlightMode::Rtl => self.go(MissionState::ReturningToLaunch, why, out),
-            Some(v) if v.armed && v.mode == FlightMode::Guided => {
+        match (pre, v) {
+            (_, Some(v)) if v.armed && matches!(v.mode, FlightMode::Land | FlightMode::Rtl) => {
+                self.follow_land(v.mode, why, out)
+            }
+            // On the ground when it began (armed, landed state unknown): back there, never
+            // to Holding (from which Follow would fly off, s1).
+            (Some(MissionState::Idle | MissionState::Armed), Some(v)) if v.armed => {
+                self.go(MissionState::Idle, why, out)
+            }
+            (Some(MissionState::Landed), Some(v)) if v.armed => self.go(MissionState::Landed, why, out),
+            // Handed over before: stays handed over, also in GUIDED (another GCS), until the
+            // operator re-engages (S5).
+            (Some(MissionState::PilotControl), Some(v)) if v.armed => {
+                self.control = super::handover::Control::Off;
+                self.go(MissionState::PilotControl, why, out);
+            }
+            (_, Some(v)) if v.armed && v.mode == FlightMode::Guided => {
                 self.hold_here(Some(&v));
                 self.go(MissionState::Holding, why, out);
                 self.control = super::handover::Control::Held;
             }
-            Some(v) if v.armed => self.hand_over(v.mode, why, out),
+            (_, Some(v)) if v.armed => self.hand_over(v.mode, why, out),
+            (Some(MissionState::Idle | MissionState::Armed), _) => self.go(MissionState::Idle, why, out),
             _ => self.go(MissionState::Landed, why, out),
         }
     }
@@ -117,8 +155,7 @@ fn autopilot_link(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutpu
                 "failsafe.autopilot_link",
                 format!("autopilot silent for ≥ {limit} s"),
             ));
-            m.go(MissionState::Failsafe, "autopilot link lost", out);
-            m.cause = Some(FailsafeCause::AutopilotLink);
+            m.enter_failsafe(FailsafeCause::AutopilotLink, "autopilot link lost", out);
         }
         return ControlFlow::Break(());
     }
@@ -166,8 +203,7 @@ fn estimator(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -
             "failsafe.estimator",
             "the autopilot's estimator does not trust the position: not steering",
         ));
-        m.go(MissionState::Failsafe, "estimator", out);
-        m.cause = Some(FailsafeCause::Estimator);
+        m.enter_failsafe(FailsafeCause::Estimator, "estimator", out);
     } else if !bad && m.cause == Some(FailsafeCause::Estimator) {
         out.push(alert(
             Severity::Warning,
@@ -186,7 +222,7 @@ fn battery(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> 
     };
     let low = v.battery_frac.is_some_and(|b| b <= f.battery_land_frac)
         || (f.battery_land_v > 0.0 && v.battery_v > 0.0 && v.battery_v <= f.battery_land_v);
-    if !low || m.battery_failsafe || !m.may_be_flying(Some(&v)) || m.state == MissionState::Landing {
+    if !low || m.battery_failsafe || !m.may_be_flying(Some(&v)) {
         return ControlFlow::Continue(());
     }
     m.battery_failsafe = true;
@@ -195,6 +231,16 @@ fn battery(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> 
             Severity::Critical,
             "failsafe.battery",
             "battery low: a pilot has control, land now",
+        ));
+        return ControlFlow::Continue(());
+    }
+    // A landing under way (ordered, or the autopilot's followed: S3) goes on; from now on
+    // Hold cannot stop it. A landing the pilot left is PilotControl, above.
+    if m.state == MissionState::Landing && m.land.is_some() {
+        out.push(alert(
+            Severity::Critical,
+            "failsafe.battery",
+            "battery low: already landing",
         ));
         return ControlFlow::Continue(());
     }

@@ -79,27 +79,18 @@ impl Mission {
         }
         match (self.control, v.mode) {
             (_, FlightMode::Guided) => self.control = Control::Held,
-            (Control::Held, FlightMode::Land) => {
-                self.control = Control::Off;
-                self.go(MissionState::Landing, "autopilot switched to LAND", out);
-            }
-            (Control::Held, FlightMode::Rtl) => {
-                self.control = Control::Off;
-                self.go(MissionState::ReturningToLaunch, "autopilot switched to RTL", out);
-            }
+            (Control::Held, FlightMode::Land) => self.follow_land(v.mode, "autopilot switched to LAND", out),
+            (Control::Held, FlightMode::Rtl) => self.follow_land(v.mode, "autopilot switched to RTL", out),
             (Control::Held, mode) => self.hand_over(mode, "the pilot took over", out),
             // While our request is pending: the autopilot's own LAND/RTL (a failsafe) is
             // followed, never answered with another SetGuided …
             // Only a *switch* to LAND/RTL after we asked: a LAND/RTL that was already the mode
             // when we asked (Hold during an obeyed landing) is what our request replaces, and the
             // 1 Hz HEARTBEAT still shows it for a while (review S2).
-            (Control::Requested { custom_mode, .. }, FlightMode::Land) if custom_mode != Some(v.custom_mode) => {
-                self.control = Control::Off;
-                self.go(MissionState::Landing, "autopilot switched to LAND", out);
-            }
-            (Control::Requested { custom_mode, .. }, FlightMode::Rtl) if custom_mode != Some(v.custom_mode) => {
-                self.control = Control::Off;
-                self.go(MissionState::ReturningToLaunch, "autopilot switched to RTL", out);
+            (Control::Requested { custom_mode, .. }, FlightMode::Land | FlightMode::Rtl)
+                if custom_mode != Some(v.custom_mode) =>
+            {
+                self.follow_land(v.mode, "the autopilot switched to LAND/RTL", out)
             }
             // … and any other mode change we did not ask for is a pilot (PX4 AUTO.LOITER →
             // POSCTL maps Loiter → Loiter: the raw number shows it). PX4 finishing its

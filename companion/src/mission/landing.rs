@@ -25,6 +25,8 @@ pub(super) struct LandOrder {
     pub next_at: Timestamp,
     /// The vehicle shows the mode (or disarmed).
     pub obeyed: bool,
+    /// We ordered it (false: the autopilot's or a pilot's LAND/RTL that the mission follows).
+    pub ours: bool,
 }
 
 pub(super) fn target_mode(req: AutopilotRequest) -> FlightMode {
@@ -45,6 +47,28 @@ impl Mission {
             awaiting: true,
             next_at: now.plus_secs(LAND_CONFIRM_S),
             obeyed: false,
+            ours: true,
+        });
+    }
+
+    /// Follow a LAND/RTL the autopilot (its failsafe) or a pilot chose: tracked like an order
+    /// that was obeyed, so that a later switch to another mode is a handover and the battery
+    /// failsafe knows the landing is under way (S3). Nothing is sent.
+    pub(super) fn follow_land(&mut self, mode: FlightMode, why: &str, out: &mut Vec<MissionOutput>) {
+        let (req, state) = if mode == FlightMode::Land {
+            (AutopilotRequest::Land, MissionState::Landing)
+        } else {
+            (AutopilotRequest::ReturnToLaunch, MissionState::ReturningToLaunch)
+        };
+        self.control = super::handover::Control::Off;
+        self.go(state, why, out);
+        self.land = Some(LandOrder {
+            req,
+            attempts: 0,
+            awaiting: false,
+            next_at: self.last_now,
+            obeyed: true,
+            ours: false,
         });
     }
 
@@ -105,6 +129,25 @@ impl Mission {
                     };
                     self.go(state, "the autopilot changed the landing mode", out);
                     self.land = Some(LandOrder { req, ..order });
+                }
+                // GUIDED after a LAND of ours is only ever ours (a SET_MODE racing the LAND)
+                // or a GCS's, never a pilot's stick: ask again instead of leaving the vehicle
+                // hovering in GUIDED with nothing steering it (s2).
+                FlightMode::Guided if order.ours => {
+                    out.push(alert(
+                        Severity::Warning,
+                        "mission.land_again",
+                        format!("{:?} was obeyed, then the mode became GUIDED: asking again", order.req),
+                    ));
+                    self.hold_here(Some(v));
+                    out.push(MissionOutput::Autopilot(order.req));
+                    self.land = Some(LandOrder {
+                        attempts: order.attempts + 1,
+                        awaiting: true,
+                        next_at: obs.now.plus_secs(LAND_CONFIRM_S),
+                        obeyed: false,
+                        ..order
+                    });
                 }
                 mode => self.hand_over(mode, "the pilot took over from the landing", out),
             }

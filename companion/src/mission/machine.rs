@@ -10,7 +10,7 @@ use super::handover::Control;
 use super::landing::LandOrder;
 use super::planner::Planner;
 use super::takeoff::Takeoff;
-use super::types::{CompanionStatus, MissionOutput, MissionSettings, Observation, VehicleSnapshot};
+use super::types::{CompanionStatus, LandedState, MissionOutput, MissionSettings, Observation, VehicleSnapshot};
 
 /// How stale the armed flag may be (ArduPilot/PX4 heartbeats come at ≈ 1 Hz).
 pub const DISARM_GRACE_S: f64 = 3.0;
@@ -22,6 +22,9 @@ pub(super) const DISARM_RESEND_S: f64 = 1.0;
 /// Disarms re-sent to a vehicle that stays armed before it is treated as in the air and
 /// landed instead (ArduCopter and PX4 refuse a disarm in flight).
 pub(super) const DISARM_ATTEMPTS: u32 = 3;
+/// In Landing/RTL, an Abort disarms a vehicle the autopilot has said ON_GROUND for this long
+/// (PX4 with COM_DISARM_LAND ≤ 0, a disarm lost): before, nothing could disarm it.
+pub(super) const LANDED_DISARM_S: f64 = 2.0;
 
 /// A command whose Completed/Failed ack is still due.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,6 +91,14 @@ pub struct Mission {
     pub(super) disarm_watch: Option<(Timestamp, Timestamp)>,
     /// Disarms re-sent by the watch so far.
     pub(super) disarm_resends: u32,
+    /// Disarms dispatched whose result has not come back (Takeoff waits for them: a
+    /// disarm's confirmation must not meet the new takeoff; the watch waits too).
+    pub(super) disarms_in_flight: u32,
+    /// Since when the autopilot says ON_GROUND (EXTENDED_SYS_STATE), while it does.
+    pub(super) on_ground_since: Option<Timestamp>,
+    /// The state the link/estimator failsafe interrupted (a handover or a ground state is
+    /// returned to, not replaced by "who flies now").
+    pub(super) pre_failsafe: Option<MissionState>,
     /// A landing (LAND/RTL order) interrupted by the link or estimator failsafe: resumed
     /// when the failsafe ends (battery and ground-link landings are never re-issued).
     pub(super) landing_intent: Option<(MissionState, LandOrder)>,
@@ -133,16 +144,27 @@ pub(super) fn steering(s: MissionState) -> bool {
     )
 }
 
-/// Evidence of a climb from `start_alt_m` (what proves a takeoff under way).
+/// Evidence of a climb from `start_alt_m` (what proves a takeoff under way). The autopilot's
+/// landed state, when known, decides below [`super::takeoff::CLIMB_EVIDENCE_M`]: ON_GROUND
+/// means the vertical speed is EKF noise during spool-up (s5), TAKEOFF/IN_AIR a lift-off.
 pub(super) fn climbing(v: &VehicleSnapshot, start_alt_m: f64) -> bool {
-    v.position_enu_m[2] - start_alt_m >= super::takeoff::CLIMB_EVIDENCE_M || v.velocity_enu_mps[2] > 0.3
+    if v.position_enu_m[2] - start_alt_m >= super::takeoff::CLIMB_EVIDENCE_M {
+        return true;
+    }
+    match v.landed {
+        Some(LandedState::OnGround) => false,
+        Some(LandedState::Takeoff | LandedState::InAir) => true,
+        _ => v.velocity_enu_mps[2] > 0.3,
+    }
 }
 
 impl Mission {
     /// Whether the vehicle may be in the air, whatever our own belief: armed and not known to
     /// be on the ground. Land/RTL and the battery, ground-link and autopilot-link failsafes
     /// act whenever this holds (a lost NAV_TAKEOFF ACK, a refused disarm, a pilot who armed
-    /// and flew must not leave a flying vehicle without them).
+    /// and flew must not leave a flying vehicle without them). The autopilot's landed state
+    /// decides when it is known (S4): in the air is flying in any state; on the ground is
+    /// not, outside our own flight states.
     pub fn may_be_flying(&self, v: Option<&VehicleSnapshot>) -> bool {
         if airborne(self.state) {
             return true;
@@ -150,6 +172,11 @@ impl Mission {
         let Some(v) = v.filter(|v| v.armed) else {
             return false;
         };
+        match v.landed {
+            Some(LandedState::InAir | LandedState::Takeoff | LandedState::Landing) => return true,
+            Some(LandedState::OnGround) if self.takeoff.is_none_or(|t| !t.takeoff_sent()) => return false,
+            _ => {}
+        }
         match self.takeoff {
             // On the ground in the takeoff sequence until a NAV_TAKEOFF went out or it climbs.
             Some(t) => t.takeoff_sent() || climbing(v, self.takeoff_start_alt_m),
@@ -158,9 +185,20 @@ impl Mission {
         }
     }
 
+    /// The autopilot has said ON_GROUND for at least `s` seconds.
+    pub(super) fn on_ground_for(&self, now: Timestamp, s: f64) -> bool {
+        self.on_ground_since.is_some_and(|t| now.seconds_since(t) >= s)
+    }
+
+    /// Send a disarm (counted until its result comes back).
+    pub(super) fn send_disarm(&mut self, out: &mut Vec<MissionOutput>) {
+        out.push(MissionOutput::Autopilot(super::types::AutopilotRequest::Disarm));
+        self.disarms_in_flight += 1;
+    }
+
     /// Disarm and keep watching: re-sent while the vehicle reports armed, then a LAND.
     pub(super) fn disarm_and_watch(&mut self, now: Timestamp, out: &mut Vec<MissionOutput>) {
-        out.push(MissionOutput::Autopilot(super::types::AutopilotRequest::Disarm));
+        self.send_disarm(out);
         self.disarm_watch = Some((now.plus_secs(ABORT_DISARM_WATCH_S), now.plus_secs(DISARM_RESEND_S)));
         self.disarm_resends = 0;
     }
@@ -207,6 +245,9 @@ impl Mission {
             land: None,
             disarm_watch: None,
             disarm_resends: 0,
+            disarms_in_flight: 0,
+            on_ground_since: None,
+            pre_failsafe: None,
             landing_intent: None,
             cause: None,
             net_stage: NetStage::Ok,
@@ -271,6 +312,7 @@ impl Mission {
         }
         if to != MissionState::Failsafe {
             self.cause = None;
+            self.pre_failsafe = None;
         }
         if !matches!(to, MissionState::Landing | MissionState::ReturningToLaunch) {
             self.land = None;
@@ -319,11 +361,16 @@ impl Mission {
         self.last_now = obs.now;
         if let Some(v) = obs.vehicle {
             self.last_mode = Some(v.mode);
+            self.on_ground_since = match v.landed {
+                Some(LandedState::OnGround) => Some(self.on_ground_since.unwrap_or(obs.now)),
+                _ => None,
+            };
         }
         if self.run_failsafes(obs, &mut out).is_break() {
             return out;
         }
         let Some(v) = obs.vehicle else { return out };
+        self.flying_outside_our_flight(&v, &mut out);
         self.takeoff_tick(obs, &v, &mut out);
         self.disarm_watch_tick(obs, &v, &mut out);
         self.handover_tick(obs, &v, &mut out);
@@ -335,12 +382,34 @@ impl Mission {
         out
     }
 
+    /// S4: armed and in the air (the autopilot says so) while the mission thinks it is on the
+    /// ground and is not taking off or disarming: a companion restarted in flight, or a pilot
+    /// who armed and flew. Someone else flies: say so, send nothing.
+    fn flying_outside_our_flight(&mut self, v: &VehicleSnapshot, out: &mut Vec<MissionOutput>) {
+        let in_air = matches!(
+            v.landed,
+            Some(LandedState::InAir | LandedState::Takeoff | LandedState::Landing)
+        );
+        if matches!(self.state, MissionState::Idle | MissionState::Landed)
+            && self.takeoff.is_none()
+            && self.disarm_watch.is_none()
+            && v.armed
+            && in_air
+        {
+            self.hand_over(v.mode, "armed and in the air outside a takeoff of ours", out);
+        }
+    }
+
     /// After an abort on the ground, keep disarming a vehicle that still reports armed.
     fn disarm_watch_tick(&mut self, obs: &Observation, v: &VehicleSnapshot, out: &mut Vec<MissionOutput>) {
         let Some((until, next)) = self.disarm_watch else { return };
         if obs.now > until || airborne(self.state) || self.takeoff.is_some() {
             self.disarm_watch = None;
             self.disarm_resends = 0;
+            return;
+        }
+        // The previous disarm is still being confirmed (≤ 2 × (ACK + 2.5 s)): wait for it (s6).
+        if self.disarms_in_flight > 0 {
             return;
         }
         if v.armed && obs.now >= next && self.disarm_resends >= DISARM_ATTEMPTS {
@@ -354,7 +423,7 @@ impl Mission {
                 "mission.disarm_again",
                 "vehicle armed after the abort: disarming",
             ));
-            out.push(MissionOutput::Autopilot(super::types::AutopilotRequest::Disarm));
+            self.send_disarm(out);
             self.disarm_watch = Some((until, obs.now.plus_secs(DISARM_RESEND_S)));
         }
     }

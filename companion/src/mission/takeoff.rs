@@ -19,9 +19,8 @@ use super::types::{AutopilotRequest, MissionOutput, Observation, RequestFailure,
 
 /// How long a possibly-executed step is watched for its effect.
 pub const VERIFY_S: f64 = 3.0;
-/// … a PX4 NAV_TAKEOFF: motor spool-up plus MPC_TKO_RAMP_T (3 s by default) before the
-/// climb shows.
-pub const PX4_TAKEOFF_VERIFY_S: f64 = 6.0;
+/// … a PX4 NAV_TAKEOFF: motor spool-up plus MPC_TKO_RAMP_T before the climb shows; the
+/// window is `mission.px4_takeoff_verify_s` (6 s by default, s5).
 /// Climb that proves a takeoff is under way.
 pub const CLIMB_EVIDENCE_M: f64 = 0.5;
 
@@ -44,10 +43,12 @@ pub(super) struct Takeoff {
     pub start_alt_m: f64,
     /// A failed result that may hide a success: watched until then.
     verify_until: Option<Timestamp>,
+    /// The PX4 NAV_TAKEOFF watch window (config).
+    px4_verify_s: f64,
 }
 
 impl Takeoff {
-    pub fn new(family: AutopilotFamily, altitude_m: f64, start_alt_m: f64) -> Self {
+    pub fn new(family: AutopilotFamily, altitude_m: f64, start_alt_m: f64, px4_verify_s: f64) -> Self {
         Takeoff {
             family,
             steps: match family {
@@ -58,6 +59,7 @@ impl Takeoff {
             altitude_m,
             start_alt_m,
             verify_until: None,
+            px4_verify_s,
         }
     }
 
@@ -73,7 +75,7 @@ impl Takeoff {
     /// How long the current step is watched for its effect when its answer is unclear.
     pub fn verify_s(&self) -> f64 {
         if self.step() == Step::Takeoff && self.family == AutopilotFamily::Px4 {
-            PX4_TAKEOFF_VERIFY_S
+            self.px4_verify_s
         } else {
             VERIFY_S
         }
@@ -117,6 +119,15 @@ impl Mission {
         obs: &Observation,
     ) -> Vec<MissionOutput> {
         let mut out = Vec::new();
+        if req == AutopilotRequest::Disarm {
+            self.disarms_in_flight = self.disarms_in_flight.saturating_sub(1);
+        }
+        let cancelled = result.as_ref().is_err_and(|e| e.cancelled);
+        if cancelled && !self.takeoff.is_some_and(|t| t.matches(req)) {
+            // Superseded by a newer request of ours (the intent epoch): nothing to judge and
+            // nothing to alert (s6); the newer request's result follows.
+            return out;
+        }
         if let Some(t) = self.takeoff
             && t.matches(req)
         {
@@ -188,7 +199,12 @@ impl Mission {
     /// Start the takeoff sequence (the command was accepted).
     pub(super) fn start_takeoff(&mut self, obs: &Observation, altitude_m: f64, out: &mut Vec<MissionOutput>) {
         let start = obs.vehicle.map(|v| v.position_enu_m[2]).unwrap_or(0.0);
-        let t = Takeoff::new(obs.autopilot_family, altitude_m, start);
+        let t = Takeoff::new(
+            obs.autopilot_family,
+            altitude_m,
+            start,
+            self.settings.mission.px4_takeoff_verify_s,
+        );
         self.takeoff_start_alt_m = start;
         self.takeoff_target_m = altitude_m;
         out.push(MissionOutput::Autopilot(t.request()));
@@ -277,13 +293,7 @@ impl Mission {
                         },
                         out,
                     );
-                    self.control = super::handover::Control::Off;
-                    let st = if v.mode == FlightMode::Land {
-                        MissionState::Landing
-                    } else {
-                        MissionState::ReturningToLaunch
-                    };
-                    self.go(st, "the autopilot switched mode during the climb", out);
+                    self.follow_land(v.mode, "the autopilot switched mode during the climb", out);
                 }
                 mode => self.hand_over(mode, "the pilot took over during the climb", out),
             }

@@ -13,9 +13,11 @@ pub const GLOBAL_POSITION_INT: u32 = 33;
 pub const GPS_GLOBAL_ORIGIN: u32 = 49;
 pub const BATTERY_STATUS: u32 = 147;
 pub const HOME_POSITION: u32 = 242;
+/// The landed state (ArduCopter from `land_complete`, PX4 from its land detector).
+pub const EXTENDED_SYS_STATE: u32 = 245;
 
 /// Messages this autopilot can stream.
-pub const STREAMABLE: [u32; 9] = [
+pub const STREAMABLE: [u32; 10] = [
     HEARTBEAT,
     SYS_STATUS,
     GPS_RAW_INT,
@@ -25,10 +27,11 @@ pub const STREAMABLE: [u32; 9] = [
     GPS_GLOBAL_ORIGIN,
     BATTERY_STATUS,
     HOME_POSITION,
+    EXTENDED_SYS_STATE,
 ];
 
 /// PX4's default streams (message id, Hz) on an onboard link, for the messages we have.
-pub const PX4_DEFAULT_STREAMS: [(u32, f64); 8] = [
+pub const PX4_DEFAULT_STREAMS: [(u32, f64); 9] = [
     (HEARTBEAT, 1.0),
     (SYS_STATUS, 5.0),
     (GPS_RAW_INT, 5.0),
@@ -37,6 +40,7 @@ pub const PX4_DEFAULT_STREAMS: [(u32, f64); 8] = [
     (GLOBAL_POSITION_INT, 50.0),
     (BATTERY_STATUS, 0.5),
     (HOME_POSITION, 0.5),
+    (EXTENDED_SYS_STATE, 1.0),
 ];
 
 /// Fastest stream: the physics step rate.
@@ -45,7 +49,7 @@ pub const MAX_RATE_HZ: f64 = 400.0;
 /// The rate used for "interval 0" (the default rate).
 fn default_rate_hz(msg_id: u32) -> f64 {
     match msg_id {
-        HEARTBEAT => 1.0,
+        HEARTBEAT | EXTENDED_SYS_STATE => 1.0,
         ATTITUDE | LOCAL_POSITION_NED | GLOBAL_POSITION_INT => 10.0,
         GPS_RAW_INT => 5.0,
         SYS_STATUS | BATTERY_STATUS => 2.0,

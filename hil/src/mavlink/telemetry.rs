@@ -236,6 +236,17 @@ pub fn build(world: &mut World, link: &LinkState, msg_id: u32) -> Option<MavMess
                 battery_remaining: (r.battery_remaining_frac * 100.0).round() as i8,
             })
         }
+        EXTENDED_SYS_STATE => MavMessage::EXTENDED_SYS_STATE(ap::EXTENDED_SYS_STATE_DATA {
+            vtol_state: ap::MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            // Like ArduCopter: ON_GROUND from the landed flag, LANDING in LAND, else IN_AIR.
+            landed_state: if r.landed {
+                ap::MavLandedState::MAV_LANDED_STATE_ON_GROUND
+            } else if r.mode == CopterMode::Land {
+                ap::MavLandedState::MAV_LANDED_STATE_LANDING
+            } else {
+                ap::MavLandedState::MAV_LANDED_STATE_IN_AIR
+            },
+        }),
         _ => return None,
     })
 }
