@@ -360,7 +360,10 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let observe = |link: &AutopilotLink| -> Observation {
         let now = wall_now();
         let landed = link.landed_state();
-        let vehicle = state_rx.borrow().as_ref().map(|s| VehicleSnapshot { landed, ..snapshot(s) });
+        let vehicle = state_rx
+            .borrow()
+            .as_ref()
+            .map(|s| VehicleSnapshot { landed, ..snapshot(s) });
         let person = lock(&person)
             .as_ref()
             .filter(|p| p.status != TrackStatus::Searching)

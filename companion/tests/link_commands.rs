@@ -645,7 +645,10 @@ async fn s6_a_disarm_confirmation_stops_at_a_newer_request() {
     })
     .await;
     let arm = tokio::spawn(dispatch(&link, AutopilotRequest::Arm));
-    let r = tokio::time::timeout(Duration::from_secs(8), disarm).await.unwrap().unwrap();
+    let r = tokio::time::timeout(Duration::from_secs(8), disarm)
+        .await
+        .unwrap()
+        .unwrap();
     assert!(r.as_ref().is_err_and(|e| e.cancelled), "{r:?}");
     tokio::time::sleep(Duration::from_millis(3000)).await;
     assert_eq!(

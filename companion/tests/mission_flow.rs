@@ -2,8 +2,8 @@
 
 use aircap_companion::config::{FailsafeConfig, MissionConfig, NetworkLostAction};
 use aircap_companion::mission::{
-    AutopilotRequest, CompanionStatus, FixedViewpointPlanner, LandedState, Mission, MissionOutput, MissionSettings, Observation,
-    PersonSnapshot, RequestFailure, VehicleSnapshot,
+    AutopilotRequest, CompanionStatus, FixedViewpointPlanner, LandedState, Mission, MissionOutput, MissionSettings,
+    Observation, PersonSnapshot, RequestFailure, VehicleSnapshot,
 };
 use aircap_companion::safety::{Fence, Limits};
 use aircap_protocol::{
@@ -1220,7 +1220,10 @@ fn s3_a_followed_land_then_a_pilot_switch_is_a_handover() {
     set_mode(&mut s, FlightMode::Land);
     s.tick(0.05);
     assert_eq!(s.m.state(), MissionState::Landing);
-    assert!(s.requests().is_empty(), "the autopilot's LAND is followed, not re-ordered");
+    assert!(
+        s.requests().is_empty(),
+        "the autopilot's LAND is followed, not re-ordered"
+    );
     set_mode(&mut s, FlightMode::Loiter);
     s.tick(0.05);
     assert_eq!(s.m.state(), MissionState::PilotControl);
@@ -1331,7 +1334,10 @@ fn s4_abort_disarms_a_landed_armed_vehicle_after_two_seconds_on_the_ground() {
     s.tick(1.0);
     let early = s.cmd(CommandKind::Abort);
     assert_eq!(s.acks(early), vec![AckResult::Accepted]);
-    assert!(!s.requests().contains(&AutopilotRequest::Disarm), "1 s on the ground: not yet");
+    assert!(
+        !s.requests().contains(&AutopilotRequest::Disarm),
+        "1 s on the ground: not yet"
+    );
     s.tick(1.5);
     let abort = s.cmd(CommandKind::Abort);
     assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
@@ -1465,7 +1471,10 @@ fn s6_a_cancelled_request_raises_no_alert() {
     s.cmd(CommandKind::Hold);
     s.ap(AutopilotRequest::Land, Err(RequestFailure::superseded("cancelled")));
     assert!(s.alert_codes().is_empty(), "{:?}", s.alert_codes());
-    s.ap(AutopilotRequest::SetGuided, Err(RequestFailure::superseded("cancelled")));
+    s.ap(
+        AutopilotRequest::SetGuided,
+        Err(RequestFailure::superseded("cancelled")),
+    );
     assert!(s.alert_codes().is_empty(), "{:?}", s.alert_codes());
     assert_eq!(s.m.state(), MissionState::Holding);
 }
@@ -1495,5 +1504,9 @@ fn s5_the_px4_takeoff_window_is_configured_and_vz_noise_on_the_ground_is_no_clim
     s.tick(6.5);
     assert!(s.acks(id).is_empty(), "still watched at 7 s (window 9 s)");
     s.tick(2.2);
-    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { .. }]), "{:?}", s.acks(id));
+    assert!(
+        matches!(&s.acks(id)[..], [AckResult::Failed { .. }]),
+        "{:?}",
+        s.acks(id)
+    );
 }

@@ -35,7 +35,10 @@ impl Mission {
                     )));
                 } else if !obs.autopilot_link_ok || obs.vehicle.is_none() {
                     out.push(reject("no autopilot link / vehicle state yet"));
-                } else if let Some(v) = obs.vehicle.filter(|v| v.armed && v.landed != Some(LandedState::OnGround)) {
+                } else if let Some(v) = obs
+                    .vehicle
+                    .filter(|v| v.armed && v.landed != Some(LandedState::OnGround))
+                {
                     // S4: it may be in the air (a companion restarted in flight, a takeoff
                     // judged failed while it climbed): never a takeoff sequence over it.
                     out.push(reject(&format!(

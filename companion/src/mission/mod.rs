@@ -22,6 +22,6 @@ pub use failsafes::FAILSAFE_TABLE;
 pub use machine::{DISARM_GRACE_S, Mission};
 pub use planner::{FixedViewpointPlanner, OffsetFollowPlanner, Planner, PlannerContext};
 pub use types::{
-    AutopilotRequest, CompanionStatus, LandedState, MissionOutput, MissionSettings, Observation, PersonSnapshot, RequestFailure,
-    RequestResult, VehicleSnapshot,
+    AutopilotRequest, CompanionStatus, LandedState, MissionOutput, MissionSettings, Observation, PersonSnapshot,
+    RequestFailure, RequestResult, VehicleSnapshot,
 };

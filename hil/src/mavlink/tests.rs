@@ -293,11 +293,7 @@ fn extended_sys_state_reports_the_landed_state_for_both_personalities() {
                 [245.0, 1_000_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
             ),
         );
-        assert_eq!(
-            ack_of(&r).unwrap().1,
-            MavResult::MAV_RESULT_ACCEPTED,
-            "{personality:?}"
-        );
+        assert_eq!(ack_of(&r).unwrap().1, MavResult::MAV_RESULT_ACCEPTED, "{personality:?}");
         let landed = |out: &[MavMessage]| {
             out.iter()
                 .filter_map(|m| match m {
@@ -317,7 +313,10 @@ fn extended_sys_state_reports_the_landed_state_for_both_personalities() {
             run(&mut w, &mut link, 2.0); // a 3D fix
             for (c, p) in [
                 (MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
-                (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                (
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
                 (MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 8.0]),
             ] {
                 let r = handle_inbound(&mut w, &mut link, &cmd_long(c, p));
