@@ -1510,3 +1510,34 @@ fn s5_the_px4_takeoff_window_is_configured_and_vz_noise_on_the_ground_is_no_clim
         s.acks(id)
     );
 }
+
+/// Review gap ("no PX4 abort during AUTO.TAKEOFF"): an Abort while PX4 climbs in
+/// AUTO.TAKEOFF lands (never a disarm in the air); the autopilot's LAND is then obeyed.
+#[test]
+fn a_px4_abort_during_auto_takeoff_lands() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.autopilot_family = AutopilotFamily::Px4;
+    s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(AutopilotRequest::Takeoff { altitude_m: 8.0 }, Ok(()));
+    s.obs.vehicle = Some(vehicle(1.5, true, FlightMode::Auto));
+    landed(&mut s, Some(LandedState::Takeoff));
+    s.tick(0.5);
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    let abort = s.cmd(CommandKind::Abort);
+    assert_eq!(s.acks(abort), vec![AckResult::Accepted]);
+    assert_eq!(
+        s.requests(),
+        vec![AutopilotRequest::Land],
+        "LAND, never DISARM in the air"
+    );
+    assert_eq!(s.m.state(), MissionState::Landing);
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.5);
+    assert!(s.requests().is_empty());
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Land));
+    s.tick(3.5);
+    assert_eq!(s.m.state(), MissionState::Landed);
+    assert_eq!(s.acks(abort), vec![AckResult::Completed]);
+}
