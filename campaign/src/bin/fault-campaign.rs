@@ -193,6 +193,20 @@ fn soak(seed: u64, seconds: f64, keep: Option<PathBuf>, battery_mah: Option<f64>
             .map(|(i, t, _, to, _)| (i + 1, (*t as i64), *to))
             .collect::<Vec<_>>(),
     );
+    let mut per_mav = std::collections::BTreeMap::<usize, (usize, usize)>::new();
+    for (i, _, _, to, _) in &r.transitions {
+        let e = per_mav.entry(i + 1).or_default();
+        e.0 += 1;
+        if *to == aircap_protocol::MissionState::Searching {
+            e.1 += 1;
+        }
+    }
+    println!("mission transitions per MAV (all, to Searching): {per_mav:?}");
+    if std::env::var_os("SOAK_TRANSITIONS").is_some() {
+        for (i, t, from, to, why) in &r.transitions {
+            println!("  t = {t:.2} s MAV {}: {from:?} → {to:?} ({why})", i + 1);
+        }
+    }
     if let Some(k) = &keep {
         println!(
             "recordings kept in {} (read them: python3 scripts/read_mcap.py {}/*.mcap)",

@@ -21,10 +21,43 @@ use std::path::PathBuf;
 use aircap_companion::recording::{Recorder, RecorderOptions, topics};
 use aircap_protocol::VehicleState;
 
-/// One recording file of one MAV and the stamps (ns) of the states recorded into it.
+/// The states recorded into a file, in O(1) memory after the crash point: their count, an
+/// order-sensitive hash (FNV-1a over the stamps), and the stamps themselves only until the
+/// crash copy was taken (the prefix check needs them; an hour-long soak must not).
+#[derive(Debug, Default, Clone)]
+struct StampLog {
+    count: usize,
+    hash: u64,
+    until_crash_ns: Vec<i64>,
+}
+
+fn fnv(hash: u64, stamp_ns: i64) -> u64 {
+    let mut h = if hash == 0 { 0xcbf2_9ce4_8422_2325 } else { hash };
+    for b in stamp_ns.to_le_bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+impl StampLog {
+    fn push(&mut self, stamp_ns: i64, keep: bool) {
+        self.count += 1;
+        self.hash = fnv(self.hash, stamp_ns);
+        if keep {
+            self.until_crash_ns.push(stamp_ns);
+        }
+    }
+
+    fn of(stamps: &[i64]) -> (usize, u64) {
+        (stamps.len(), stamps.iter().fold(0, |h, s| fnv(h, *s)))
+    }
+}
+
+/// One recording file of one MAV and the states recorded into it.
 struct File {
     path: PathBuf,
-    recorded_ns: Vec<i64>,
+    recorded: StampLog,
     /// On `/dev/full`: expected to fail.
     full: bool,
 }
@@ -42,11 +75,16 @@ pub struct FleetRecording {
     mavs: Vec<MavRecording>,
     /// (MAV index, copy of its current file at the crash point, states recorded by then).
     crash_copies: Vec<(usize, Vec<u8>, usize)>,
+    crashed: bool,
 }
 
-fn options() -> RecorderOptions {
-    // Commit often: the crash copy then holds most of what was recorded (the default 0.5 s
-    // is most of a faster-than-real-time run).
+/// The campaign commits often, so the crash copy holds most of what was recorded (the
+/// default 0.5 s is most of a faster-than-real-time minute); kept recordings (the soak) use
+/// the companion's default, as in flight.
+fn options(kept: bool) -> RecorderOptions {
+    if kept {
+        return RecorderOptions::default();
+    }
     RecorderOptions {
         flush_interval_s: 0.002,
         ..RecorderOptions::default()
@@ -109,12 +147,12 @@ impl FleetRecording {
                     path.display()
                 ));
             }
-            let recorder = Recorder::start(&path, &options(), None).map_err(|e| e.to_string())?;
+            let recorder = Recorder::start(&path, &options(kept), None).map_err(|e| e.to_string())?;
             mavs.push(MavRecording {
                 recorder: Some(recorder),
                 files: vec![File {
                     path,
-                    recorded_ns: Vec::new(),
+                    recorded: StampLog::default(),
                     full: false,
                 }],
             });
@@ -124,6 +162,7 @@ impl FleetRecording {
             keep: kept,
             mavs,
             crash_copies: Vec::new(),
+            crashed: false,
         })
     }
 
@@ -132,7 +171,7 @@ impl FleetRecording {
         let m = &mut self.mavs[i];
         if let (Some(r), Some(f)) = (&m.recorder, m.files.last_mut()) {
             r.record_vehicle_state(s);
-            f.recorded_ns.push(s.stamp.as_nanos());
+            f.recorded.push(s.stamp.as_nanos(), !self.crashed);
         }
     }
 
@@ -140,7 +179,7 @@ impl FleetRecording {
     pub fn recorded_counts(&self) -> Vec<usize> {
         self.mavs
             .iter()
-            .map(|m| m.files.iter().map(|f| f.recorded_ns.len()).sum())
+            .map(|m| m.files.iter().map(|f| f.recorded.count).sum())
             .collect()
     }
 
@@ -149,9 +188,10 @@ impl FleetRecording {
         for (i, m) in self.mavs.iter().enumerate() {
             if let Some(f) = m.files.last().filter(|f| !f.full) {
                 let bytes = std::fs::read(&f.path).map_err(|e| format!("{}: {e}", f.path.display()))?;
-                self.crash_copies.push((i, bytes, f.recorded_ns.len()));
+                self.crash_copies.push((i, bytes, f.recorded.count));
             }
         }
+        self.crashed = true;
         Ok(())
     }
 
@@ -162,11 +202,12 @@ impl FleetRecording {
             r.stop().map_err(|e| e.to_string())?;
         }
         let path = PathBuf::from("/dev/full");
-        let r = Recorder::start(&path, &options(), None).map_err(|e| format!("recording onto /dev/full: {e}"))?;
+        let r =
+            Recorder::start(&path, &options(self.keep), None).map_err(|e| format!("recording onto /dev/full: {e}"))?;
         m.recorder = Some(r);
         m.files.push(File {
             path,
-            recorded_ns: Vec::new(),
+            recorded: StampLog::default(),
             full: true,
         });
         Ok(())
@@ -198,14 +239,14 @@ impl FleetRecording {
                     .map_err(|e| e.to_string())
                     .and_then(|b| state_stamps_ns(&b))
                 {
-                    Ok(stamps) if stamps == f.recorded_ns => {}
+                    Ok(stamps) if StampLog::of(&stamps) == (f.recorded.count, f.recorded.hash) => {}
                     Ok(stamps) => bad.push((
                         i,
                         "every recorded state in the file",
                         format!(
-                            "{}: {} recorded, {} read back",
+                            "{}: {} recorded, {} read back (or not the same, in order)",
                             f.path.display(),
-                            f.recorded_ns.len(),
+                            f.recorded.count,
                             stamps.len()
                         ),
                     )),
@@ -222,7 +263,7 @@ impl FleetRecording {
                 .files
                 .iter()
                 .find(|f| !f.full)
-                .map(|f| f.recorded_ns.clone());
+                .map(|f| f.recorded.until_crash_ns.clone());
             match state_stamps_ns(&bytes) {
                 Ok(stamps) => {
                     let prefix = expected
@@ -314,7 +355,7 @@ mod tests {
             r.record(0, x);
         }
         // A state the shell says it recorded that never reached the recorder: a hole.
-        r.mavs[0].files[0].recorded_ns.insert(10, 123);
+        r.mavs[0].files[0].recorded.push(123, true);
         let (bad, _) = r.finish();
         assert!(
             bad.iter().any(|(_, inv, _)| *inv == "every recorded state in the file"),
