@@ -386,6 +386,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     };
 
     // (4) The loop.
+    let mut safety_dropped_logged = 0u64;
     loop {
         let mut outputs = Vec::new();
         tokio::select! {
@@ -396,6 +397,11 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 let obs = observe(&link);
                 for (request_id, result) in lock(&inbox).take_dropped() {
                     outputs.push(MissionOutput::Ack { request_id, result });
+                }
+                let safety_dropped = lock(&inbox).safety_dropped();
+                if safety_dropped > safety_dropped_logged {
+                    safety_dropped_logged = safety_dropped;
+                    tracing::error!(dropped = safety_dropped, "safety-command flood: oldest Land/Abort/RTL dropped unanswered");
                 }
                 loop {
                     let Some(cmd) = lock(&inbox).pop() else { break };

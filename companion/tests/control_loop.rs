@@ -334,7 +334,7 @@ fn a_command_flood_never_drops_a_land() {
 /// distinct Lands cannot grow it without limit), dropped ones are answered, the newest kept,
 /// and a repeated request id is still added once. Before: unbounded, O(n) dedup per push.
 #[test]
-fn s4_the_safety_lane_is_bounded_and_answers_what_it_drops() {
+fn s4_the_safety_lane_is_bounded_and_drops_unanswered() {
     let mut inbox = CommandInbox::new();
     let cmd = |id: u64, kind: CommandKind| OperatorCommand {
         request_id: id,
@@ -346,13 +346,10 @@ fn s4_the_safety_lane_is_bounded_and_answers_what_it_drops() {
         inbox.push(cmd(id, CommandKind::Land));
     }
     assert_eq!(inbox.len(), SAFETY_CAPACITY);
-    let dropped = inbox.take_dropped();
-    assert_eq!(dropped.len(), 20_000 - SAFETY_CAPACITY);
-    assert!(
-        dropped
-            .iter()
-            .all(|(_, r)| matches!(r, AckResult::Rejected { reason } if reason.contains("dropped")))
-    );
+    // Review N8: not answered (an answer ends the ground station's resends of a real Land),
+    // counted.
+    assert!(inbox.take_dropped().is_empty());
+    assert_eq!(inbox.safety_dropped(), (20_000 - SAFETY_CAPACITY) as u64);
     let newest = 20_000 - 1;
     inbox.push(cmd(newest, CommandKind::Land));
     assert_eq!(inbox.len(), SAFETY_CAPACITY, "a repeated id is added once");

@@ -1541,3 +1541,30 @@ fn a_px4_abort_during_auto_takeoff_lands() {
     assert_eq!(s.m.state(), MissionState::Landed);
     assert_eq!(s.acks(abort), vec![AckResult::Completed]);
 }
+
+/// Review N1 (session 5): a low battery during a return the autopilot chose (its own
+/// battery RTL, SmartRTL, a pilot's RTL), which the mission follows, alerts but does not
+/// replace that RTL with a LAND wherever the vehicle is. Before: NAV_LAND was sent.
+#[test]
+fn n1_a_low_battery_during_a_followed_rtl_does_not_replace_it_with_a_land() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.tick(0.05);
+    set_mode(&mut s, FlightMode::Rtl);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::ReturningToLaunch);
+    let _ = s.requests();
+    let mut v = s.obs.vehicle.unwrap();
+    v.battery_frac = Some(0.15);
+    s.obs.vehicle = Some(v);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::ReturningToLaunch);
+    assert!(s.alert_codes().contains(&"failsafe.battery".to_string()));
+    assert!(
+        !s.requests().contains(&AutopilotRequest::Land),
+        "the followed RTL was replaced by a LAND"
+    );
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::ReturningToLaunch);
+    assert!(!s.requests().contains(&AutopilotRequest::Land));
+}

@@ -1,6 +1,8 @@
 //! Operator commands waiting for the control loop. Land, Abort and RTL are safety commands:
 //! they always come out first and are dropped only beyond [`SAFETY_CAPACITY`] waiting (a
-//! flood; the newest are kept, the dropped answered). Other commands wait in a bounded queue;
+//! flood; the newest are kept, the dropped counted and *not* answered: any answer is final
+//! for the ground station, which would stop resending a genuine Land — review N8, as the
+//! command gate does). Other commands wait in a bounded queue;
 //! when it is full the oldest is dropped *and answered* (Rejected, "dropped: queue full"),
 //! never silently.
 
@@ -11,7 +13,7 @@ use aircap_protocol::{AckResult, CommandKind, OperatorCommand};
 /// Ordinary commands kept at most (a flood beyond this drops the oldest, answered).
 pub const ORDINARY_CAPACITY: usize = 64;
 /// Safety commands kept at most (without `[command_auth]` anyone on the network can send
-/// them; a flood beyond this drops the oldest, answered — the newest Land/Abort/RTL wins).
+/// them; a flood beyond this drops the oldest, unanswered — the newest Land/Abort/RTL wins).
 pub const SAFETY_CAPACITY: usize = 256;
 
 pub fn is_safety_command(kind: &CommandKind) -> bool {
@@ -29,6 +31,8 @@ pub struct CommandInbox {
     ordinary: VecDeque<OperatorCommand>,
     /// Dropped ordinary commands whose Rejected ack is still to be sent.
     dropped: Vec<(u64, AckResult)>,
+    /// Safety commands dropped (unanswered) so far.
+    safety_dropped: u64,
 }
 
 impl CommandInbox {
@@ -46,12 +50,7 @@ impl CommandInbox {
                 && let Some(old) = self.safety.pop_front()
             {
                 self.safety_ids.remove(&old.request_id);
-                self.dropped.push((
-                    old.request_id,
-                    AckResult::Rejected {
-                        reason: format!("dropped: more than {SAFETY_CAPACITY} safety commands waiting"),
-                    },
-                ));
+                self.safety_dropped += 1;
             }
             self.safety.push_back(cmd);
             return;
@@ -67,6 +66,11 @@ impl CommandInbox {
             ));
         }
         self.ordinary.push_back(cmd);
+    }
+
+    /// Safety commands dropped (unanswered) under a flood so far.
+    pub fn safety_dropped(&self) -> u64 {
+        self.safety_dropped
     }
 
     /// The next command: safety commands first.

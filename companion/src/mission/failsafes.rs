@@ -235,12 +235,21 @@ fn battery(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -> 
         return ControlFlow::Continue(());
     }
     // A landing under way (ordered, or the autopilot's followed: S3) goes on; from now on
-    // Hold cannot stop it. A landing the pilot left is PilotControl, above.
-    if m.state == MissionState::Landing && m.land.is_some() {
+    // Hold cannot stop it. A return the autopilot or a pilot chose (its own battery RTL,
+    // SmartRTL, a pilot's RTL) is followed too, not replaced by a LAND wherever the vehicle
+    // is (review N1): ArduCopter's latched battery failsafe would not bring that RTL back.
+    // Only an RTL we ordered becomes a LAND. A landing the pilot left is PilotControl, above.
+    let landing = m.state == MissionState::Landing && m.land.is_some();
+    let their_return = m.state == MissionState::ReturningToLaunch && m.land.is_some_and(|l| !l.ours);
+    if landing || their_return {
         out.push(alert(
             Severity::Critical,
             "failsafe.battery",
-            "battery low: already landing",
+            if landing {
+                "battery low: already landing"
+            } else {
+                "battery low: the autopilot is returning (followed, not replaced by a LAND)"
+            },
         ));
         return ControlFlow::Continue(());
     }
