@@ -33,6 +33,7 @@ fn main() {
             keypoints: offline::DEFAULT_FAMILIES.to_vec(),
             overlays: 8,
             progress: false,
+            progress_lines: false,
             bvh_fps: 25.0,
         };
         match offline::run(&job) {

@@ -65,6 +65,10 @@ struct FitArgs {
     /// No progress bars.
     #[arg(long)]
     quiet: bool,
+    /// Progress as `progress <stage> <pos>/<len>` lines on stderr (for a parent process, e.g.
+    /// the GUI) instead of terminal bars.
+    #[arg(long)]
+    progress_lines: bool,
 }
 
 fn main() -> ExitCode {
@@ -92,6 +96,7 @@ fn main() -> ExitCode {
                 keypoints: a.keypoints,
                 overlays: a.overlays,
                 progress: !a.quiet,
+                progress_lines: a.progress_lines,
                 bvh_fps: a.bvh_fps,
             };
             match offline::run(&job) {

@@ -32,9 +32,13 @@ struct Args {
     /// Directory of recorded sessions (after-the-flight tab).
     #[arg(long, default_value = "recordings")]
     recordings: PathBuf,
-    /// The offline job's program, run as `PROGRAM fit <session dir>`.
+    /// The offline job's program, run as `PROGRAM fit --session S --out S/fit --progress-lines`.
     #[arg(long, default_value = "aircap-gs")]
     fit_program: PathBuf,
+    /// Start on the after-the-flight tab showing this fitted run folder (its parent folder
+    /// holds the session's recordings), e.g. `recordings/<session>/fit`.
+    #[arg(long)]
+    show_run: Option<PathBuf>,
     /// Save a PNG of the window and exit.
     #[arg(long)]
     screenshot: Option<PathBuf>,
@@ -85,6 +89,7 @@ fn real_main(args: Args) -> anyhow::Result<()> {
     config.ack_timeout_s = args.ack_timeout_s.max(0.5);
     config.recordings_dir = args.recordings;
     config.fit_program = args.fit_program;
+    config.show_run = args.show_run;
     config.window_size = parse_size(&args.size)?;
     if let Some(p) = &args.geofence_from {
         config.geofence = Some(gui::config::geofence_from_companion_config(p)?);

@@ -40,15 +40,21 @@ impl GuiApp {
         let fleet = FleetKeys::new(&config.fleet)?;
         let mut model = FleetModel::default();
         model.geofence = config.geofence;
+        let mut after_flight = views::after_flight::AfterFlight::new(&config.recordings_dir);
+        let mut tab = Tab::Live;
+        if let Some(run) = &config.show_run {
+            after_flight.open_run(run.parent().unwrap_or(run), run);
+            tab = Tab::AfterFlight;
+        }
         Ok(GuiApp {
             model,
             link,
             fleet,
-            tab: Tab::Live,
+            tab,
             controls: views::commands::Controls::default(),
             map: views::map::MapView::default(),
             thumbnails: views::thumbnails::ThumbnailCache::default(),
-            after_flight: views::after_flight::AfterFlight::new(&config.recordings_dir),
+            after_flight,
             config,
             clock: Arc::new(wall_now),
             screenshot_requested: false,
@@ -133,11 +139,7 @@ impl GuiApp {
 
         match self.tab {
             Tab::Live => self.live(ui, now),
-            Tab::AfterFlight => {
-                egui::CentralPanel::default().show(ui, |ui| {
-                    self.after_flight.show(ui, &self.config.fit_program);
-                });
-            }
+            Tab::AfterFlight => self.after_flight.show(ui, &self.config.fit_program),
         }
 
         if let Some(req) = views::commands::confirmation(ui.ctx(), &mut self.controls) {

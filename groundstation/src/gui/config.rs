@@ -17,8 +17,11 @@ pub struct GuiConfig {
     pub geofence: Option<Geofence>,
     /// Where recorded sessions live (the after-the-flight tab).
     pub recordings_dir: PathBuf,
-    /// The offline job's executable (`aircap-gs`, run as `aircap-gs fit <session dir>`).
+    /// The offline job's executable (`aircap-gs`, run as
+    /// `aircap-gs fit --session S --out S/fit --progress-lines`).
     pub fit_program: PathBuf,
+    /// Open the after-the-flight tab on this fitted run folder (inside its session folder).
+    pub show_run: Option<PathBuf>,
     /// Save a PNG of the window after this many seconds, then exit (smoke tests, docs).
     pub screenshot: Option<(PathBuf, f64)>,
     /// Initial window size, logical points.
@@ -34,6 +37,7 @@ impl GuiConfig {
             geofence: None,
             recordings_dir: PathBuf::from("recordings"),
             fit_program: PathBuf::from("aircap-gs"),
+            show_run: None,
             screenshot: None,
             window_size: [1440.0, 900.0],
         }

@@ -11,8 +11,10 @@
 
 pub mod app;
 pub mod config;
+pub mod fit_child;
 pub mod link;
 pub mod model;
+pub mod results_loader;
 pub mod screenshot;
 pub mod views;
 

@@ -21,6 +21,8 @@ pub const MAX_REFERENCE_GAP_S: f64 = 0.1;
 /// Root errors of a track (metres) and how many points had a reference.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TrackErrors {
+    /// The time of each error (same length as `errors_m`; `evaluation.json` plots them).
+    pub stamps: Vec<Timestamp>,
     pub errors_m: Vec<f64>,
     pub horizontal_m: Vec<f64>,
     pub unevaluated: usize,
@@ -51,6 +53,7 @@ fn push(out: &mut TrackErrors, reference: &Reference, t: Timestamp, p: Vector3<f
     match (reference.at(t, MAX_REFERENCE_GAP_S), shift) {
         (Some(truth), Some(shift)) => {
             let d = p - (truth.root_enu_m + shift);
+            out.stamps.push(t);
             out.errors_m.push(d.norm());
             out.horizontal_m.push(d.xy().norm());
         }

@@ -19,12 +19,14 @@ use crate::keypoints2d::ModelFiles;
 use super::bvh::{TimedPose, resample, write_bvh};
 use super::error::OfflineError;
 use super::evaluate;
+use super::evaluation_out::evaluation;
 use super::images::for_each_image;
 use super::keypoints_stage::{self, KeypointFamily};
 use super::mcap_stream::for_each_message;
 use super::outputs::{frames_out, write_json, write_npz};
 use super::overlay_images::write_overlays;
 use super::poses::camera_pose_at;
+use super::progress_lines;
 use super::range::{RelativeRange, TimeRange};
 use super::reference::Reference;
 use super::report::{Report, StageTime, write_report};
@@ -91,6 +93,9 @@ pub struct FitJob {
     /// How many evenly spaced fitted frames get overlay images (every camera of the frame).
     pub overlays: usize,
     pub progress: bool,
+    /// Progress as `progress <stage> <pos>/<len>` lines on stderr (for a parent process such
+    /// as the GUI; see `progress_lines.rs`) instead of terminal bars.
+    pub progress_lines: bool,
     /// BVH frame rate.
     pub bvh_fps: f64,
 }
@@ -107,8 +112,21 @@ pub struct JobSummary {
     pub report_data: Report,
 }
 
-fn bar(progress: bool, len: u64, stage: &str) -> ProgressBar {
-    if !progress {
+fn bar(job: &FitJob, len: u64, stage: &str) -> ProgressBar {
+    if job.progress_lines {
+        let b = ProgressBar::with_draw_target(
+            Some(len),
+            indicatif::ProgressDrawTarget::term_like_with_hz(Box::new(progress_lines::LineTerm), 4),
+        );
+        b.set_style(
+            ProgressStyle::with_template(progress_lines::TEMPLATE).unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b.set_prefix(stage.to_string());
+        // The first line at once (the draw target is rate-limited).
+        eprintln!("{}", progress_lines::format_line(stage, 0, len));
+        return b;
+    }
+    if !job.progress {
         return ProgressBar::hidden();
     }
     let b = ProgressBar::new(len);
@@ -146,6 +164,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
 
     // --- index
     let t = Instant::now();
+    progress_lines::announce(job.progress_lines, "index");
     let (files, refs) = session_files(&job.session)?;
     let start = session_start(&files).ok_or_else(|| OfflineError::Session {
         path: job.session.clone(),
@@ -206,7 +225,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
     )
     .map_err(|e| OfflineError::Models(e.to_string()))?;
     let detector_name = detector.description().name.clone();
-    let pb = bar(job.progress, n_images as u64, "detect");
+    let pb = bar(job, n_images as u64, "detect");
     let mut detected: Vec<DetectedImage> = Vec::new();
     let mut no_pose = 0usize;
     for (mi, m) in mavs.iter().enumerate() {
@@ -250,6 +269,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
 
     // --- Step 2b: fleet filter + RTS smoother, ROIs, corrected extrinsics
     let t = Instant::now();
+    progress_lines::announce(job.progress_lines, "smooth");
     let person = PersonModel::default();
     let step2 = refine(&calibrations, &detected, &CdtParams::default(), &person, 2.0);
     stages.push(StageTime::new(
@@ -263,7 +283,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
     let t = Instant::now();
     let cache_dir = job.cache_dir.clone().unwrap_or_else(|| job.session.join("cache"));
     let with_box: usize = step2.images.iter().filter(|i| i.person_box.is_some()).count();
-    let pb = bar(job.progress, with_box as u64, "keypoints");
+    let pb = bar(job, with_box as u64, "keypoints");
     let kp = keypoints_stage::run(&job.keypoints, &mavs, &step2.images, &range, &cache_dir, &files_m, &pb)?;
     pb.finish_and_clear();
     skipped.extend(kp.skipped.iter().cloned());
@@ -310,7 +330,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
             with_box
         )));
     }
-    let pb = bar(job.progress, 1, "fit");
+    let pb = bar(job, 1, "fit");
     pb.set_message(format!("{n_frames} frames × {} variants", super::step3::VARIANTS.len()));
     pb.enable_steady_tick(std::time::Duration::from_millis(200));
     let fitted = fit_variants(&model, &prior, &base, calibrations.len(), &frames_of);
@@ -320,6 +340,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
 
     // --- outputs
     let t = Instant::now();
+    progress_lines::announce(job.progress_lines, "write");
     let (main_variant, main_frames, main_fits) = &fitted[0];
     let mav_ids: Vec<u16> = mavs.iter().map(|m| m.mav.0).collect();
     let out_frames = frames_out(&model, start, main_frames, main_fits, &mav_ids);
@@ -353,7 +374,11 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
             "session_start_ns": start.as_nanos(),
             "body_model": model.name(),
             "joint_names": model.joint_names(),
+            "joint_parents": model.parents(),
             "mavs": mav_ids,
+            // Each camera's intrinsics (index = `frames[].cameras[].camera`), to project the
+            // fitted joints into its images without the recordings.
+            "intrinsics": intrinsics,
             "frames": out_frames,
             // The BVH's own frames as joint positions (body-model frame, metres), to check any
             // BVH reader's forward kinematics against.
@@ -376,6 +401,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
 
     // --- overlays: the fitted skeleton over the cameras' frames (paper Fig. 3)
     let t = Instant::now();
+    progress_lines::announce(job.progress_lines, "overlays");
     let (overlays, s) = write_overlays(
         &job.out.join("overlays"),
         &model,
@@ -396,6 +422,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
 
     // --- Step 4: evaluation and the report
     let t = Instant::now();
+    progress_lines::announce(job.progress_lines, "evaluate");
     let mut report = Report::build(
         job,
         &index,
@@ -425,6 +452,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
     report.total_s = t_job.elapsed().as_secs_f64();
     write_report(&report_path, &job.out, &report, &model)?;
     write_json(&job.out.join("summary.json"), &report.summary_json())?;
+    write_json(&job.out.join("evaluation.json"), &evaluation(&report, start))?;
     let text = report.summary_text(&job.out);
     Ok(JobSummary {
         out: job.out.clone(),

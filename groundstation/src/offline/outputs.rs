@@ -10,7 +10,7 @@ use aircap_body::frames::enu_from_body_model;
 use aircap_protocol::Timestamp;
 use aircap_protocol::frames::Quat;
 use ndarray::{Array1, Array2, Array3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::fit::{FrameFit, FrameObservation};
 
@@ -18,7 +18,7 @@ use super::bvh::TimedPose;
 use super::error::OfflineError;
 
 /// Refined pose of one camera in one frame (the logged pose at its image time, corrected).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CameraOut {
     pub camera: usize,
     pub mav: u16,
@@ -30,7 +30,7 @@ pub struct CameraOut {
     pub correction_rotation_rad: [f64; 3],
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FrameOut {
     pub stamp_ns: i64,
     pub time_s: f64,

@@ -66,6 +66,8 @@ pub struct VariantRow {
     pub root_less_shift_m: Option<f64>,
     pub summary: Option<SequenceSummary>,
     pub errors: Vec<FrameErrors>,
+    /// The frame time of each entry of `errors`.
+    pub error_stamps: Vec<Timestamp>,
 }
 
 #[derive(Debug, Clone)]
@@ -196,12 +198,9 @@ impl Report {
             .iter()
             .map(|(v, frames, fits)| {
                 let times: Vec<Timestamp> = frames.iter().map(|f| f.timestamp).collect();
-                let errors: Vec<FrameErrors> = match reference {
-                    Some(r) => evaluate::fit_errors(model, &times, fits, r)
-                        .into_iter()
-                        .map(|e| e.1)
-                        .collect(),
-                    None => Vec::new(),
+                let (error_stamps, errors): (Vec<Timestamp>, Vec<FrameErrors>) = match reference {
+                    Some(r) => evaluate::fit_errors(model, &times, fits, r).into_iter().unzip(),
+                    None => (Vec::new(), Vec::new()),
                 };
                 let less_shift = reference
                     .map(|r| evaluate::fit_root_errors_less_shift(model, &times, fits, r, mavs))
@@ -212,6 +211,7 @@ impl Report {
                     root_less_shift_m: (!less_shift.is_empty()).then(|| evaluate::mean(&less_shift)),
                     summary: (!errors.is_empty()).then(|| summarize(&errors)),
                     errors,
+                    error_stamps,
                 }
             })
             .collect();

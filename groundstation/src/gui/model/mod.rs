@@ -6,8 +6,12 @@
 
 pub mod alerts;
 pub mod commands;
+pub mod fit_progress;
+pub mod fit_result;
 pub mod fleet;
 pub mod geometry;
+pub mod orbit;
+pub mod plot_axes;
 pub mod rates;
 pub mod staleness;
 
