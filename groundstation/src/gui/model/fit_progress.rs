@@ -11,6 +11,8 @@ pub const LOG_LINES: usize = 400;
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct FitProgress {
     pub latest: Option<ProgressLine>,
+    /// Every stage reported so far, in order.
+    pub stages_seen: Vec<String>,
     /// Lines that were not progress (the job's summary, errors), oldest first.
     pub log: VecDeque<String>,
 }
@@ -18,7 +20,12 @@ pub struct FitProgress {
 impl FitProgress {
     pub fn feed(&mut self, line: &str) {
         match parse_line(line) {
-            Some(p) => self.latest = Some(p),
+            Some(p) => {
+                if self.stages_seen.last() != Some(&p.stage) {
+                    self.stages_seen.push(p.stage.clone());
+                }
+                self.latest = Some(p);
+            }
             None => {
                 if self.log.len() == LOG_LINES {
                     self.log.pop_front();
@@ -58,6 +65,7 @@ mod tests {
         assert_eq!(p.label(), "stage 2/8: detect 30/120");
         assert!((p.fraction() - (1.25 / 8.0) as f32).abs() < 1e-6);
         assert_eq!(p.log, ["some warning"]);
+        assert_eq!(p.stages_seen, ["index", "detect"]);
         for i in 0..LOG_LINES + 5 {
             p.feed(&format!("line {i}"));
         }

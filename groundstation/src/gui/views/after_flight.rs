@@ -233,13 +233,13 @@ impl AfterFlight {
         ui.heading(format!("Results: {}", r.run));
         // The timeline: scrubber and steps.
         ui.horizontal(|ui| {
-            if ui.button("◀ Previous frame").clicked() {
+            if ui.button("Previous frame").clicked() {
                 self.timeline.step(-1, n);
             }
             let mut k = self.timeline.frame.min(n - 1);
-            ui.add(egui::Slider::new(&mut k, 0..=n - 1).text("frame"));
+            ui.add(egui::Slider::new(&mut k, 0..=n - 1).text("timeline frame"));
             self.timeline.frame = k;
-            if ui.button("Next frame ▶").clicked() {
+            if ui.button("Next frame").clicked() {
                 self.timeline.step(1, n);
             }
         });

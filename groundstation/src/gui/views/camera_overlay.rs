@@ -19,7 +19,8 @@ type Key = (PathBuf, u16, i64);
 pub struct OverlayImage {
     key: Option<Key>,
     pending: Option<Receiver<Result<DecodedImage, String>>>,
-    texture: Option<(egui::TextureHandle, [u32; 2])>,
+    /// The texture, its size and the image's time.
+    texture: Option<(egui::TextureHandle, [u32; 2], i64)>,
     error: Option<String>,
 }
 
@@ -45,7 +46,7 @@ impl OverlayImage {
             Ok(Ok(img)) => {
                 let ci = egui::ColorImage::from_rgb([img.width_px as usize, img.height_px as usize], &img.rgb);
                 let tex = ctx.load_texture("after-flight-overlay", ci, egui::TextureOptions::LINEAR);
-                self.texture = Some((tex, [img.width_px, img.height_px]));
+                self.texture = Some((tex, [img.width_px, img.height_px], img.stamp.as_nanos()));
                 self.pending = None;
             }
             Ok(Err(e)) => {
@@ -84,10 +85,12 @@ pub fn show(
     if let Some(e) = &img.error {
         ui.colored_label(Color32::from_rgb(255, 90, 70), format!("image: {e}"));
     }
-    let Some((tex, [w_px, h_px])) = &img.texture else {
+    let Some((tex, [w_px, h_px], shown_ns)) = &img.texture else {
         ui.label("loading the image…");
         return;
     };
+    // Until the new image arrives the old one stays, without a skeleton that is not its own.
+    let current = *shown_ns == view.image_stamp_ns;
     let scale = (max_w / *w_px as f32).min(1.5);
     let size = egui::vec2(*w_px as f32 * scale, *h_px as f32 * scale);
     let (resp, painter) = ui.allocate_painter(size, egui::Sense::hover());
@@ -100,7 +103,11 @@ pub fn show(
     );
     let [cr, cg, cb] = SKELETON_RGB;
     let stroke = Stroke::new(2.0, Color32::from_rgb(cr, cg, cb));
-    let segments = r.overlay_segments(frame, mav).unwrap_or_default();
+    let segments = if current {
+        r.overlay_segments(frame, mav).unwrap_or_default()
+    } else {
+        Vec::new()
+    };
     let to = |p: nalgebra::Vector2<f64>| rect.left_top() + egui::vec2(p.x as f32 * scale, p.y as f32 * scale);
     let diagonal = (size.x.powi(2) + size.y.powi(2)).sqrt();
     for (a, b) in &segments {
@@ -110,9 +117,15 @@ pub fn show(
             painter.line_segment([p, q], stroke);
         }
     }
-    ui.label(format!(
-        "mav{mav} image at {:.3} s: {} bones projected through its refined pose",
-        view.image_stamp_ns as f64 * 1e-9 - (r.frames[frame].stamp_ns as f64 * 1e-9 - r.frames[frame].time_s),
-        segments.len()
-    ));
+    if current {
+        // Seconds from the session start, as the frame times.
+        let f = &r.frames[frame];
+        let image_s = f.time_s + (view.image_stamp_ns - f.stamp_ns) as f64 * 1e-9;
+        ui.label(format!(
+            "mav{mav} image at {image_s:.3} s: {} bones projected through its refined pose",
+            segments.len()
+        ));
+    } else {
+        ui.label("loading the image…");
+    }
 }

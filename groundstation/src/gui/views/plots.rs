@@ -27,7 +27,7 @@ pub fn line_plot(ui: &mut egui::Ui, title: &str, series: &[Series<'_>], marker_s
     ui.horizontal_wrapped(|ui| {
         for s in series {
             let n = s.value_m.iter().filter(|v| v.is_finite()).count();
-            ui.colored_label(s.color, format!("■ {} ({n} points)", s.name));
+            ui.colored_label(s.color, format!("{} ({n} points)", s.name));
         }
     });
     let pairs: Vec<(&[f64], &[f64])> = series.iter().map(|s| (s.time_s, s.value_m)).collect();
