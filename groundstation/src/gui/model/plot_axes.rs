@@ -99,8 +99,9 @@ mod tests {
         let want = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
         assert_eq!(t.len(), want.len(), "{t:?}");
         assert!(t.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12), "{t:?}");
-        let t = ticks(3.7, 47.2, 4);
-        assert_eq!(t, vec![10.0, 20.0, 30.0, 40.0]);
+        // The step is the first 1/2/5 × 10^k at least (hi − lo) / target.
+        assert_eq!(ticks(3.7, 47.2, 5), vec![10.0, 20.0, 30.0, 40.0]);
+        assert_eq!(ticks(3.7, 47.2, 4), vec![20.0, 40.0]);
         assert!(ticks(1.0, 1.0, 4).is_empty());
         assert!(ticks(0.0, f64::INFINITY, 4).is_empty());
     }
