@@ -114,7 +114,14 @@ impl GuiApp {
             None => "no link".into(),
             Some(LinkStatus::Connecting) => "Zenoh: connecting".into(),
             Some(LinkStatus::Up) => "Zenoh: up".into(),
-            Some(LinkStatus::Failed(e)) => format!("Zenoh: FAILED: {e}"),
+            Some(LinkStatus::Failed(e)) => {
+                // Its start only: the top bar must keep room for the tabs.
+                let first: String = e.chars().take(60).collect();
+                format!(
+                    "Zenoh: FAILED: {first}{}",
+                    if e.chars().count() > 60 { "…" } else { "" }
+                )
+            }
         }
     }
 

@@ -37,11 +37,19 @@ pub const STEP1_ONLINE: &str = "step1_online";
 pub const STEP2_FORWARD: &str = "step2_forward";
 pub const STEP2_SMOOTHED: &str = "step2_smoothed";
 
+/// A track's points in time order (Step 1 holds every MAV's estimates, one MAV after another).
 fn track(name: &str, t: &TrackErrors, start: Timestamp) -> TrackSeries {
+    let mut points: Vec<(f64, f64)> = t
+        .stamps
+        .iter()
+        .zip(&t.errors_m)
+        .map(|(s, e)| (s.seconds_since(start), *e))
+        .collect();
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
     TrackSeries {
         name: name.to_string(),
-        time_s: t.stamps.iter().map(|s| s.seconds_since(start)).collect(),
-        error_m: t.errors_m.clone(),
+        time_s: points.iter().map(|p| p.0).collect(),
+        error_m: points.iter().map(|p| p.1).collect(),
     }
 }
 

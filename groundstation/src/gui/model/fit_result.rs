@@ -78,15 +78,23 @@ impl FitResult {
         out
     }
 
-    /// Everything the 3D view should keep in frame: all joints' roots and all cameras.
-    pub fn scene_points(&self) -> Vec<Vector3<f64>> {
+    /// What the 3D view frames: the person's path (all roots) and one frame's cameras.
+    pub fn scene_points(&self, frame: usize) -> Vec<Vector3<f64>> {
         let mut v: Vec<Vector3<f64>> = self
             .frames
             .iter()
             .filter_map(|f| f.joints_enu_m.first().map(|j| Vector3::from(*j)))
             .collect();
-        v.extend(self.camera_trails().into_iter().flatten());
+        if let Some(f) = self.frames.get(frame) {
+            v.extend(f.cameras.iter().map(|c| Vector3::from(c.position_enu_m)));
+        }
         v
+    }
+
+    /// Where the timeline starts: the first frame seen by the most cameras.
+    pub fn best_observed_frame(&self) -> usize {
+        let most = self.frames.iter().map(|f| f.cameras.len()).max().unwrap_or(0);
+        self.frames.iter().position(|f| f.cameras.len() == most).unwrap_or(0)
     }
 
     /// The fitted skeleton's bones in pixels of the image `mav` took for `frame` (through the
@@ -217,7 +225,9 @@ pub mod tests {
         assert_eq!(r.view(1, 2).map(|c| c.image_stamp_ns), Some(3));
         let trails = r.camera_trails();
         assert_eq!((trails[0].len(), trails[1].len()), (2, 2));
-        assert_eq!(r.scene_points().len(), 3 + 4);
+        assert_eq!(r.scene_points(0).len(), 3 + 2);
+        assert_eq!(r.scene_points(1).len(), 3 + 1);
+        assert_eq!(r.best_observed_frame(), 0);
     }
 
     #[test]

@@ -93,7 +93,7 @@ impl OrbitCamera {
         let c = finite.iter().fold(Vector3::zeros(), |a, p| a + *p) / finite.len() as f64;
         let radius = finite.iter().map(|p| (*p - c).norm()).fold(0.0, f64::max).max(1.0);
         self.target_enu_m = c;
-        self.distance_m = (1.3 * radius / (0.5 * self.fov_y_rad).sin()).clamp(MIN_DISTANCE_M, MAX_DISTANCE_M);
+        self.distance_m = (1.1 * radius / (0.5 * self.fov_y_rad).sin()).clamp(MIN_DISTANCE_M, MAX_DISTANCE_M);
     }
 }
 

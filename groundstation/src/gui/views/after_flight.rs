@@ -31,6 +31,8 @@ pub struct AfterFlight {
     pub timeline: Timeline,
     orbit: OrbitCamera,
     overlay_mav: Option<u16>,
+    /// Show the image around the skeleton rather than all of it.
+    overlay_zoom: bool,
     pub overlay: camera_overlay::OverlayImage,
 }
 
@@ -49,6 +51,7 @@ impl AfterFlight {
             timeline: Timeline::default(),
             orbit: OrbitCamera::default(),
             overlay_mav: None,
+            overlay_zoom: true,
             overlay: camera_overlay::OverlayImage::default(),
         };
         a.rescan();
@@ -74,9 +77,10 @@ impl AfterFlight {
     pub fn open_run(&mut self, session: &Path, run: &Path) {
         match load_run(run) {
             Ok(r) => {
-                self.orbit.frame_points(&r.scene_points());
-                self.overlay_mav = r.mavs.first().copied();
-                self.timeline = Timeline::default();
+                let k = r.best_observed_frame();
+                self.orbit.frame_points(&r.scene_points(k));
+                self.overlay_mav = r.frames.get(k).and_then(|f| f.cameras.first()).map(|c| c.mav);
+                self.timeline = Timeline { frame: k };
                 self.result = Some(r);
                 self.load_error = None;
             }
@@ -256,7 +260,7 @@ impl AfterFlight {
         let width = ui.available_width();
         ui.columns(2, |cols| {
             cols[0].label(egui::RichText::new("3D: fitted skeleton and refined cameras").strong());
-            scene3d::show(&mut cols[0], r, k, &mut self.orbit, 380.0);
+            scene3d::show(&mut cols[0], r, k, &mut self.orbit, 360.0);
             cols[1].horizontal_wrapped(|ui| {
                 ui.label(egui::RichText::new("Skeleton over camera").strong());
                 for m in &r.mavs {
@@ -265,9 +269,11 @@ impl AfterFlight {
                         self.overlay_mav = Some(*m);
                     }
                 }
+                ui.checkbox(&mut self.overlay_zoom, "zoom to the person");
             });
             if let Some(m) = self.overlay_mav {
-                camera_overlay::show(&mut cols[1], r, session, k, m, &mut self.overlay, width / 2.0 - 10.0);
+                let w = width / 2.0 - 10.0;
+                camera_overlay::show(&mut cols[1], r, session, k, m, &mut self.overlay, w, self.overlay_zoom);
             }
         });
         ui.separator();
@@ -291,7 +297,7 @@ impl AfterFlight {
                         color: plots::PALETTE[i % plots::PALETTE.len()],
                     })
                     .collect();
-                plots::line_plot(ui, "MPJPE per frame", &mpjpe, t, 160.0);
+                plots::line_plot(ui, "MPJPE per frame", &mpjpe, t, 130.0);
                 let root: Vec<plots::Series> = ev
                     .variants
                     .iter()
@@ -303,7 +309,7 @@ impl AfterFlight {
                         color: plots::PALETTE[i % plots::PALETTE.len()],
                     })
                     .collect();
-                plots::line_plot(ui, "Root error per frame", &root, t, 160.0);
+                plots::line_plot(ui, "Root error per frame", &root, t, 130.0);
                 let tracks: Vec<plots::Series> = ev
                     .tracks
                     .iter()
@@ -323,7 +329,7 @@ impl AfterFlight {
                         },
                     })
                     .collect();
-                plots::line_plot(ui, "Person track error: Step 1 vs Step 2", &tracks, t, 160.0);
+                plots::line_plot(ui, "Person track error: Step 1 vs Step 2", &tracks, t, 130.0);
             }
         }
     }

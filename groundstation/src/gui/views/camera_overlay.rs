@@ -67,6 +67,41 @@ impl OverlayImage {
     }
 }
 
+/// The part of a `w`×`h` image to show: around the projected skeleton (a person is often
+/// ~100 px of a 640 px frame) when `zoom`, else all of it; (min, max) in pixels with the
+/// image's aspect ratio.
+pub fn view_window(
+    segments: &[(nalgebra::Vector2<f64>, nalgebra::Vector2<f64>)],
+    w: f64,
+    h: f64,
+    zoom: bool,
+) -> ([f64; 2], [f64; 2]) {
+    let inside: Vec<&nalgebra::Vector2<f64>> = segments
+        .iter()
+        .flat_map(|(a, b)| [a, b])
+        .filter(|p| p.x >= 0.0 && p.y >= 0.0 && p.x < w && p.y < h)
+        .collect();
+    if !zoom || inside.is_empty() {
+        return ([0.0, 0.0], [w, h]);
+    }
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in inside {
+        lo = [lo[0].min(p.x), lo[1].min(p.y)];
+        hi = [hi[0].max(p.x), hi[1].max(p.y)];
+    }
+    // Three times the skeleton's height, at least a quarter of the image, same aspect.
+    let span_h = (3.0 * (hi[1] - lo[1]))
+        .max(3.0 * (hi[0] - lo[0]) * h / w)
+        .max(h / 4.0)
+        .min(h);
+    let span_w = span_h * w / h;
+    let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    let x0 = (c[0] - span_w / 2.0).clamp(0.0, w - span_w);
+    let y0 = (c[1] - span_h / 2.0).clamp(0.0, h - span_h);
+    ([x0, y0], [x0 + span_w, y0 + span_h])
+}
+
+#[allow(clippy::too_many_arguments)]
 pub fn show(
     ui: &mut egui::Ui,
     r: &FitResult,
@@ -75,6 +110,7 @@ pub fn show(
     mav: u16,
     img: &mut OverlayImage,
     max_w: f32,
+    zoom: bool,
 ) {
     let Some(view) = r.view(frame, mav) else {
         ui.label(format!("mav{mav} has no image in this frame"));
@@ -91,24 +127,32 @@ pub fn show(
     };
     // Until the new image arrives the old one stays, without a skeleton that is not its own.
     let current = *shown_ns == view.image_stamp_ns;
-    let scale = (max_w / *w_px as f32).min(1.5);
-    let size = egui::vec2(*w_px as f32 * scale, *h_px as f32 * scale);
+    let current_segments = if current {
+        r.overlay_segments(frame, mav).unwrap_or_default()
+    } else {
+        Vec::new()
+    };
+    let (w, h) = (*w_px as f64, *h_px as f64);
+    let (lo, hi) = view_window(&current_segments, w, h, zoom);
+    let scale = (max_w as f64 / (hi[0] - lo[0])).min(4.0);
+    let size = egui::vec2(((hi[0] - lo[0]) * scale) as f32, ((hi[1] - lo[1]) * scale) as f32);
     let (resp, painter) = ui.allocate_painter(size, egui::Sense::hover());
     let rect = resp.rect;
     painter.image(
         tex.id(),
         rect,
-        egui::Rect::from_min_max(pos2(0.0, 0.0), pos2(1.0, 1.0)),
+        egui::Rect::from_min_max(
+            pos2((lo[0] / w) as f32, (lo[1] / h) as f32),
+            pos2((hi[0] / w) as f32, (hi[1] / h) as f32),
+        ),
         Color32::WHITE,
     );
     let [cr, cg, cb] = SKELETON_RGB;
     let stroke = Stroke::new(2.0, Color32::from_rgb(cr, cg, cb));
-    let segments = if current {
-        r.overlay_segments(frame, mav).unwrap_or_default()
-    } else {
-        Vec::new()
+    let segments = current_segments;
+    let to = |p: nalgebra::Vector2<f64>| {
+        rect.left_top() + egui::vec2(((p.x - lo[0]) * scale) as f32, ((p.y - lo[1]) * scale) as f32)
     };
-    let to = |p: nalgebra::Vector2<f64>| rect.left_top() + egui::vec2(p.x as f32 * scale, p.y as f32 * scale);
     let diagonal = (size.x.powi(2) + size.y.powi(2)).sqrt();
     for (a, b) in &segments {
         let (p, q) = (to(*a), to(*b));
@@ -127,5 +171,27 @@ pub fn show(
         ));
     } else {
         ui.label("loading the image…");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::view_window;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn the_window_frames_the_skeleton_with_the_images_aspect() {
+        let seg = [(Vector2::new(300.0, 200.0), Vector2::new(310.0, 260.0))];
+        let (lo, hi) = view_window(&seg, 640.0, 480.0, true);
+        let (w, h) = (hi[0] - lo[0], hi[1] - lo[1]);
+        assert!((h - 180.0).abs() < 1e-9, "three skeleton heights: {lo:?} {hi:?}");
+        assert!((w / h - 640.0 / 480.0).abs() < 1e-9);
+        assert!(lo[0] <= 300.0 && hi[0] >= 310.0 && lo[1] <= 200.0 && hi[1] >= 260.0);
+        // Near the border the window stays inside the image.
+        let edge = [(Vector2::new(5.0, 470.0), Vector2::new(8.0, 478.0))];
+        let (lo, hi) = view_window(&edge, 640.0, 480.0, true);
+        assert!(lo[0] >= 0.0 && lo[1] >= 0.0 && hi[0] <= 640.0 + 1e-9 && hi[1] <= 480.0 + 1e-9);
+        assert_eq!(view_window(&seg, 640.0, 480.0, false), ([0.0, 0.0], [640.0, 480.0]));
+        assert_eq!(view_window(&[], 640.0, 480.0, true), ([0.0, 0.0], [640.0, 480.0]));
     }
 }

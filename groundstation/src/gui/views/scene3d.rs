@@ -25,7 +25,7 @@ pub fn show(ui: &mut egui::Ui, r: &FitResult, frame: usize, cam: &mut OrbitCamer
         }
     }
     if resp.double_clicked() {
-        cam.frame_points(&r.scene_points());
+        cam.frame_points(&r.scene_points(frame));
     }
     painter.rect_filled(rect, 0.0, Color32::from_gray(18));
     let (w, h) = (rect.width() as f64, rect.height() as f64);
@@ -120,7 +120,7 @@ pub fn show(ui: &mut egui::Ui, r: &FitResult, frame: usize, cam: &mut OrbitCamer
     }
     for j in r.joints(frame) {
         if let Some(s) = to(&j) {
-            painter.circle_filled(s, 2.5, Color32::WHITE);
+            painter.circle_filled(s, 1.5, Color32::WHITE);
         }
     }
     painter.text(
