@@ -504,6 +504,10 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     alerts.push(a);
                 }
                 let recording = lock(&recorder).as_ref().is_some_and(|r| !r.is_failed());
+                let recorder_status = crate::recording::status::recorder_status(
+                    lock(&recorder).as_ref().map(|r| r.stats()),
+                    crate::recording::status::free_disk_bytes(&cfg.recording.dir),
+                );
                 let hb = Heartbeat {
                     node: format!("{mav}"),
                     role: NodeRole::Companion,
@@ -513,6 +517,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     mission: Some(control_loop.state()),
                     recording,
                     alerts: alerts.current(),
+                    recorder: Some(recorder_status),
                 };
                 if let Err(e) = hb_pub.put(&hb).await { tracing::debug!(%e, "heartbeat not published"); }
                 slow_ticks += 1;

@@ -224,6 +224,7 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
                             mission: Some(MissionState::Following),
                             recording: true,
                             alerts: vec![],
+                            recorder: None,
                         })
                         .await;
                     let _ = cal

@@ -14,8 +14,8 @@ use aircap_protocol::fixtures::vehicle_state;
 use aircap_protocol::frames::Quat;
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
 use aircap_protocol::{
-    AckResult, CommandAck, CommandKind, Heartbeat, MavId, MissionState, NodeRole, OperatorCommand, Thumbnail,
-    VehicleState,
+    AckResult, CommandAck, CommandKind, Heartbeat, MavId, MissionState, NodeRole, OperatorCommand, RecorderStatus,
+    Thumbnail, VehicleState,
 };
 use aircap_transport::{
     SessionMode, TypedPublisher, TypedSubscriber, ZenohEndpoints, free_loopback_port, open_session,
@@ -135,8 +135,13 @@ impl Fleet {
                             stamp: wall_now(),
                             uptime_s: n as f64 * 0.1,
                             mission: Some(MissionState::Holding),
-                            recording: false,
+                            recording: true,
                             alerts: vec![],
+                            recorder: Some(RecorderStatus {
+                                frames_recorded: 40 * id as u64,
+                                frames_dropped: 2,
+                                free_disk_bytes: Some(12_300_000_000),
+                            }),
                         };
                         let _ = hb_pub.put(&hb).await;
                     }
@@ -242,6 +247,15 @@ fn panels_show_published_values_then_grey_them_as_stale() {
     assert!(has(&h, "mav1 autopilot: ArduPilot Guided, ARMED"));
     assert!(has(&h, "mav1 GPS: Fix3d, 12 sats, ±0.5 m h, ±1.0 m v"));
     wait_until(&mut h, "mav1's mission state", 5.0, |h| has(h, "mav1 mission: Holding"));
+    assert!(
+        has(
+            &h,
+            "mav1 recording: RECORDING, 40 frames recorded, 2 dropped, 12.3 GB free"
+        ),
+        "the recorder's counters and free disk from the heartbeat"
+    );
+    assert!(has(&h, "mav2 recording: RECORDING, 80 frames recorded, 2 dropped"));
+    assert!(!has(&h, "12.3 GB free (stale)"), "fresh rows are not marked stale");
     fleet.publish_thumbnail(1);
     wait_until(&mut h, "mav1's thumbnail", 5.0, |h| has(h, "mav1 camera"));
 
@@ -249,6 +263,19 @@ fn panels_show_published_values_then_grey_them_as_stale() {
     fleet.mavs[m1].publishing.store(false, Ordering::Relaxed);
     wait_until(&mut h, "mav1 stale", 5.0, |h| has(h, "mav1 link: stale"));
     assert!(has(&h, "mav1 state age: stale"), "the stale row shows its age");
+    wait_until(&mut h, "mav1's heartbeat rows stale", 5.0, |h| {
+        has(
+            h,
+            "mav1 recording: RECORDING, 40 frames recorded, 2 dropped, 12.3 GB free (stale)",
+        )
+    });
+    assert!(
+        !has(
+            &h,
+            "mav2 recording: RECORDING, 80 frames recorded, 2 dropped, 12.3 GB free (stale)"
+        ),
+        "mav2's stay fresh"
+    );
     assert!(has(&h, "mav2 link: ok"));
     // …and after the link-lost limit an alert names it, at the top of the window too.
     wait_until(&mut h, "mav1 link lost alert", 10.0, |h| has(h, "mav1: link lost"));

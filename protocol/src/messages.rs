@@ -367,6 +367,23 @@ pub struct Heartbeat {
     pub mission: Option<MissionState>,
     pub recording: bool,
     pub alerts: Vec<Alert>,
+    // --- recorder status for the operator's per-MAV panel (issue 13, `gui`) ---
+    /// The recorder's counters and the recording disk; `None` from nodes that do not record.
+    #[serde(default)]
+    pub recorder: Option<RecorderStatus>,
+    // --- end of the recorder status block ---
+}
+
+/// A companion's recording state as the operator sees it (in its heartbeat).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct RecorderStatus {
+    /// Camera frames written to the current recording (0 when not recording).
+    pub frames_recorded: u64,
+    /// Frames the current recording dropped (its encoder queue was full).
+    pub frames_dropped: u64,
+    /// Free space for an unprivileged writer on the recording directory's file system;
+    /// `None` when it could not be read.
+    pub free_disk_bytes: Option<u64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

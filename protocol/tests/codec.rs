@@ -300,8 +300,9 @@ fn heartbeat() -> impl Strategy<Value = Heartbeat> {
         nn(),
         any::<bool>(),
         prop::collection::vec(alert, 0..3),
+        prop::option::of((any::<u64>(), any::<u64>(), prop::option::of(any::<u64>()))),
     )
-        .prop_map(|(node, mav, stamp, up, rec, alerts)| Heartbeat {
+        .prop_map(|(node, mav, stamp, up, rec, alerts, recorder)| Heartbeat {
             node,
             role: NodeRole::Companion,
             mav,
@@ -310,6 +311,11 @@ fn heartbeat() -> impl Strategy<Value = Heartbeat> {
             mission: Some(MissionState::Following),
             recording: rec,
             alerts,
+            recorder: recorder.map(|(r, d, f)| RecorderStatus {
+                frames_recorded: r,
+                frames_dropped: d,
+                free_disk_bytes: f,
+            }),
         })
 }
 

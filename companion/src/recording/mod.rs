@@ -19,6 +19,7 @@ pub mod commit_file;
 mod encoder;
 pub mod recover;
 pub mod schemas;
+pub mod status;
 mod writer;
 
 use std::path::{Path, PathBuf};

@@ -233,6 +233,7 @@ async fn run(
                     mission: None,
                     recording: false,
                     alerts: vec![],
+                    recorder: None,
                 };
                 if let Err(e) = hb.put(&msg).await {
                     tracing::debug!(%e, "gcs heartbeat not sent");

@@ -121,6 +121,7 @@ impl Operator {
             mission: None,
             recording: false,
             alerts: vec![],
+            recorder: None,
         };
         if let Err(e) = self.hb.put(&hb).await {
             tracing::debug!(%e, "gcs heartbeat not sent");

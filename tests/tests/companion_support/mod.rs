@@ -343,6 +343,7 @@ fn observe(
                             mission: None,
                             recording: false,
                             alerts: vec![],
+                            recorder: None,
                         };
                         let _ = hb_pub.put(&hb).await;
                     }

@@ -371,6 +371,7 @@ mod tests {
             mission: Some(MissionState::Following),
             recording: true,
             alerts,
+            recorder: None,
         }
     }
 

@@ -20,11 +20,12 @@ pub fn show_all(ui: &mut egui::Ui, model: &FleetModel, now: Timestamp) {
     }
 }
 
+/// A row of the panel; a stale one is grey and says so (also to screen readers and tests).
 fn row(ui: &mut egui::Ui, fresh: bool, text: String) {
     if fresh {
         ui.label(text);
     } else {
-        ui.label(egui::RichText::new(text).color(STALE));
+        ui.label(egui::RichText::new(format!("{text} (stale)")).color(STALE));
     }
 }
 
@@ -142,11 +143,18 @@ pub fn show(ui: &mut egui::Ui, model: &FleetModel, t: &MavTrack, now: Timestamp)
         let fresh = hb_f.is_fresh();
         let mission = h.mission.map(|m| format!("{m:?}")).unwrap_or_else(|| "?".into());
         row(ui, fresh, format!("{} mission: {mission}", t.mav));
-        row(
-            ui,
-            fresh,
-            format!("{} recording: {}", t.mav, if h.recording { "RECORDING" } else { "off" }),
-        );
+        let rec = if h.recording { "RECORDING" } else { "off" };
+        let text = match &h.recorder {
+            Some(r) => format!(
+                "{} recording: {rec}, {} frames recorded, {} dropped, {} free",
+                t.mav,
+                r.frames_recorded,
+                r.frames_dropped,
+                r.free_disk_bytes.map_or_else(|| "? disk".to_string(), disk_label)
+            ),
+            None => format!("{} recording: {rec}", t.mav),
+        };
+        row(ui, fresh, text);
     }
     let det_fresh = t
         .detections
@@ -168,4 +176,25 @@ pub fn show(ui: &mut egui::Ui, model: &FleetModel, t: &MavTrack, now: Timestamp)
             t.estimate_rate_hz(now)
         ),
     );
+}
+
+/// Free disk in GB (MB below 1 GB), as the operator reads it.
+pub fn disk_label(bytes: u64) -> String {
+    const GB: f64 = 1e9;
+    let b = bytes as f64;
+    if b >= GB {
+        format!("{:.1} GB", b / GB)
+    } else {
+        format!("{:.0} MB", b / 1e6)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn disk_labels() {
+        assert_eq!(super::disk_label(12_345_000_000), "12.3 GB");
+        assert_eq!(super::disk_label(250_000_000), "250 MB");
+        assert_eq!(super::disk_label(0), "0 MB");
+    }
 }
