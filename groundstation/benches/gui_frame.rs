@@ -7,7 +7,9 @@
 //! egui, tessellation, GL painting, swap) and the time spent in the GUI's own `frame`
 //! (pump + layout), median and p99.
 //!
-//!   cargo bench -p aircap-groundstation --bench gui_frame [-- --seconds 20]
+//!   cargo bench --workspace --bench gui_frame [-- --seconds 20] [--show-run RUN_DIR]
+//!
+//! `--show-run` measures the after-the-flight tab on a fitted run (3D view, overlay, plots).
 //!
 //! Uses `$DISPLAY` when set, otherwise starts `Xvfb` on a free display.
 
@@ -224,7 +226,11 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
                             mission: Some(MissionState::Following),
                             recording: true,
                             alerts: vec![],
-                            recorder: None,
+                            recorder: Some(aircap_protocol::RecorderStatus {
+                                frames_recorded: n,
+                                frames_dropped: 0,
+                                free_disk_bytes: Some(50_000_000_000),
+                            }),
                         })
                         .await;
                     let _ = cal
@@ -293,6 +299,14 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok())
         .unwrap_or(20.0);
+    // `--show-run DIR`: measure the after-the-flight tab on a fitted run instead (the fleet
+    // still publishes at full rate underneath).
+    let show_run = args
+        .iter()
+        .position(|a| a == "--show-run")
+        .and_then(|i| args.get(i + 1))
+        .map(std::path::PathBuf::from);
+    let tab = if show_run.is_some() { "after the flight" } else { "live" };
     let _xvfb = ensure_display();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -333,6 +347,7 @@ fn main() {
             let link = Link::start(zenoh.clone(), keys.clone(), Arc::new(move || ctx.request_repaint()))?;
             let mut config = GuiConfig::new("bench", zenoh);
             config.geofence = Some(aircap_groundstation::gui::model::Geofence::Cylinder { radius_m: 40.0 });
+            config.show_run = show_run.clone();
             Ok(Box::new(BenchApp {
                 gui: GuiApp::new(config, Some(link))?,
                 last: None,
@@ -351,7 +366,7 @@ fn main() {
     let renderer = std::env::var("LIBGL_ALWAYS_SOFTWARE")
         .map(|_| "forced software")
         .unwrap_or("default GL");
-    println!("gui_frame: {MAVS} MAVs at full telemetry rate, {n} frames over {seconds} s ({renderer})");
+    println!("gui_frame: {MAVS} MAVs at full telemetry rate, {tab} tab, {n} frames over {seconds} s ({renderer})");
     println!(
         "  frame interval: median {med:.2} ms ({:.0} fps), p99 {p99:.2} ms",
         1e3 / med
