@@ -260,7 +260,7 @@ impl AfterFlight {
         let width = ui.available_width();
         ui.columns(2, |cols| {
             cols[0].label(egui::RichText::new("3D: fitted skeleton and refined cameras").strong());
-            scene3d::show(&mut cols[0], r, k, &mut self.orbit, 360.0);
+            scene3d::show(&mut cols[0], r, k, &mut self.orbit, 340.0);
             cols[1].horizontal_wrapped(|ui| {
                 ui.label(egui::RichText::new("Skeleton over camera").strong());
                 for m in &r.mavs {
@@ -297,7 +297,7 @@ impl AfterFlight {
                         color: plots::PALETTE[i % plots::PALETTE.len()],
                     })
                     .collect();
-                plots::line_plot(ui, "MPJPE per frame", &mpjpe, t, 130.0);
+                plots::line_plot(ui, "MPJPE per frame", &mpjpe, t, 105.0);
                 let root: Vec<plots::Series> = ev
                     .variants
                     .iter()
@@ -309,7 +309,7 @@ impl AfterFlight {
                         color: plots::PALETTE[i % plots::PALETTE.len()],
                     })
                     .collect();
-                plots::line_plot(ui, "Root error per frame", &root, t, 130.0);
+                plots::line_plot(ui, "Root error per frame", &root, t, 105.0);
                 let tracks: Vec<plots::Series> = ev
                     .tracks
                     .iter()
@@ -329,7 +329,7 @@ impl AfterFlight {
                         },
                     })
                     .collect();
-                plots::line_plot(ui, "Person track error: Step 1 vs Step 2", &tracks, t, 130.0);
+                plots::line_plot(ui, "Person track error: Step 1 vs Step 2", &tracks, t, 105.0);
             }
         }
     }

@@ -134,10 +134,11 @@ pub fn show(
     };
     let (w, h) = (*w_px as f64, *h_px as f64);
     let (lo, hi) = view_window(&current_segments, w, h, zoom);
-    let scale = (max_w as f64 / (hi[0] - lo[0])).min(4.0);
+    let scale = (max_w as f64 / (hi[0] - lo[0])).min(340.0 / (hi[1] - lo[1])).min(4.0);
     let size = egui::vec2(((hi[0] - lo[0]) * scale) as f32, ((hi[1] - lo[1]) * scale) as f32);
-    let (resp, painter) = ui.allocate_painter(size, egui::Sense::hover());
-    let rect = resp.rect;
+    // Exactly this size (a justified column would widen a painter and stretch the image).
+    let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
+    let painter = ui.painter_at(rect);
     painter.image(
         tex.id(),
         rect,
