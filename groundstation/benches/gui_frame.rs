@@ -250,6 +250,9 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
 struct Stats {
     intervals: Vec<Duration>,
     inside: Vec<Duration>,
+    /// eframe's `cpu_usage` of the previous frame: `ui`, tessellation and painting, without
+    /// waiting for vsync.
+    cpu: Vec<Duration>,
 }
 
 struct BenchApp {
@@ -262,7 +265,7 @@ struct BenchApp {
 }
 
 impl eframe::App for BenchApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let t = Instant::now();
         self.gui.frame(ui);
         let inside = t.elapsed();
@@ -273,6 +276,9 @@ impl eframe::App for BenchApp {
                 s.intervals.push(t - l);
             }
             s.inside.push(inside);
+            if let Some(c) = frame.info().cpu_usage {
+                s.cpu.push(Duration::from_secs_f32(c.max(0.0)));
+            }
         }
         self.last = Some(t);
         if since > self.warmup + self.measure {
@@ -306,6 +312,7 @@ fn main() {
         .position(|a| a == "--show-run")
         .and_then(|i| args.get(i + 1))
         .map(std::path::PathBuf::from);
+    let no_vsync = args.iter().any(|a| a == "--no-vsync");
     let tab = if show_run.is_some() { "after the flight" } else { "live" };
     let _xvfb = ensure_display();
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -332,11 +339,17 @@ fn main() {
     let stats = Arc::new(Mutex::new(Stats {
         intervals: vec![],
         inside: vec![],
+        cpu: vec![],
     }));
     let st = stats.clone();
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size([1440.0, 900.0]),
         renderer: eframe::Renderer::Glow,
+        // `--no-vsync`: draw as fast as possible (the interval is then the frame's own cost).
+        glow_options: eframe::egui_glow::GlowConfiguration {
+            vsync: !no_vsync,
+            ..Default::default()
+        },
         ..Default::default()
     };
     eframe::run_native(
@@ -363,13 +376,18 @@ fn main() {
     let n = s.intervals.len();
     let (med, p99) = (pct(&mut s.intervals, 0.5), pct(&mut s.intervals, 0.99));
     let (imed, ip99) = (pct(&mut s.inside, 0.5), pct(&mut s.inside, 0.99));
+    let (cmed, cp99) = (pct(&mut s.cpu, 0.5), pct(&mut s.cpu, 0.99));
     let renderer = std::env::var("LIBGL_ALWAYS_SOFTWARE")
         .map(|_| "forced software")
         .unwrap_or("default GL");
-    println!("gui_frame: {MAVS} MAVs at full telemetry rate, {tab} tab, {n} frames over {seconds} s ({renderer})");
+    let vsync = if no_vsync { "vsync off" } else { "vsync on" };
+    println!(
+        "gui_frame: {MAVS} MAVs at full telemetry rate, {tab} tab, {n} frames over {seconds} s ({renderer}, {vsync})"
+    );
     println!(
         "  frame interval: median {med:.2} ms ({:.0} fps), p99 {p99:.2} ms",
         1e3 / med
     );
     println!("  GuiApp::frame (pump + layout): median {imed:.2} ms, p99 {ip99:.2} ms");
+    println!("  whole frame CPU (ui + tessellation + painting): median {cmed:.2} ms, p99 {cp99:.2} ms");
 }
