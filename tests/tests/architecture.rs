@@ -36,6 +36,11 @@ const PURE_CORES: &[&str] = &[
     "groundstation/src/offline/range.rs",
     "groundstation/src/offline/poses.rs",
     "groundstation/src/offline/channels.rs",
+    "groundstation/src/offline/overlay.rs",
+    "groundstation/src/offline/evaluation_out.rs",
+    // The GUI's model (fleet state, alerts, commands, orbit camera, fitted runs); its shells:
+    // link, results_loader, fit_child, views.
+    "groundstation/src/gui/model",
     "hil/src/world",
 ];
 

@@ -61,7 +61,8 @@ impl OrbitCamera {
         let (r, u, f) = self.basis();
         let v = p_enu_m - self.eye_enu_m();
         let depth = v.dot(&f);
-        if !(depth > 0.05 * MIN_DISTANCE_M) {
+        // Also refuses a NaN depth.
+        if depth.is_nan() || depth <= 0.05 * MIN_DISTANCE_M {
             return None;
         }
         let focal_px = 0.5 * height_px / (0.5 * self.fov_y_rad).tan();
