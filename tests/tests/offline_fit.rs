@@ -135,7 +135,14 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
     let out = dir.path().join("fit");
     let s = run(&out);
     eprintln!("{}", std::fs::read_to_string(out.join("report.md")).unwrap());
-    for file in ["report.md", "motion.bvh", "fit.npz", "fit.json", "summary.json"] {
+    for file in [
+        "report.md",
+        "motion.bvh",
+        "fit.npz",
+        "fit.json",
+        "summary.json",
+        "evaluation.json",
+    ] {
         let md = std::fs::metadata(out.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert!(md.len() > 100, "{file} is {} bytes", md.len());
     }

@@ -77,3 +77,98 @@ pub fn evaluation(report: &Report, start: Timestamp) -> Evaluation {
     .collect();
     Evaluation { variants, tracks }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::eval::FrameErrors;
+    use crate::offline::report::VariantRow;
+
+    fn errors(mpjpe_m: f64, root_error_m: f64) -> FrameErrors {
+        FrameErrors {
+            root_error_m,
+            root_error_vertical_m: 0.0,
+            mpjpe_m,
+            pa_mpjpe_m: mpjpe_m / 2.0,
+            e_jp_m: vec![],
+            e_ja_deg: vec![],
+            keypoints: 10,
+            low_confidence: false,
+        }
+    }
+
+    fn report(variants: Vec<VariantRow>, step1: TrackErrors) -> Report {
+        Report {
+            session: "s".into(),
+            range: "..".into(),
+            detector: String::new(),
+            keypoint_families: vec![],
+            prior: String::new(),
+            ground_height_m: None,
+            mavs: vec![],
+            reference: None,
+            reference_mismatch_m: None,
+            step1: Some(step1),
+            step2_forward: None,
+            step2_smoothed: None,
+            step2_less_shift: None,
+            fleet_shift_mean_m: None,
+            step2_counts: (0, 0, 0),
+            variants,
+            skipped: vec![],
+            cache: (0, 0),
+            images_without_pose: 0,
+            stages: vec![],
+            total_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn per_frame_errors_with_session_times_and_tracks_in_time_order() {
+        let start = Timestamp::from_secs_f64(100.0);
+        let at = |s: f64| Timestamp::from_secs_f64(100.0 + s);
+        let fitted = VariantRow {
+            name: "step3 sequence",
+            frames: 2,
+            root_less_shift_m: None,
+            summary: None,
+            errors: vec![errors(0.1, 0.4), errors(0.2, 0.3)],
+            error_stamps: vec![at(1.0), at(1.5)],
+        };
+        let unevaluated = VariantRow {
+            name: "no reference",
+            frames: 2,
+            root_less_shift_m: None,
+            summary: None,
+            errors: vec![],
+            error_stamps: vec![],
+        };
+        // Step 1 as recorded: one MAV's estimates after the other's.
+        let step1 = TrackErrors {
+            stamps: vec![at(2.0), at(3.0), at(1.0), at(2.5)],
+            errors_m: vec![2.0, 3.0, 1.0, 2.5],
+            horizontal_m: vec![0.0; 4],
+            unevaluated: 0,
+        };
+        let e = evaluation(&report(vec![fitted, unevaluated], step1), start);
+        assert_eq!(e.variants.len(), 1, "a variant without errors has no series");
+        let v = &e.variants[0];
+        assert_eq!(v.name, "step3 sequence");
+        assert!((v.time_s[0] - 1.0).abs() < 1e-9 && (v.time_s[1] - 1.5).abs() < 1e-9);
+        assert_eq!(
+            (v.mpjpe_m.clone(), v.pa_mpjpe_m.clone(), v.root_error_m.clone()),
+            (vec![0.1, 0.2], vec![0.05, 0.1], vec![0.4, 0.3])
+        );
+        assert_eq!(e.tracks.len(), 1);
+        let t = &e.tracks[0];
+        assert_eq!(t.name, STEP1_ONLINE);
+        assert_eq!(
+            t.error_m,
+            vec![1.0, 2.0, 2.5, 3.0],
+            "sorted by time, each error with its time"
+        );
+        assert!(t.time_s.windows(2).all(|w| w[0] <= w[1]));
+        let back: Evaluation = serde_json::from_str(&serde_json::to_string(&e).unwrap()).unwrap();
+        assert_eq!(back, e);
+    }
+}
