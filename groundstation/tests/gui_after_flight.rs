@@ -347,11 +347,13 @@ fn a_fitted_session_is_listed_and_shows_its_3d_view_overlay_and_plots() {
 fn fake_fit_program(dir: &Path) -> PathBuf {
     let p = dir.join("fake-aircap-gs.sh");
     let script = format!(
-        "#!/bin/sh\necho \"$@\" > '{args}'\necho $$ > '{pid}'\necho 'aircap-gs fit: starting'\n\
+        "#!/bin/sh\necho \"$@\" > '{args}'\necho $$ > '{pid}'\nsleep 300 &\necho $! > '{grandchild}'\n\
+         echo 'aircap-gs fit: starting'\n\
          echo 'progress index 0/1' >&2\ni=0\nwhile [ $i -lt 100000 ]; do\n  \
          echo \"progress detect $i/400\" >&2\n  i=$((i+1))\n  sleep 0.05\ndone\n",
         args = dir.join("args.txt").display(),
-        pid = dir.join("pid.txt").display()
+        pid = dir.join("pid.txt").display(),
+        grandchild = dir.join("grandchild.txt").display()
     );
     std::fs::write(&p, script).unwrap();
     use std::os::unix::fs::PermissionsExt;
@@ -359,8 +361,10 @@ fn fake_fit_program(dir: &Path) -> PathBuf {
     p
 }
 
+/// A process that exists and is not a zombie waiting to be reaped.
 fn alive(pid: u32) -> bool {
-    Path::new(&format!("/proc/{pid}")).exists()
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .is_ok_and(|s| s.rsplit(')').next().and_then(|r| r.split_whitespace().next()) != Some("Z"))
 }
 
 #[test]
@@ -408,6 +412,17 @@ fn fitting_shows_the_jobs_progress_and_cancel_stops_the_child() {
     wait_until(&mut h, "cancelled", 5.0, |h| has(h, "fit job: cancelled"));
     assert!(h.state().after_flight.job_pid().is_none());
     assert!(!alive(pid), "the child process {pid} is gone after Cancel");
+    // …with what it started (its process group).
+    let grandchild: u32 = std::fs::read_to_string(dir.path().join("grandchild.txt"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let t0 = Instant::now();
+    while alive(grandchild) && t0.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(!alive(grandchild), "the job's own child {grandchild} is gone too");
 }
 
 #[test]

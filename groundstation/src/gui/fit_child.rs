@@ -1,8 +1,11 @@
 //! The offline job as a child process of the GUI: `PROGRAM fit --session S --out S/fit
 //! --progress-lines`, its stdout and stderr read line by line on two threads, killed on
-//! Cancel or when the window closes. The thin shell under the after-the-flight tab.
+//! Cancel or when the window closes — with its whole process group, so that a wrapper script
+//! given as `--fit-program` takes its children along. The thin shell under the
+//! after-the-flight tab.
 
 use std::io::{BufRead, BufReader, Read};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex};
@@ -34,6 +37,8 @@ impl FitChild {
             .arg("--out")
             .arg(&out)
             .arg("--progress-lines")
+            // Its own process group (id = its pid), to be killed as a whole.
+            .process_group(0)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -78,10 +83,9 @@ impl FitChild {
         self.child.try_wait().ok().flatten()
     }
 
-    /// Kills the job and reaps it.
+    /// Kills the job's process group and reaps the job.
     pub fn cancel(&mut self) -> Ended {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        kill_group(&mut self.child);
         Ended::Cancelled
     }
 }
@@ -90,8 +94,19 @@ impl Drop for FitChild {
     fn drop(&mut self) {
         // A running offline job is ours: do not leave it behind when the window closes.
         if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
+            kill_group(&mut self.child);
         }
     }
+}
+
+/// SIGKILL to the child's process group (its pid: `process_group(0)`), then reap the child.
+fn kill_group(child: &mut Child) {
+    if let Ok(pgid) = i32::try_from(child.id()) {
+        // SAFETY: kill(2) with a negative pid signals that process group; no memory involved.
+        unsafe {
+            libc::kill(-pgid, libc::SIGKILL);
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
 }
