@@ -449,3 +449,51 @@ fn the_real_job_reports_its_stages_and_its_failure_on_an_unfittable_session() {
     );
     assert!(has(&h, "aircap-gs fit:"), "{log:?}");
 }
+
+#[test]
+fn a_finished_fit_opens_its_run() {
+    // A stand-in job that reports its stages, writes its run into `--out` (the offline job's
+    // files, prepared through its writers) and exits 0: the tab lists and shows the new run.
+    let dir = tempfile::tempdir().unwrap();
+    let prepared = dir.path().join("prepared");
+    std::fs::create_dir_all(&prepared).unwrap();
+    write_run(&prepared);
+    let rec = dir.path().join("recordings");
+    let session = recordings(&rec, false);
+    let program = dir.path().join("finishing-aircap-gs.sh");
+    std::fs::write(
+        &program,
+        format!(
+            "#!/bin/sh\n[ \"$1 $2 $4 $6\" = 'fit --session --out --progress-lines' ] || exit 3\n\
+             for s in index detect smooth keypoints fit write overlays evaluate; do\n  \
+             echo \"progress $s 1/1\" >&2\ndone\nmkdir -p \"$5\" && cp '{}'/* \"$5\"/\necho 'aircap-gs fit: done'\n",
+            prepared.join("fit").display()
+        ),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&program, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let mut h = gui(&rec, &program);
+    assert!(has(&h, "2 recordings, 0 fitted runs"));
+    h.get_by_label("Fit flight1").click();
+    wait_until(&mut h, "the job's end", 20.0, |h| has(h, "fit job: finished"));
+    assert_eq!(
+        h.state().after_flight.progress.stages_seen,
+        [
+            "index",
+            "detect",
+            "smooth",
+            "keypoints",
+            "fit",
+            "write",
+            "overlays",
+            "evaluate"
+        ]
+    );
+    assert!(has(&h, "2 recordings, 1 fitted run"), "the new run is listed");
+    wait_until(&mut h, "the new run shown", 5.0, |h| {
+        has(h, "frame 1 of 10 at 0.00 s: 2 cameras")
+    });
+    assert!(has(&h, &format!("Results: {}", session.join("fit").display())));
+    assert!(has(&h, "MPJPE per frame"));
+}
