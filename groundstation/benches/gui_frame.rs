@@ -7,7 +7,9 @@
 //! egui, tessellation, GL painting, swap) and the time spent in the GUI's own `frame`
 //! (pump + layout), median and p99.
 //!
-//!   cargo bench -p aircap-groundstation --bench gui_frame [-- --seconds 20]
+//!   cargo bench --workspace --bench gui_frame [-- --seconds 20] [--show-run RUN_DIR]
+//!
+//! `--show-run` measures the after-the-flight tab on a fitted run (3D view, overlay, plots).
 //!
 //! Uses `$DISPLAY` when set, otherwise starts `Xvfb` on a free display.
 
@@ -224,6 +226,11 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
                             mission: Some(MissionState::Following),
                             recording: true,
                             alerts: vec![],
+                            recorder: Some(aircap_protocol::RecorderStatus {
+                                frames_recorded: n,
+                                frames_dropped: 0,
+                                free_disk_bytes: Some(50_000_000_000),
+                            }),
                         })
                         .await;
                     let _ = cal
@@ -243,6 +250,9 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
 struct Stats {
     intervals: Vec<Duration>,
     inside: Vec<Duration>,
+    /// eframe's `cpu_usage` of the previous frame: `ui`, tessellation and painting, without
+    /// waiting for vsync.
+    cpu: Vec<Duration>,
 }
 
 struct BenchApp {
@@ -255,7 +265,7 @@ struct BenchApp {
 }
 
 impl eframe::App for BenchApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let t = Instant::now();
         self.gui.frame(ui);
         let inside = t.elapsed();
@@ -266,6 +276,9 @@ impl eframe::App for BenchApp {
                 s.intervals.push(t - l);
             }
             s.inside.push(inside);
+            if let Some(c) = frame.info().cpu_usage {
+                s.cpu.push(Duration::from_secs_f32(c.max(0.0)));
+            }
         }
         self.last = Some(t);
         if since > self.warmup + self.measure {
@@ -292,6 +305,15 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok())
         .unwrap_or(20.0);
+    // `--show-run DIR`: measure the after-the-flight tab on a fitted run instead (the fleet
+    // still publishes at full rate underneath).
+    let show_run = args
+        .iter()
+        .position(|a| a == "--show-run")
+        .and_then(|i| args.get(i + 1))
+        .map(std::path::PathBuf::from);
+    let no_vsync = args.iter().any(|a| a == "--no-vsync");
+    let tab = if show_run.is_some() { "after the flight" } else { "live" };
     let _xvfb = ensure_display();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -317,11 +339,17 @@ fn main() {
     let stats = Arc::new(Mutex::new(Stats {
         intervals: vec![],
         inside: vec![],
+        cpu: vec![],
     }));
     let st = stats.clone();
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size([1440.0, 900.0]),
         renderer: eframe::Renderer::Glow,
+        // `--no-vsync`: draw as fast as possible (the interval is then the frame's own cost).
+        glow_options: eframe::egui_glow::GlowConfiguration {
+            vsync: !no_vsync,
+            ..Default::default()
+        },
         ..Default::default()
     };
     eframe::run_native(
@@ -332,6 +360,7 @@ fn main() {
             let link = Link::start(zenoh.clone(), keys.clone(), Arc::new(move || ctx.request_repaint()))?;
             let mut config = GuiConfig::new("bench", zenoh);
             config.geofence = Some(aircap_groundstation::gui::model::Geofence::Cylinder { radius_m: 40.0 });
+            config.show_run = show_run.clone();
             Ok(Box::new(BenchApp {
                 gui: GuiApp::new(config, Some(link))?,
                 last: None,
@@ -347,13 +376,18 @@ fn main() {
     let n = s.intervals.len();
     let (med, p99) = (pct(&mut s.intervals, 0.5), pct(&mut s.intervals, 0.99));
     let (imed, ip99) = (pct(&mut s.inside, 0.5), pct(&mut s.inside, 0.99));
+    let (cmed, cp99) = (pct(&mut s.cpu, 0.5), pct(&mut s.cpu, 0.99));
     let renderer = std::env::var("LIBGL_ALWAYS_SOFTWARE")
         .map(|_| "forced software")
         .unwrap_or("default GL");
-    println!("gui_frame: {MAVS} MAVs at full telemetry rate, {n} frames over {seconds} s ({renderer})");
+    let vsync = if no_vsync { "vsync off" } else { "vsync on" };
+    println!(
+        "gui_frame: {MAVS} MAVs at full telemetry rate, {tab} tab, {n} frames over {seconds} s ({renderer}, {vsync})"
+    );
     println!(
         "  frame interval: median {med:.2} ms ({:.0} fps), p99 {p99:.2} ms",
         1e3 / med
     );
     println!("  GuiApp::frame (pump + layout): median {imed:.2} ms, p99 {ip99:.2} ms");
+    println!("  whole frame CPU (ui + tessellation + painting): median {cmed:.2} ms, p99 {cp99:.2} ms");
 }

@@ -40,15 +40,21 @@ impl GuiApp {
         let fleet = FleetKeys::new(&config.fleet)?;
         let mut model = FleetModel::default();
         model.geofence = config.geofence;
+        let mut after_flight = views::after_flight::AfterFlight::new(&config.recordings_dir);
+        let mut tab = Tab::Live;
+        if let Some(run) = &config.show_run {
+            after_flight.open_run(run.parent().unwrap_or(run), run);
+            tab = Tab::AfterFlight;
+        }
         Ok(GuiApp {
             model,
             link,
             fleet,
-            tab: Tab::Live,
+            tab,
             controls: views::commands::Controls::default(),
             map: views::map::MapView::default(),
             thumbnails: views::thumbnails::ThumbnailCache::default(),
-            after_flight: views::after_flight::AfterFlight::new(&config.recordings_dir),
+            after_flight,
             config,
             clock: Arc::new(wall_now),
             screenshot_requested: false,
@@ -108,7 +114,14 @@ impl GuiApp {
             None => "no link".into(),
             Some(LinkStatus::Connecting) => "Zenoh: connecting".into(),
             Some(LinkStatus::Up) => "Zenoh: up".into(),
-            Some(LinkStatus::Failed(e)) => format!("Zenoh: FAILED: {e}"),
+            Some(LinkStatus::Failed(e)) => {
+                // Its start only: the top bar must keep room for the tabs.
+                let first: String = e.chars().take(60).collect();
+                format!(
+                    "Zenoh: FAILED: {first}{}",
+                    if e.chars().count() > 60 { "…" } else { "" }
+                )
+            }
         }
     }
 
@@ -133,11 +146,7 @@ impl GuiApp {
 
         match self.tab {
             Tab::Live => self.live(ui, now),
-            Tab::AfterFlight => {
-                egui::CentralPanel::default().show(ui, |ui| {
-                    self.after_flight.show(ui, &self.config.fit_program);
-                });
-            }
+            Tab::AfterFlight => self.after_flight.show(ui, &self.config.fit_program),
         }
 
         if let Some(req) = views::commands::confirmation(ui.ctx(), &mut self.controls) {
