@@ -170,11 +170,17 @@ def main() -> int:
 
         with open(files[-1], "rb") as f:
             reader = make_reader(f)
-            stats = reader.get_summary().statistics
-            channels = reader.get_summary().channels
-            span_s = (stats.message_end_time - stats.message_start_time) / 1e9 or 1.0
-            for cid, n in stats.channel_message_counts.items():
-                rates[channels[cid].topic] = (n, n / span_s)
+            summary = reader.get_summary()
+            counts = summary.statistics.channel_message_counts
+            # Rates over each topic's own span (latched calibrations sit at log time 0).
+            span = {}
+            for _schema, channel, message in reader.iter_messages():
+                lo, hi = span.get(channel.topic, (message.log_time, message.log_time))
+                span[channel.topic] = (min(lo, message.log_time), max(hi, message.log_time))
+            for cid, n in counts.items():
+                topic = summary.channels[cid].topic
+                lo, hi = span.get(topic, (0, 0))
+                rates[topic] = (n, (n - 1) / ((hi - lo) / 1e9) if hi > lo and n > 1 else 0.0)
     report = {
         "camera": a.camera,
         "duration_s": round(wall, 1),

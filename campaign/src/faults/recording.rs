@@ -67,6 +67,9 @@ struct MavRecording {
     files: Vec<File>,
 }
 
+/// A broken recording invariant: (MAV index, invariant, detail).
+pub type RecordingViolation = (usize, &'static str, String);
+
 /// Every MAV's recording in one run.
 pub struct FleetRecording {
     dir: PathBuf,
@@ -213,9 +216,9 @@ impl FleetRecording {
         Ok(())
     }
 
-    /// Stop every recorder and check what the files hold. Returns the violations (MAV index,
-    /// invariant, detail) and, per MAV, the states the crash copy held.
-    pub fn finish(mut self) -> (Vec<(usize, &'static str, String)>, BTreeMap<usize, usize>) {
+    /// Stop every recorder and check what the files hold. Returns the violations and, per
+    /// MAV, the states the crash copy held.
+    pub fn finish(mut self) -> (Vec<RecordingViolation>, BTreeMap<usize, usize>) {
         let mut bad = Vec::new();
         let mut at_crash = BTreeMap::new();
         for (i, m) in self.mavs.iter_mut().enumerate() {
