@@ -49,6 +49,8 @@ struct Fake {
     silent: Vec<MavCmd>,
     /// EXTENDED_SYS_STATE's landed state, sent once asked for (SET_MESSAGE_INTERVAL 245).
     landed: Option<mav::MavLandedState>,
+    /// Requests for EXTENDED_SYS_STATE in the first this many seconds after boot are lost.
+    lose_landed_requests_s: f64,
 }
 
 fn encode(sysid: u8, msg: &MavMessage) -> Vec<u8> {
@@ -91,10 +93,12 @@ async fn fake_autopilot(sock: Arc<UdpSocket>, fake: Arc<Mutex<Fake>>) {
                 let Some(to) = *peer.lock().unwrap() else { continue };
                 let (sysid, px4, ekf, offboard, boot, armed_hb, landed) = {
                     let f = fake.lock().unwrap();
-                    let asked = f
-                        .commands
-                        .iter()
-                        .any(|c| c.0 == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL && c.1 == 245.0);
+                    let lost_until = f.boot.map(|b| b + Duration::from_secs_f64(f.lose_landed_requests_s));
+                    let asked = f.commands.iter().any(|c| {
+                        c.0 == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+                            && c.1 == 245.0
+                            && lost_until.is_none_or(|until| c.3 > until)
+                    });
                     (
                         f.sysid,
                         f.px4,
@@ -714,6 +718,42 @@ async fn s4_extended_sys_state_is_requested_and_tracked() {
         fake.lock().unwrap().landed = Some(mav::MavLandedState::MAV_LANDED_STATE_IN_AIR);
         wait_for("IN_AIR", || link.landed_state() == Some(LandedState::InAir)).await;
     }
+}
+
+/// Review N3 (session 5): the first EXTENDED_SYS_STATE request is lost while the position
+/// streams flow; the link asks again on its own and the landed state becomes known. Before:
+/// streams were re-requested only when GLOBAL_POSITION_INT stopped, so the landed state
+/// stayed unknown for the whole connection.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn n3_a_lost_extended_sys_state_request_is_asked_again() {
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            landed: Some(mav::MavLandedState::MAV_LANDED_STATE_ON_GROUND),
+            lose_landed_requests_s: 3.0,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up()).await;
+    // A liveness bound (the re-request comes 5 s after the first), generous for a loaded CI.
+    let t0 = Instant::now();
+    while link.landed_state() != Some(LandedState::OnGround) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the landed state never became known"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let asked = fake
+        .lock()
+        .unwrap()
+        .commands
+        .iter()
+        .filter(|c| c.0 == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL && c.1 == 245.0)
+        .count();
+    assert!(asked >= 2, "asked {asked} times");
 }
 
 /// s7: ArduPilot answers a refused DO_SET_MODE with FAILED; only PX4's TEMPORARILY_REJECTED

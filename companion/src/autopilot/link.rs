@@ -340,6 +340,10 @@ impl AutopilotLink {
         let connected_at = Instant::now();
         let mut last_global: Option<Instant> = None;
         let mut last_stream_request: Option<Instant> = None;
+        // EXTENDED_SYS_STATE ("known landed") may be ignored while the position streams flow
+        // (review N3): asked again on its own after 5 s without one.
+        let mut last_landed_msg: Option<Instant> = None;
+        let mut last_landed_request: Option<Instant> = None;
         loop {
             let silent_for = lock(&self.sh.last_heartbeat)
                 .map(|t| t.elapsed())
@@ -359,6 +363,20 @@ impl AutopilotLink {
             {
                 last_stream_request = Some(Instant::now());
                 tokio::spawn(self.clone().request_streams());
+            }
+            let landed_quiet = Duration::from_secs(5);
+            if had_link
+                && last_stream_request.is_some_and(|t| t.elapsed() > landed_quiet)
+                && last_landed_msg.is_none_or(|t| t.elapsed() > landed_quiet)
+                && last_landed_request.is_none_or(|t| t.elapsed() > landed_quiet)
+            {
+                if last_landed_request.is_none() {
+                    tracing::warn!(
+                        "no EXTENDED_SYS_STATE 5 s after asking: asking again (the landed state is unknown meanwhile)"
+                    );
+                }
+                last_landed_request = Some(Instant::now());
+                tokio::spawn(self.clone().request_landed_state());
             }
             let recv = tokio::time::timeout(Duration::from_millis(250), conn.try_recv()).await;
             let (hdr, msg) = match recv {
@@ -381,8 +399,12 @@ impl AutopilotLink {
                     return;
                 }
             };
-            if self.accept(&hdr, &msg) && matches!(msg, MavMessage::GLOBAL_POSITION_INT(_)) {
-                last_global = Some(Instant::now());
+            if self.accept(&hdr, &msg) {
+                match msg {
+                    MavMessage::GLOBAL_POSITION_INT(_) => last_global = Some(Instant::now()),
+                    MavMessage::EXTENDED_SYS_STATE(_) => last_landed_msg = Some(Instant::now()),
+                    _ => {}
+                }
             }
         }
     }
@@ -464,6 +486,18 @@ impl AutopilotLink {
             self.sh.state_tx.send_replace(Some(s));
         }
         true
+    }
+
+    async fn request_landed_state(self) {
+        if let Err(e) = self
+            .command(Command::MessageInterval {
+                message_id: msg_id::EXTENDED_SYS_STATE,
+                rate_hz: 1.0,
+            })
+            .await
+        {
+            tracing::warn!(%e, "EXTENDED_SYS_STATE request not acknowledged");
+        }
     }
 
     async fn request_streams(self) {
