@@ -42,6 +42,21 @@ struct Companion {
     port: u16,
 }
 
+/// Fresh `gcs` and `mav1` key pairs in `dir`: the ground station's signing key and MAV 1's
+/// `[command_auth]` (counter file in `dir`, 30 s age limit, 5 s future limit).
+fn gcs_and_mav1_keys(dir: &std::path::Path) -> (SigningKey, CommandAuthConfig) {
+    generate_key_pair(dir, "gcs").unwrap();
+    generate_key_pair(dir, "mav1").unwrap();
+    let auth = CommandAuthConfig {
+        gcs_public_key: key_paths(dir, "gcs").1,
+        signing_key: key_paths(dir, "mav1").0,
+        counter_file: dir.join("command-counter"),
+        max_age_s: 30.0,
+        max_future_s: 5.0,
+    };
+    (load_signing_key(&key_paths(dir, "gcs").0).unwrap(), auth)
+}
+
 async fn start_companion(keys: &FleetKeys, auth: &CommandAuthConfig) -> Companion {
     let port = free_loopback_port();
     let session = open_session(&ZenohEndpoints::loopback(port, &[])).await.unwrap();
@@ -145,19 +160,10 @@ async fn expect_forgery_dropped(c: &mut Companion, forged_total: u64) {
 async fn forged_replayed_stale_and_unsigned_commands_are_refused_and_the_counter_survives_a_restart() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    generate_key_pair(dir, "gcs").unwrap();
-    generate_key_pair(dir, "mav1").unwrap();
+    let (gcs, auth) = gcs_and_mav1_keys(dir);
     generate_key_pair(dir, "rogue").unwrap();
-    let gcs = load_signing_key(&key_paths(dir, "gcs").0).unwrap();
     let rogue = load_signing_key(&key_paths(dir, "rogue").0).unwrap();
     let mav_pub = load_public_key(&key_paths(dir, "mav1").1).unwrap();
-    let auth = CommandAuthConfig {
-        gcs_public_key: key_paths(dir, "gcs").1,
-        signing_key: key_paths(dir, "mav1").0,
-        counter_file: dir.join("command-counter"),
-        max_age_s: 30.0,
-        max_future_s: 5.0,
-    };
     let keys = FleetKeys::new("f").unwrap();
     let mut c = start_companion(&keys, &auth).await;
     let mut op = start_operator(&keys, c.port).await;
@@ -295,16 +301,7 @@ async fn forged_replayed_stale_and_unsigned_commands_are_refused_and_the_counter
 async fn a_land_after_a_command_flood_is_delivered() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    generate_key_pair(dir, "gcs").unwrap();
-    generate_key_pair(dir, "mav1").unwrap();
-    let gcs = load_signing_key(&key_paths(dir, "gcs").0).unwrap();
-    let auth = CommandAuthConfig {
-        gcs_public_key: key_paths(dir, "gcs").1,
-        signing_key: key_paths(dir, "mav1").0,
-        counter_file: dir.join("command-counter"),
-        max_age_s: 30.0,
-        max_future_s: 5.0,
-    };
+    let (gcs, auth) = gcs_and_mav1_keys(dir);
     let keys = FleetKeys::new("f").unwrap();
     let port = free_loopback_port();
     let session = open_session(&ZenohEndpoints::loopback(port, &[])).await.unwrap();
@@ -623,17 +620,8 @@ fn without_auth_the_safety_lane_is_bounded_and_keeps_the_newest() {
 async fn a_genuine_land_during_a_forged_land_flood_is_delivered_within_one_resend_and_no_forgery_is_answered() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    generate_key_pair(dir, "gcs").unwrap();
-    generate_key_pair(dir, "mav1").unwrap();
-    let gcs = load_signing_key(&key_paths(dir, "gcs").0).unwrap();
+    let (gcs, auth) = gcs_and_mav1_keys(dir);
     let rogue = SigningKey::from_seed(&[9; 32]).unwrap();
-    let auth = CommandAuthConfig {
-        gcs_public_key: key_paths(dir, "gcs").1,
-        signing_key: key_paths(dir, "mav1").0,
-        counter_file: dir.join("command-counter"),
-        max_age_s: 30.0,
-        max_future_s: 5.0,
-    };
     let keys = FleetKeys::new("f").unwrap();
     let mut c = start_companion(&keys, &auth).await;
     let mut op = start_operator(&keys, c.port).await;

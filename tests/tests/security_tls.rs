@@ -18,7 +18,7 @@ use aircap_transport::{
     AccessControl, SessionMode, TlsFiles, TypedPublisher, TypedSubscriber, ZenohEndpoints, free_loopback_port,
     open_session,
 };
-use companion_support::{free_mavlink_base, hil_companion_config, wall_now, without_perception};
+use companion_support::{free_mavlink_base, hil_companion_config, spawn_companions, wall_now, without_perception};
 
 fn tls_of(dir: &std::path::Path, m: Member) -> TlsFiles {
     let f = member_files(dir, m);
@@ -130,16 +130,7 @@ async fn only_the_ground_stations_certificate_can_command_a_companion_over_tls()
         String::from_utf8_lossy(&check.stdout),
         String::from_utf8_lossy(&check.stderr)
     );
-    let _companion = ChildGuard::spawn(
-        "aircap-companion",
-        Command::new(bin_path("aircap-companion").unwrap())
-            .arg("--config")
-            .arg(&cfg)
-            .env("RUST_LOG", "info,zenoh=warn")
-            .stdout(Stdio::null())
-            .stderr(Stdio::inherit()),
-    )
-    .unwrap();
+    let _companion = spawn_companions(std::slice::from_ref(&cfg));
 
     let client = |dir: &std::path::Path, m: Member| ZenohEndpoints {
         mode: SessionMode::Client,
