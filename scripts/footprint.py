@@ -10,7 +10,8 @@ detecting and tracking, measured from /proc for a fixed time (issue 16's field b
 --camera testsrc40  a GStreamer `videotestsrc` at 40 fps, 640x480 (the recording and detector
                     load of a 40 Hz camera; no person in view, so CDT and planner idle)
 
-Samples every 5 s: the companion's resident memory (VmRSS, VmHWM) and each thread's CPU time
+Samples every 5 s: the companion's resident memory (VmRSS, VmHWM; at the end split by mapping
+from /proc/PID/smaps) and each thread's CPU time
 (utime + stime from /proc/PID/task/TID/stat), grouped by thread name; prints a table (RSS,
 CPU % of one core per thread group) and the recorded message rates read back from the MCAP
 file. Loopback only: Zenoh and MAVLink on 127.0.0.1.
@@ -61,6 +62,21 @@ def memory_kb(pid: int) -> tuple:
     status = Path(f"/proc/{pid}/status").read_text()
     get = lambda k: int(re.search(rf"^{k}:\s+(\d+)", status, re.M).group(1))
     return get("VmRSS"), get("VmHWM")
+
+
+def rss_by_mapping(pid: int) -> dict:
+    """Resident KiB per mapping (a library's file, [heap], [stack], anonymous), from smaps:
+    where the companion's memory goes."""
+    out, name = {}, None
+    for line in Path(f"/proc/{pid}/smaps").read_text().splitlines():
+        head = line.split()
+        if head and re.match(r"^[0-9a-f]+-[0-9a-f]+$", head[0]):
+            name = head[5] if len(head) > 5 else "[anonymous]"
+            name = Path(name).name if name.startswith("/") else name
+            name = re.sub(r"\.so[.\d]*$", ".so", name)
+        elif head and head[0] == "Rss:":
+            out[name] = out.get(name, 0) + int(head[1])
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
 def group(name: str) -> str:
@@ -144,6 +160,7 @@ def main() -> int:
                 sys.exit(f"the companion exited ({companion.returncode}); logs in {logs}")
             rss.append((time.monotonic() - t0, *memory_kb(pid)))
         last = threads(pid)
+        mappings = rss_by_mapping(pid)
         wall = time.monotonic() - t0
         subprocess.run(gcs + ["cmd", "record-stop", "--mav", "1", "--timeout-s", "20"], capture_output=True)
         time.sleep(1)
@@ -191,6 +208,7 @@ def main() -> int:
             "last": round(rss[-1][1] / 1024, 1),
             "peak_hwm": round(rss[-1][2] / 1024, 1),
         },
+        "rss_by_mapping_mib": {k: round(v / 1024, 1) for k, v in list(mappings.items())[:12]},
         "cpu_percent_of_one_core": {k: round(100 * v / wall, 1) for k, v in sorted(cpu.items(), key=lambda kv: -kv[1])},
         "cpu_percent_total": round(100 * total / wall, 1),
         "recorded": {k: {"messages": n, "hz": round(hz, 1)} for k, (n, hz) in sorted(rates.items())},

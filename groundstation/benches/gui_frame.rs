@@ -257,6 +257,8 @@ struct Stats {
 
 struct BenchApp {
     gui: GuiApp,
+    /// `--empty`: draw one label instead of the GUI (the cost of eframe + GL + swap alone).
+    empty: bool,
     last: Option<Instant>,
     start: Instant,
     warmup: Duration,
@@ -265,9 +267,17 @@ struct BenchApp {
 }
 
 impl eframe::App for BenchApp {
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        eframe::App::clear_color(&self.gui, visuals)
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let t = Instant::now();
-        self.gui.frame(ui);
+        if self.empty {
+            ui.label("empty frame");
+        } else {
+            self.gui.frame(ui);
+        }
         let inside = t.elapsed();
         let since = t.duration_since(self.start);
         if since > self.warmup {
@@ -313,6 +323,15 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .map(std::path::PathBuf::from);
     let no_vsync = args.iter().any(|a| a == "--no-vsync");
+    let empty = args.iter().any(|a| a == "--empty");
+    // `--size WxH`: the window's inner size in points (default 1440x900).
+    let size: [f32; 2] = args
+        .iter()
+        .position(|a| a == "--size")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.split_once('x'))
+        .and_then(|(w, h)| Some([w.parse().ok()?, h.parse().ok()?]))
+        .unwrap_or([1440.0, 900.0]);
     let tab = if show_run.is_some() { "after the flight" } else { "live" };
     let _xvfb = ensure_display();
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -343,13 +362,15 @@ fn main() {
     }));
     let st = stats.clone();
     let options = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default().with_inner_size([1440.0, 900.0]),
+        viewport: egui::ViewportBuilder::default().with_inner_size(size),
         renderer: eframe::Renderer::Glow,
         // `--no-vsync`: draw as fast as possible (the interval is then the frame's own cost).
         glow_options: eframe::egui_glow::GlowConfiguration {
             vsync: !no_vsync,
             ..Default::default()
         },
+        // As the GUI's own window (gui::run): `--dithering` turns it back on to compare.
+        dithering: args.iter().any(|a| a == "--dithering"),
         ..Default::default()
     };
     eframe::run_native(
@@ -363,6 +384,7 @@ fn main() {
             config.show_run = show_run.clone();
             Ok(Box::new(BenchApp {
                 gui: GuiApp::new(config, Some(link))?,
+                empty,
                 last: None,
                 start: Instant::now(),
                 warmup: Duration::from_secs(5),
@@ -381,8 +403,10 @@ fn main() {
         .map(|_| "forced software")
         .unwrap_or("default GL");
     let vsync = if no_vsync { "vsync off" } else { "vsync on" };
+    let what = if empty { "empty frame (one label)" } else { tab };
     println!(
-        "gui_frame: {MAVS} MAVs at full telemetry rate, {tab} tab, {n} frames over {seconds} s ({renderer}, {vsync})"
+        "gui_frame: {MAVS} MAVs at full telemetry rate, {what}, {}x{} window, {n} frames over {seconds} s ({renderer}, {vsync})",
+        size[0], size[1]
     );
     println!(
         "  frame interval: median {med:.2} ms ({:.0} fps), p99 {p99:.2} ms",

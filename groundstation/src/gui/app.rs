@@ -132,17 +132,19 @@ impl GuiApp {
         let started = *self.started.get_or_insert(now);
         let link_label = self.link_label();
 
-        egui::Panel::top("top").show(ui, |ui| {
-            ui.horizontal(|ui| {
-                ui.heading("AirCap ground station");
-                ui.label(format!("fleet {}", self.fleet.fleet()));
-                ui.label(link_label);
-                ui.separator();
-                ui.selectable_value(&mut self.tab, Tab::Live, "Live");
-                ui.selectable_value(&mut self.tab, Tab::AfterFlight, "After the flight");
+        egui::Panel::top("top")
+            .frame(views::style::panel_frame(ui.style()))
+            .show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.heading("AirCap ground station");
+                    ui.label(format!("fleet {}", self.fleet.fleet()));
+                    ui.label(link_label);
+                    ui.separator();
+                    ui.selectable_value(&mut self.tab, Tab::Live, "Live");
+                    ui.selectable_value(&mut self.tab, Tab::AfterFlight, "After the flight");
+                });
+                views::alerts::banner(ui, &self.model, now);
             });
-            views::alerts::banner(ui, &self.model, now);
-        });
 
         match self.tab {
             Tab::Live => self.live(ui, now),
@@ -171,30 +173,45 @@ impl GuiApp {
     }
 
     fn live(&mut self, ui: &mut egui::Ui, now: Timestamp) {
-        egui::Panel::left("mavs").default_size(330.0).show(ui, |ui| {
-            egui::ScrollArea::vertical().id_salt("mav_scroll").show(ui, |ui| {
-                views::mav_panel::show_all(ui, &self.model, now);
+        egui::Panel::left("mavs")
+            .default_size(330.0)
+            .frame(views::style::panel_frame(ui.style()))
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().id_salt("mav_scroll").show(ui, |ui| {
+                    views::mav_panel::show_all(ui, &self.model, now);
+                });
             });
-        });
-        egui::Panel::right("ops").default_size(340.0).show(ui, |ui| {
-            egui::ScrollArea::vertical().id_salt("ops_scroll").show(ui, |ui| {
-                if let Some((kind, target)) = views::commands::show(ui, &self.model, &mut self.controls, now) {
-                    self.dispatch(kind, target, now);
-                }
-                ui.separator();
-                views::alerts::list(ui, &self.model, now);
+        egui::Panel::right("ops")
+            .default_size(340.0)
+            .frame(views::style::panel_frame(ui.style()))
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().id_salt("ops_scroll").show(ui, |ui| {
+                    if let Some((kind, target)) = views::commands::show(ui, &self.model, &mut self.controls, now) {
+                        self.dispatch(kind, target, now);
+                    }
+                    ui.separator();
+                    views::alerts::list(ui, &self.model, now);
+                });
             });
-        });
-        egui::Panel::bottom("thumbs").default_size(150.0).show(ui, |ui| {
-            self.thumbnails.show(ui, &self.model, now);
-        });
-        egui::CentralPanel::default().show(ui, |ui| {
-            self.map.show(ui, &self.model, now);
-        });
+        egui::Panel::bottom("thumbs")
+            .default_size(150.0)
+            .frame(views::style::panel_frame(ui.style()))
+            .show(ui, |ui| {
+                self.thumbnails.show(ui, &self.model, now);
+            });
+        egui::CentralPanel::default()
+            .frame(views::style::central_frame(ui.style()))
+            .show(ui, |ui| {
+                self.map.show(ui, &self.model, now);
+            });
     }
 }
 
 impl eframe::App for GuiApp {
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        views::style::clear_color(visuals)
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.frame(ui);
         // Ages and timeouts change without messages arriving: redraw at least at 10 Hz.

@@ -33,6 +33,9 @@ pub fn run(config: GuiConfig) -> anyhow::Result<()> {
             .with_title(format!("AirCap ground station — fleet {}", config.fleet))
             .with_inner_size(config.window_size),
         renderer: eframe::Renderer::Glow,
+        // Dithering only hides banding in gradients, which the GUI has none of; it is the
+        // costliest part of egui's fragment shader under software rendering.
+        dithering: false,
         ..Default::default()
     };
     eframe::run_native(

@@ -127,16 +127,21 @@ impl AfterFlight {
 
     pub fn show(&mut self, ui: &mut egui::Ui, fit_program: &Path) {
         self.pump_job();
-        egui::Panel::left("sessions").default_size(330.0).show(ui, |ui| {
-            egui::ScrollArea::vertical()
-                .id_salt("sessions_scroll")
-                .show(ui, |ui| self.sessions_panel(ui, fit_program));
-        });
-        egui::CentralPanel::default().show(ui, |ui| {
-            egui::ScrollArea::vertical()
-                .id_salt("results_scroll")
-                .show(ui, |ui| self.results(ui));
-        });
+        egui::Panel::left("sessions")
+            .default_size(330.0)
+            .frame(super::style::panel_frame(ui.style()))
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical()
+                    .id_salt("sessions_scroll")
+                    .show(ui, |ui| self.sessions_panel(ui, fit_program));
+            });
+        egui::CentralPanel::default()
+            .frame(super::style::central_frame(ui.style()))
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical()
+                    .id_salt("results_scroll")
+                    .show(ui, |ui| self.results(ui));
+            });
     }
 
     fn sessions_panel(&mut self, ui: &mut egui::Ui, fit_program: &Path) {

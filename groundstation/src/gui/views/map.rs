@@ -133,7 +133,7 @@ impl MapView {
             mpp: self.metres_per_point,
         };
         let painter = painter.with_clip_rect(rect);
-        painter.rect_filled(rect, 0.0, Color32::from_rgb(24, 28, 32));
+        // No background of its own: the window's clear colour shows through (see style::panel_frame).
         self.grid(&painter, rect, &xf);
 
         if let Some(g) = &model.geofence {
@@ -246,12 +246,11 @@ impl MapView {
                     }),
                 };
                 if let Some(fp) = pose.and_then(|p| camera_footprint_en_m(&p, &cal.intrinsics, ground_up_m)) {
+                    // Outline only: a camera pitched towards the horizon sees kilometres of
+                    // ground, and eight translucent fills over the map were 80 % of the pixels
+                    // a software renderer shades per frame (1.9 of 2.4 Mpx at 1440×900).
                     let pts: Vec<Pos2> = fp.iter().map(|q| xf.to_screen(q[0], q[1])).collect();
-                    painter.add(Shape::convex_polygon(
-                        pts,
-                        color.gamma_multiply(0.08),
-                        Stroke::new(1.0, color.gamma_multiply(0.6)),
-                    ));
+                    painter.add(Shape::closed_line(pts, Stroke::new(1.0, color.gamma_multiply(0.6))));
                 }
             }
             let p = s.value.position_enu_m;

@@ -36,3 +36,43 @@ pub fn severity_label(s: Severity) -> &'static str {
 
 pub const STALE: Color32 = Color32::from_gray(120);
 pub const PERSON: Color32 = Color32::from_rgb(255, 80, 80);
+
+/// Panels paint no background of their own: the window is cleared to the panel colour
+/// instead ([`clear_color`]). With software rendering (Mesa llvmpipe) the frame is bound by
+/// the pixels the fragment shader runs on, and a full-window background is one more pass over
+/// every pixel.
+pub fn panel_frame(style: &egui::Style) -> egui::Frame {
+    egui::Frame::side_top_panel(style).fill(Color32::TRANSPARENT)
+}
+
+/// The central panel's frame, transparent for the same reason as [`panel_frame`].
+pub fn central_frame(style: &egui::Style) -> egui::Frame {
+    egui::Frame::central_panel(style).fill(Color32::TRANSPARENT)
+}
+
+/// The colour the window is cleared to each frame (what the panels would have painted), in
+/// gamma space as eframe expects.
+pub fn clear_color(visuals: &egui::Visuals) -> [f32; 4] {
+    visuals.panel_fill.to_normalized_gamma_f32()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn panels_leave_their_background_to_the_clear_colour() {
+        let style = egui::Style::default();
+        assert_eq!(panel_frame(&style).fill, Color32::TRANSPARENT);
+        assert_eq!(central_frame(&style).fill, Color32::TRANSPARENT);
+        // The margins stay those of egui's own panel frames.
+        assert_eq!(
+            panel_frame(&style).inner_margin,
+            egui::Frame::side_top_panel(&style).inner_margin
+        );
+        let c = clear_color(&style.visuals);
+        let f = style.visuals.panel_fill.to_normalized_gamma_f32();
+        assert_eq!(c, f);
+        assert!(c[3] == 1.0, "an opaque clear colour: {c:?}");
+    }
+}
