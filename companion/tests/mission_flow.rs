@@ -1568,3 +1568,298 @@ fn n1_a_low_battery_during_a_followed_rtl_does_not_replace_it_with_a_land() {
     assert_eq!(s.m.state(), MissionState::ReturningToLaunch);
     assert!(!s.requests().contains(&AutopilotRequest::Land));
 }
+
+// ---- Session-6 fixes of review s5 (docs/flight-review-s5.md): each failed before its fix. ----
+
+/// Up to `TakingOff` on ArduPilot (GUIDED), climbing at `z` m.
+fn climbing_at(s: &mut Sim, z: f64) -> u64 {
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Guided));
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(AutopilotRequest::Takeoff { altitude_m: 8.0 }, Ok(()));
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    s.obs.vehicle = Some(vehicle(z, true, FlightMode::Guided));
+    landed(s, Some(LandedState::Takeoff));
+    s.tick(0.5);
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    id
+}
+
+/// N2: the daemon clears the landed state at the heartbeat timeout (and it is stale after
+/// 3 s), so the link failsafe always saw "unknown". The last landed state is latched for the
+/// silence: an armed vehicle on the ground does not enter `Failsafe` (Critical). Before: it
+/// did (only s1 brought it back to Idle).
+#[test]
+fn n2_the_last_landed_state_is_latched_through_a_link_silence() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.05);
+    // What the daemon produces during the silence: the last state, landed unknown.
+    landed(&mut s, None);
+    s.obs.autopilot_link_ok = false;
+    s.obs.autopilot_silence_s = Some(3.5);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Idle, "no link failsafe on the ground");
+    assert!(!s.alert_codes().contains(&"failsafe.autopilot_link".to_string()));
+    // Back with a fresh landed state: still on the ground, Abort disarms.
+    s.obs.autopilot_link_ok = true;
+    s.obs.autopilot_silence_s = Some(0.2);
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.05);
+    let id = s.cmd(CommandKind::Abort);
+    assert_eq!(s.acks(id), vec![AckResult::Accepted, AckResult::Completed]);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+    // The latch is only for a silence: unknown with the link up is unknown (armed: flying).
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.05);
+    landed(&mut s, None);
+    s.tick(0.05);
+    assert!(s.m.may_be_flying(s.obs.vehicle.as_ref()));
+    // A latched IN_AIR keeps the failsafe (it is not "unknown, so maybe landed").
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    landed(&mut s, Some(LandedState::InAir));
+    s.tick(0.05);
+    landed(&mut s, None);
+    s.obs.autopilot_link_ok = false;
+    s.obs.autopilot_silence_s = Some(3.5);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Failsafe);
+}
+
+/// N4: a link blip during an ArduPilot climb in GUIDED goes back to `TakingOff` and the
+/// takeoff completes at altitude. Before: `Holding` at 1 m and the takeoff answered Failed.
+#[test]
+fn n4_a_link_blip_during_the_climb_resumes_the_takeoff() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = climbing_at(&mut s, 1.0);
+    link_blip(&mut s, FlightMode::Guided);
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    assert!(s.acks(id).is_empty(), "{:?}", s.acks(id));
+    assert!(!s.m.wants_setpoints(), "the autopilot climbs by itself");
+    s.obs.vehicle = Some(vehicle(7.7, true, FlightMode::Guided));
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    assert_eq!(s.acks(id), vec![AckResult::Completed]);
+}
+
+/// N4: the same in PX4's AUTO.TAKEOFF: the autopilot's own takeoff mode, not a pilot.
+/// Before: `PilotControl`.
+#[test]
+fn n4_a_link_blip_during_px4_auto_takeoff_resumes_the_takeoff() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.obs.autopilot_family = AutopilotFamily::Px4;
+    let id = s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    s.ap(AutopilotRequest::Arm, Ok(()));
+    s.ap(AutopilotRequest::Takeoff { altitude_m: 8.0 }, Ok(()));
+    s.obs.vehicle = Some(vehicle(2.0, true, FlightMode::Auto));
+    landed(&mut s, Some(LandedState::Takeoff));
+    s.tick(0.5);
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    link_blip(&mut s, FlightMode::Auto);
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    assert!(s.acks(id).is_empty(), "{:?}", s.acks(id));
+    s.obs.vehicle = Some(vehicle(7.7, true, FlightMode::Loiter));
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    assert_eq!(s.acks(id), vec![AckResult::Completed]);
+}
+
+/// N4: a blip in `Armed` after NAV_TAKEOFF went out (its ACK lost) while the vehicle climbs
+/// (no landed state): `TakingOff`, not `Idle` (where Hold/Follow are refused).
+#[test]
+fn n4_a_link_blip_after_nav_takeoff_while_climbing_is_a_takeoff() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = takeoff_sent_answer_lost(&mut s);
+    s.obs.vehicle = Some(vehicle(1.5, true, FlightMode::Guided));
+    link_blip(&mut s, FlightMode::Guided);
+    assert_eq!(s.m.state(), MissionState::TakingOff);
+    s.obs.vehicle = Some(vehicle(7.7, true, FlightMode::Guided));
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    assert_eq!(s.acks(id), vec![AckResult::Completed]);
+    // A blip on the ground in the same step (no climb, ON_GROUND) still ends on the ground.
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = takeoff_sent_answer_lost(&mut s);
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    link_blip(&mut s, FlightMode::Loiter);
+    assert_ne!(s.m.state(), MissionState::TakingOff);
+    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { .. }]), "{:?}", s.acks(id));
+}
+
+/// N5: a pilot lands in a position mode (PX4 COM_DISARM_LAND ≤ 0: it stays armed); the
+/// mission is `PilotControl`. Abort disarms once the autopilot has said ON_GROUND for ≥ 2 s,
+/// as in Landing. Before: Abort sent LAND; a second Abort was needed.
+#[test]
+fn n5_abort_disarms_after_two_seconds_on_the_ground_in_any_airborne_state() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    set_mode(&mut s, FlightMode::Loiter);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.05);
+    s.tick(2.1);
+    let abort = s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm], "on the ground ≥ 2 s");
+    assert_eq!(s.acks(abort), vec![AckResult::Accepted]);
+    s.ap(AutopilotRequest::Disarm, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Loiter));
+    s.tick(3.5);
+    assert_eq!(s.m.state(), MissionState::Landed);
+    assert_eq!(s.acks(abort), vec![AckResult::Completed]);
+    // Less than 2 s on the ground (a bounce, the land detector's first reading): LAND.
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    set_mode(&mut s, FlightMode::Loiter);
+    s.tick(0.05);
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.5);
+    s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+}
+
+/// N6: the S4 Abort disarm cancels an awaiting LAND (one intent epoch). The cancelled result
+/// clears the order's wait; a refused disarm fails the Abort loudly and the LAND is asked
+/// again. Before: `awaiting` stayed set (LAND never re-sent), no alert, the Abort pending.
+#[test]
+fn n6_a_land_cancelled_by_the_abort_disarm_is_asked_again_and_the_abort_answered() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Land);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    // It came down in GUIDED (the LAND's answer still out), armed, on the ground.
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.05);
+    s.tick(2.1);
+    let abort = s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+    s.ap(AutopilotRequest::Land, Err(RequestFailure::superseded("cancelled")));
+    s.tick(1.5);
+    assert!(s.requests().is_empty(), "no LAND over the disarm in flight");
+    s.ap(AutopilotRequest::Disarm, Err(RequestFailure::refused("DENIED")));
+    assert!(
+        s.alert_codes().contains(&"mission.disarm_refused".to_string()),
+        "{:?}",
+        s.alert_codes()
+    );
+    assert!(matches!(&s.acks(abort)[..], [AckResult::Failed { .. }]), "{:?}", s.acks(abort));
+    assert_eq!(s.m.state(), MissionState::Landing);
+    s.tick(1.1);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land], "the landing goes on");
+}
+
+/// N6 (guard for the fix): an older LAND's cancelled result does not free the newer LAND's
+/// wait (results are matched per order, by count): no second re-send while one is out.
+#[test]
+fn n6_an_older_cancelled_land_result_does_not_free_the_newer_one() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Land);
+    link_blip(&mut s, FlightMode::Guided);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land], "re-sent when the link is back");
+    s.ap(AutopilotRequest::Land, Err(RequestFailure::superseded("cancelled")));
+    s.tick(1.1);
+    assert!(s.requests().is_empty(), "the newer LAND is still out");
+    s.ap(AutopilotRequest::Land, Err(RequestFailure::refused("DENIED")));
+    s.tick(1.1);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+}
+
+/// N7: GUIDED after our obeyed LAND is re-sent at most twice in 30 s; a third time is
+/// someone else (another GCS, a pilot's FLTMODE switch set to GUIDED): `PilotControl` and a
+/// Critical alert. Before: LAND re-sent without end.
+#[test]
+fn n7_guided_after_our_land_is_fought_at_most_twice() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Land);
+    s.ap(AutopilotRequest::Land, Ok(()));
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    for k in 0..2 {
+        set_mode(&mut s, FlightMode::Guided);
+        s.tick(2.0);
+        assert_eq!(s.requests(), vec![AutopilotRequest::Land], "re-send {k}");
+        s.ap(AutopilotRequest::Land, Ok(()));
+        set_mode(&mut s, FlightMode::Land);
+        s.tick(2.0);
+    }
+    set_mode(&mut s, FlightMode::Guided);
+    s.tick(2.0);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(s.requests().is_empty());
+    assert!(
+        s.alert_codes().contains(&"mission.land_contested".to_string()),
+        "{:?}",
+        s.alert_codes()
+    );
+    for _ in 0..5 {
+        s.tick(1.0);
+        assert!(s.requests().is_empty());
+    }
+}
+
+/// N9: Hold during a landing the autopilot chose (its radio/battery failsafe LAND, which
+/// will not re-trigger) is allowed, as ArduPilot and PX4 let a GCS mode change override their
+/// failsafe action, but said as Critical. Before: accepted silently.
+#[test]
+fn n9_hold_over_an_autopilot_chosen_landing_is_critical() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.tick(0.05);
+    set_mode(&mut s, FlightMode::Land);
+    s.tick(0.05);
+    assert_eq!(s.m.state(), MissionState::Landing);
+    let id = s.cmd(CommandKind::Hold);
+    assert_eq!(s.acks(id), vec![AckResult::Accepted, AckResult::Completed]);
+    assert_eq!(s.m.state(), MissionState::Holding);
+    let critical: Vec<_> = s
+        .out
+        .iter()
+        .filter_map(|o| match o {
+            MissionOutput::Alert(a) if a.severity == aircap_protocol::Severity::Critical => Some(a.code.clone()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(critical, vec!["mission.autopilot_landing_stopped".to_string()]);
+    // Hold over our own landing: the operator's own order, no such alert.
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.airborne();
+    s.cmd(CommandKind::Land);
+    s.cmd(CommandKind::Hold);
+    assert!(!s.alert_codes().contains(&"mission.autopilot_landing_stopped".to_string()));
+}
+
+/// Review s5 gap (`machine.rs` "ON_GROUND after NAV_TAKEOFF"): once a NAV_TAKEOFF went out,
+/// ON_GROUND does not clear `may_be_flying` (the 1 Hz landed state lags a lift-off): an
+/// Abort lands. Before it went out, armed ON_GROUND is on the ground: Abort disarms.
+#[test]
+fn gap_on_ground_after_nav_takeoff_may_still_be_flying() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    takeoff_sent_answer_lost(&mut s);
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.05);
+    assert!(s.m.may_be_flying(s.obs.vehicle.as_ref()));
+    s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Land]);
+    let mut s = Sim::new(NetworkLostAction::Land);
+    s.cmd(CommandKind::Takeoff { altitude_m: 8.0 });
+    s.obs.vehicle = Some(vehicle(0.0, false, FlightMode::Guided));
+    s.ap(AutopilotRequest::SetGuided, Ok(()));
+    s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Guided));
+    landed(&mut s, Some(LandedState::OnGround));
+    s.tick(0.05);
+    assert!(!s.m.may_be_flying(s.obs.vehicle.as_ref()));
+    s.cmd(CommandKind::Abort);
+    assert_eq!(s.requests(), vec![AutopilotRequest::Disarm]);
+}
