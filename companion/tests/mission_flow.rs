@@ -1690,7 +1690,11 @@ fn n4_a_link_blip_after_nav_takeoff_while_climbing_is_a_takeoff() {
     s.obs.vehicle = Some(vehicle(0.0, true, FlightMode::Loiter));
     link_blip(&mut s, FlightMode::Loiter);
     assert_ne!(s.m.state(), MissionState::TakingOff);
-    assert!(matches!(&s.acks(id)[..], [AckResult::Failed { .. }]), "{:?}", s.acks(id));
+    assert!(
+        matches!(&s.acks(id)[..], [AckResult::Failed { .. }]),
+        "{:?}",
+        s.acks(id)
+    );
 }
 
 /// N5: a pilot lands in a position mode (PX4 COM_DISARM_LAND ≤ 0: it stays armed); the
@@ -1751,7 +1755,11 @@ fn n6_a_land_cancelled_by_the_abort_disarm_is_asked_again_and_the_abort_answered
         "{:?}",
         s.alert_codes()
     );
-    assert!(matches!(&s.acks(abort)[..], [AckResult::Failed { .. }]), "{:?}", s.acks(abort));
+    assert!(
+        matches!(&s.acks(abort)[..], [AckResult::Failed { .. }]),
+        "{:?}",
+        s.acks(abort)
+    );
     assert_eq!(s.m.state(), MissionState::Landing);
     s.tick(1.1);
     assert_eq!(s.requests(), vec![AutopilotRequest::Land], "the landing goes on");
@@ -1766,7 +1774,11 @@ fn n6_an_older_cancelled_land_result_does_not_free_the_newer_one() {
     s.cmd(CommandKind::Land);
     link_blip(&mut s, FlightMode::Guided);
     assert_eq!(s.m.state(), MissionState::Landing);
-    assert_eq!(s.requests(), vec![AutopilotRequest::Land], "re-sent when the link is back");
+    assert_eq!(
+        s.requests(),
+        vec![AutopilotRequest::Land],
+        "re-sent when the link is back"
+    );
     s.ap(AutopilotRequest::Land, Err(RequestFailure::superseded("cancelled")));
     s.tick(1.1);
     assert!(s.requests().is_empty(), "the newer LAND is still out");
@@ -1837,7 +1849,10 @@ fn n9_hold_over_an_autopilot_chosen_landing_is_critical() {
     s.airborne();
     s.cmd(CommandKind::Land);
     s.cmd(CommandKind::Hold);
-    assert!(!s.alert_codes().contains(&"mission.autopilot_landing_stopped".to_string()));
+    assert!(
+        !s.alert_codes()
+            .contains(&"mission.autopilot_landing_stopped".to_string())
+    );
 }
 
 /// Review s5 gap (`machine.rs` "ON_GROUND after NAV_TAKEOFF"): once a NAV_TAKEOFF went out,

@@ -15,6 +15,7 @@ impl Mission {
     }
 
     pub fn on_command(&mut self, cmd: &OperatorCommand, obs: &Observation) -> Vec<MissionOutput> {
+        let obs = &self.judged(obs);
         let mut out = Vec::new();
         let id = cmd.request_id;
         let reject = |reason: &str| MissionOutput::Ack {
@@ -90,8 +91,23 @@ impl Mission {
                 let holdable = self.may_steer()
                     || matches!(s, MissionState::Landing | MissionState::ReturningToLaunch) && !self.battery_failsafe;
                 if holdable && self.cause.is_none_or(|c| c == FailsafeCause::Internal) {
+                    // N9: a LAND/RTL the autopilot (its radio/battery failsafe) or a pilot
+                    // chose does not come back once left, as with a GCS mode change on
+                    // ArduPilot/PX4: allowed (the operator's call; our battery and ground-link
+                    // failsafes still apply), said as Critical.
+                    let theirs = matches!(s, MissionState::Landing | MissionState::ReturningToLaunch)
+                        && self.land.is_some_and(|l| !l.ours);
                     self.supersede("hold", &mut out);
                     out.push(ack(AckResult::Accepted));
+                    if theirs {
+                        out.push(super::machine::alert(
+                            aircap_protocol::Severity::Critical,
+                            "mission.autopilot_landing_stopped",
+                            format!(
+                                "hold stops a {s:?} the autopilot or a pilot chose; it will not re-trigger by itself"
+                            ),
+                        ));
+                    }
                     // Flying on with a known internal error is the operator's call.
                     self.internal_acked = obs.internal_error.clone();
                     self.hold_here(obs.vehicle.as_ref());
@@ -114,14 +130,19 @@ impl Mission {
                 let flying = self.may_be_flying(v);
                 let armed_on_ground = v.is_some_and(|v| v.armed && v.landed == Some(LandedState::OnGround));
                 if matches!(cmd.kind, CommandKind::Abort)
-                    && matches!(s, MissionState::Landing | MissionState::ReturningToLaunch)
+                    && airborne(s)
                     && armed_on_ground
                     && self.on_ground_for(obs.now, LANDED_DISARM_S)
                 {
-                    // S4: landed but still armed (PX4 COM_DISARM_LAND ≤ 0, a lost disarm):
-                    // the autopilot says ON_GROUND for ≥ 2 s, so a disarm is safe (and it
-                    // refuses one in the air anyway). Completed once the vehicle disarms.
+                    // S4: landed but still armed (PX4 COM_DISARM_LAND ≤ 0, a lost disarm, a
+                    // pilot who landed in a position mode: N5): the autopilot says ON_GROUND
+                    // for ≥ 2 s, so a disarm is safe (and it refuses one in the air anyway).
+                    // Completed once the vehicle disarms.
                     self.supersede(what, &mut out);
+                    if steering(s) || s == MissionState::TakingOff {
+                        // Not streaming on the ground; `Landing` (no order) shows the disarm.
+                        self.go(MissionState::Landing, "abort: on the ground", &mut out);
+                    }
                     out.push(ack(AckResult::Accepted));
                     self.pending = Some(Pending {
                         request_id: id,

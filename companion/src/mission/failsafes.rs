@@ -16,10 +16,11 @@
 
 use std::ops::ControlFlow;
 
-use aircap_protocol::{AckResult, FlightMode, MissionState, Severity};
+use aircap_protocol::{AckResult, AutopilotFamily, FlightMode, MissionState, Severity};
 
 use super::machine::{DISARM_GRACE_S, FailsafeCause, Mission, NetStage, airborne, alert, steering};
 use super::types::{AutopilotRequest, MissionOutput, Observation, VehicleSnapshot};
+use crate::autopilot::family::autopilot_takeoff_mode;
 use crate::config::NetworkLostAction;
 
 type Step = fn(&mut Mission, &Observation, &mut Vec<MissionOutput>) -> ControlFlow<()>;
@@ -59,7 +60,16 @@ impl Mission {
                 ..
             })
         );
-        if landing && self.landing_intent.is_some() {
+        let takeoff = matches!(
+            self.pending,
+            Some(super::machine::Pending {
+                kind: super::machine::PendingKind::Takeoff,
+                ..
+            })
+        ) && self.takeoff_under_way();
+        if takeoff {
+            // N4: a takeoff under way is judged when the failsafe ends (`resume`).
+        } else if landing && self.landing_intent.is_some() {
             self.takeoff = None;
         } else {
             self.supersede(by, out);
@@ -77,8 +87,69 @@ impl Mission {
 
     /// The failsafe ended: back to what it interrupted where that still holds (S5, s1), else
     /// who flies now decides the state.
-    pub(super) fn resume(&mut self, v: Option<VehicleSnapshot>, why: &str, out: &mut Vec<MissionOutput>) {
+    /// The NAV_TAKEOFF went out: climbing (`TakingOff`), or `Armed` with its answer due or
+    /// being verified.
+    pub(super) fn takeoff_under_way(&self) -> bool {
+        self.state == MissionState::TakingOff
+            || self.state == MissionState::Armed && self.takeoff.is_some_and(|t| t.takeoff_sent())
+    }
+
+    /// N4: the failsafe interrupted a takeoff. It goes on when the vehicle climbs or is in a
+    /// mode of the autopilot's own takeoff (ArduPilot GUIDED, PX4 AUTO.TAKEOFF/LOITER, the
+    /// mode it was accepted in): back to `TakingOff` (or `Armed`, still verified, when it has
+    /// not climbed yet). Otherwise the takeoff is answered Failed and who flies decides.
+    fn resume_takeoff(
+        &mut self,
+        pre: Option<MissionState>,
+        v: Option<VehicleSnapshot>,
+        family: AutopilotFamily,
+        why: &str,
+        out: &mut Vec<MissionOutput>,
+    ) -> bool {
+        let sent = self.takeoff.is_some_and(|t| t.takeoff_sent());
+        let was = match pre {
+            Some(MissionState::TakingOff) => true,
+            Some(MissionState::Armed) => sent,
+            _ => false,
+        };
+        if !was {
+            return false;
+        }
+        if let Some(v) = v.filter(|v| v.armed && !matches!(v.mode, FlightMode::Land | FlightMode::Rtl)) {
+            let climbs = super::machine::climbing(&v, self.takeoff_start_alt_m);
+            // The mode the takeoff was accepted in counts only for that takeoff (`TakingOff`).
+            let own_mode = autopilot_takeoff_mode(family, v.custom_mode)
+                || pre == Some(MissionState::TakingOff) && self.takeoff_mode0 == Some(v.custom_mode);
+            if climbs || own_mode && pre == Some(MissionState::TakingOff) {
+                if pre == Some(MissionState::Armed) {
+                    self.takeoff_since = self.last_now;
+                    self.takeoff_mode0 = Some(v.custom_mode);
+                }
+                self.takeoff = None;
+                self.go(MissionState::TakingOff, why, out);
+                return true;
+            }
+            if own_mode {
+                // Not climbing yet: still the NAV_TAKEOFF step, verified by the state.
+                self.go(MissionState::Armed, why, out);
+                return true;
+            }
+        }
+        self.supersede("the autopilot link loss during the takeoff", out);
+        false
+    }
+
+    pub(super) fn resume(
+        &mut self,
+        v: Option<VehicleSnapshot>,
+        family: AutopilotFamily,
+        why: &str,
+        out: &mut Vec<MissionOutput>,
+    ) {
         let pre = self.pre_failsafe.take();
+        if self.resume_takeoff(pre, v, family, why, out) {
+            return;
+        }
         if let Some((state, order)) = self.landing_intent.take() {
             match v {
                 Some(v) if v.armed && matches!(v.mode, FlightMode::Land | FlightMode::Rtl) => {
@@ -169,7 +240,7 @@ fn autopilot_link(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutpu
             "failsafe.autopilot_link_restored",
             "autopilot link back",
         ));
-        m.resume(obs.vehicle, "autopilot link back", out);
+        m.resume(obs.vehicle, obs.autopilot_family, "autopilot link back", out);
     }
     ControlFlow::Continue(())
 }
@@ -210,7 +281,7 @@ fn estimator(m: &mut Mission, obs: &Observation, out: &mut Vec<MissionOutput>) -
             "failsafe.estimator_restored",
             "estimator good again",
         ));
-        m.resume(obs.vehicle, "estimator good again", out);
+        m.resume(obs.vehicle, obs.autopilot_family, "estimator good again", out);
     }
     ControlFlow::Continue(())
 }

@@ -14,6 +14,11 @@ pub(super) const LAND_RETRY_S: f64 = 1.0;
 /// come at ≈ 1 Hz).
 pub(super) const LAND_CONFIRM_S: f64 = 3.0;
 pub(super) const RTL_ATTEMPTS: u32 = 3;
+/// N7: LANDs re-sent because the mode became GUIDED, at most this many in
+/// [`LAND_REGRAB_WINDOW_S`]; then someone else commands the vehicle (another GCS, a pilot's
+/// mode switch set to GUIDED): a handover, said as Critical.
+pub(super) const LAND_REGRABS: usize = 2;
+pub(super) const LAND_REGRAB_WINDOW_S: f64 = 30.0;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct LandOrder {
@@ -39,7 +44,7 @@ pub(super) fn target_mode(req: AutopilotRequest) -> FlightMode {
 impl Mission {
     /// Send a LAND or RTL and keep at it until obeyed.
     pub(super) fn order_land(&mut self, req: AutopilotRequest, now: Timestamp, out: &mut Vec<MissionOutput>) {
-        out.push(MissionOutput::Autopilot(req));
+        self.send_land(req, out);
         self.control = super::handover::Control::Off;
         self.land = Some(LandOrder {
             req,
@@ -49,6 +54,24 @@ impl Mission {
             obeyed: false,
             ours: true,
         });
+    }
+
+    /// Send one LAND/RTL request (its result is counted back, N6).
+    fn send_land(&mut self, req: AutopilotRequest, out: &mut Vec<MissionOutput>) {
+        out.push(MissionOutput::Autopilot(req));
+        self.lands_in_flight += 1;
+    }
+
+    /// A LAND/RTL cancelled by a newer request of ours (N6): when no other attempt is out,
+    /// the order no longer waits (asked again after [`LAND_RETRY_S`] if not obeyed).
+    pub(super) fn on_land_cancelled(&mut self, req: AutopilotRequest, obs: &Observation) {
+        if self.lands_in_flight > 0 {
+            return;
+        }
+        if let Some(o) = self.land.as_mut().filter(|o| o.req == req && o.awaiting) {
+            o.awaiting = false;
+            o.next_at = obs.now.plus_secs(LAND_RETRY_S);
+        }
     }
 
     /// Follow a LAND/RTL the autopilot (its failsafe) or a pilot chose: tracked like an order
@@ -79,6 +102,10 @@ impl Mission {
         obs: &Observation,
         out: &mut Vec<MissionOutput>,
     ) {
+        if self.lands_in_flight > 0 {
+            // An older attempt's answer: the newer attempt's result decides (N6).
+            return;
+        }
         let Some(order) = self.land.as_mut().filter(|o| o.req == req) else {
             if let Err(e) = result {
                 out.push(alert(
@@ -134,13 +161,31 @@ impl Mission {
                 // or a GCS's, never a pilot's stick: ask again instead of leaving the vehicle
                 // hovering in GUIDED with nothing steering it (s2).
                 FlightMode::Guided if order.ours => {
+                    self.land_regrabs
+                        .retain(|t| obs.now.seconds_since(*t) < LAND_REGRAB_WINDOW_S);
+                    if self.land_regrabs.len() >= LAND_REGRABS {
+                        // N7: GUIDED again after two re-sends: not a race of ours.
+                        out.push(alert(
+                            Severity::Critical,
+                            "mission.land_contested",
+                            format!(
+                                "{:?} overridden by GUIDED {} times in {LAND_REGRAB_WINDOW_S} s: someone else commands the vehicle; handing over",
+                                order.req,
+                                LAND_REGRABS + 1
+                            ),
+                        ));
+                        self.land_regrabs.clear();
+                        self.hand_over(v.mode, "GUIDED over our landing again", out);
+                        return;
+                    }
+                    self.land_regrabs.push(obs.now);
                     out.push(alert(
                         Severity::Warning,
                         "mission.land_again",
                         format!("{:?} was obeyed, then the mode became GUIDED: asking again", order.req),
                     ));
                     self.hold_here(Some(v));
-                    out.push(MissionOutput::Autopilot(order.req));
+                    self.send_land(order.req, out);
                     self.land = Some(LandOrder {
                         attempts: order.attempts + 1,
                         awaiting: true,
@@ -153,7 +198,8 @@ impl Mission {
             }
             return;
         }
-        if order.awaiting || obs.now < order.next_at {
+        // A disarm in flight (the S4 Abort) is not cancelled by a LAND: its result first.
+        if order.awaiting || obs.now < order.next_at || self.disarms_in_flight > 0 {
             self.land = Some(order);
             return;
         }
@@ -170,7 +216,7 @@ impl Mission {
         order.attempts += 1;
         order.awaiting = true;
         order.next_at = obs.now.plus_secs(LAND_CONFIRM_S);
-        out.push(MissionOutput::Autopilot(order.req));
+        self.send_land(order.req, out);
         self.land = Some(order);
     }
 }

@@ -25,6 +25,9 @@ pub(super) const DISARM_ATTEMPTS: u32 = 3;
 /// In Landing/RTL, an Abort disarms a vehicle the autopilot has said ON_GROUND for this long
 /// (PX4 with COM_DISARM_LAND ≤ 0, a disarm lost): before, nothing could disarm it.
 pub(super) const LANDED_DISARM_S: f64 = 2.0;
+/// N2: after this long without a HEARTBEAT (they come at ≈ 1 Hz) the landed state cannot
+/// have been refreshed: the last one heard is latched for the silence.
+pub(super) const LANDED_LATCH_SILENCE_S: f64 = 1.5;
 
 /// A command whose Completed/Failed ack is still due.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -96,6 +99,15 @@ pub struct Mission {
     pub(super) disarms_in_flight: u32,
     /// Since when the autopilot says ON_GROUND (EXTENDED_SYS_STATE), while it does.
     pub(super) on_ground_since: Option<Timestamp>,
+    /// N2: the last landed state heard, judged by during an autopilot silence (the link
+    /// clears it at the heartbeat timeout and it is stale after 3 s).
+    pub(super) landed_latch: Option<LandedState>,
+    /// N6: LAND/RTL requests dispatched whose result has not come back. A result applies to
+    /// the order only when it is the last one due (an older, cancelled attempt's result does
+    /// not free the newer attempt's wait).
+    pub(super) lands_in_flight: u32,
+    /// N7: when a LAND of ours was re-sent after the mode became GUIDED (the last 30 s).
+    pub(super) land_regrabs: Vec<Timestamp>,
     /// The state the link/estimator failsafe interrupted (a handover or a ground state is
     /// returned to, not replaced by "who flies now").
     pub(super) pre_failsafe: Option<MissionState>,
@@ -134,6 +146,11 @@ pub(super) fn airborne(s: MissionState) -> bool {
             | MissionState::Failsafe
             | MissionState::PilotControl
     )
+}
+
+/// No HEARTBEAT for long enough that the landed state cannot be current (N2).
+fn autopilot_silent(obs: &Observation) -> bool {
+    !obs.autopilot_link_ok || obs.autopilot_silence_s.is_some_and(|s| s > LANDED_LATCH_SILENCE_S)
 }
 
 /// The companion steers (streams setpoints) in these states.
@@ -185,6 +202,20 @@ impl Mission {
         }
     }
 
+    /// The observation as the mission judges it: during an autopilot silence an unknown
+    /// landed state is the last one heard (N2). Nothing new can have happened to it that
+    /// the autopilot told us; a pilot's takeoff meanwhile shows when the link is back.
+    pub(super) fn judged(&self, obs: &Observation) -> Observation {
+        let mut o = obs.clone();
+        if autopilot_silent(obs)
+            && let Some(v) = o.vehicle.as_mut()
+            && v.landed.is_none()
+        {
+            v.landed = self.landed_latch;
+        }
+        o
+    }
+
     /// The autopilot has said ON_GROUND for at least `s` seconds.
     pub(super) fn on_ground_for(&self, now: Timestamp, s: f64) -> bool {
         self.on_ground_since.is_some_and(|t| now.seconds_since(t) >= s)
@@ -209,6 +240,27 @@ impl Mission {
         self.disarm_watch = None;
         self.disarm_resends = 0;
         if matches!(self.state, MissionState::Landing | MissionState::ReturningToLaunch) {
+            // N6: the Abort's disarm of a landed vehicle failed: answer it, and the landing
+            // goes on (its LAND asked again when nothing else is out).
+            out.push(alert(
+                Severity::Critical,
+                "mission.disarm_refused",
+                format!("{why}: still armed; the landing goes on"),
+            ));
+            self.finish_pending(
+                AckResult::Failed {
+                    reason: why.to_string(),
+                },
+                out,
+            );
+            match self.land.as_mut() {
+                Some(o) => {
+                    o.awaiting = self.lands_in_flight > 0;
+                    o.obeyed = false;
+                    o.next_at = obs.now;
+                }
+                None => self.order_land(super::types::AutopilotRequest::Land, obs.now, out),
+            }
             return;
         }
         out.push(alert(
@@ -247,6 +299,9 @@ impl Mission {
             disarm_resends: 0,
             disarms_in_flight: 0,
             on_ground_since: None,
+            landed_latch: None,
+            lands_in_flight: 0,
+            land_regrabs: Vec::new(),
             pre_failsafe: None,
             landing_intent: None,
             cause: None,
@@ -358,6 +413,13 @@ impl Mission {
     /// One tick: failsafes in order, then the progress of the current state.
     pub fn on_tick(&mut self, obs: &Observation) -> Vec<MissionOutput> {
         let mut out = Vec::new();
+        let silent = autopilot_silent(obs);
+        match obs.vehicle.map(|v| v.landed) {
+            Some(Some(l)) => self.landed_latch = Some(l),
+            _ if !silent => self.landed_latch = None,
+            _ => {}
+        }
+        let obs = &self.judged(obs);
         self.last_now = obs.now;
         if let Some(v) = obs.vehicle {
             self.last_mode = Some(v.mode);

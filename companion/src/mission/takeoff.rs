@@ -118,14 +118,23 @@ impl Mission {
         result: Result<(), RequestFailure>,
         obs: &Observation,
     ) -> Vec<MissionOutput> {
+        let obs = &self.judged(obs);
         let mut out = Vec::new();
+        let land_req = matches!(req, AutopilotRequest::Land | AutopilotRequest::ReturnToLaunch);
         if req == AutopilotRequest::Disarm {
             self.disarms_in_flight = self.disarms_in_flight.saturating_sub(1);
+        }
+        if land_req {
+            self.lands_in_flight = self.lands_in_flight.saturating_sub(1);
         }
         let cancelled = result.as_ref().is_err_and(|e| e.cancelled);
         if cancelled && !self.takeoff.is_some_and(|t| t.matches(req)) {
             // Superseded by a newer request of ours (the intent epoch): nothing to judge and
-            // nothing to alert (s6); the newer request's result follows.
+            // nothing to alert (s6); the newer request's result follows. A LAND cancelled by
+            // another kind (the S4 Abort disarm) frees its order's wait (N6).
+            if land_req {
+                self.on_land_cancelled(req, obs);
+            }
             return out;
         }
         if let Some(t) = self.takeoff
@@ -166,6 +175,14 @@ impl Mission {
                     "arming succeeded after the takeoff was cancelled: disarming",
                 ));
                 self.disarm_and_watch(obs.now, &mut out);
+            }
+            // N6: the Abort's disarm during a landing refused or unconfirmed: the landing goes
+            // on, the Abort is answered.
+            (AutopilotRequest::Disarm, Err(e))
+                if obs.vehicle.is_some_and(|v| v.armed)
+                    && matches!(self.state, MissionState::Landing | MissionState::ReturningToLaunch) =>
+            {
+                self.land_instead_of_disarm(&format!("disarm refused ({e})"), obs, &mut out);
             }
             // A disarm refused while the vehicle is armed: it may be in the air.
             (AutopilotRequest::Disarm, Err(e))
