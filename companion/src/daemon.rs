@@ -27,7 +27,7 @@ use crate::control::health::HealthSample;
 use crate::control::{CommandInbox, ControlLoop, DaemonAction, HealthBudgets, HealthMonitor, LinkWatch, LoopInput};
 use crate::formation::MpcFormationPlanner;
 use crate::mission::{
-    AutopilotRequest, CompanionStatus, FixedViewpointPlanner, MissionOutput, MissionSettings, Observation,
+    AutopilotRequest, CompanionStatus, FixedViewpointPlanner, LandedState, MissionOutput, MissionSettings, Observation,
     OffsetFollowPlanner, PersonSnapshot, Planner, RequestFailure, VehicleSnapshot,
 };
 use crate::recording::{Recorder, RecorderOptions, schemas, session_path, topics};
@@ -49,7 +49,8 @@ pub fn mount_of(cfg: &CompanionConfig) -> CameraMount {
     )
 }
 
-pub fn snapshot(s: &VehicleState) -> VehicleSnapshot {
+/// `landed`: the link's landed state (EXTENDED_SYS_STATE), which the state itself lacks.
+pub fn snapshot(s: &VehicleState, landed: Option<LandedState>) -> VehicleSnapshot {
     let yaw = s.attitude.to_rot().map(|r| frd_euler_from_enu(&r).2).unwrap_or(0.0);
     VehicleSnapshot {
         position_enu_m: s.position_enu_m,
@@ -60,8 +61,14 @@ pub fn snapshot(s: &VehicleState) -> VehicleSnapshot {
         custom_mode: s.autopilot.custom_mode,
         battery_frac: s.battery.remaining_frac,
         battery_v: s.battery.voltage_v,
-        landed: None,
+        landed,
     }
+}
+
+/// The vehicle as the mission sees it each tick: the link's latest state and landed state.
+pub fn vehicle_snapshot(link: &AutopilotLink) -> Option<VehicleSnapshot> {
+    let landed = link.landed_state();
+    link.state().borrow().as_ref().map(|s| snapshot(s, landed))
 }
 
 struct Alerts {
@@ -359,11 +366,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
 
     let observe = |link: &AutopilotLink| -> Observation {
         let now = wall_now();
-        let landed = link.landed_state();
-        let vehicle = state_rx
-            .borrow()
-            .as_ref()
-            .map(|s| VehicleSnapshot { landed, ..snapshot(s) });
+        let vehicle = vehicle_snapshot(link);
         let person = lock(&person)
             .as_ref()
             .filter(|p| p.status != TrackStatus::Searching)

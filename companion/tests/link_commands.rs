@@ -774,3 +774,63 @@ fn s7_only_temporarily_rejected_mode_changes_are_transient() {
     assert!(!request_failure(&refused(arm, MavResult::MAV_RESULT_DENIED)).transient);
     assert!(request_failure(&CommandError::Cancelled(Command::Land)).cancelled);
 }
+
+// ---- Session 6: the review s5 test gaps ("Would the tests catch regressions?"). ----
+
+/// Review s5 gap: the landed state expires [`LANDED_STATE_STALE_S`] (3 s) after the last
+/// EXTENDED_SYS_STATE (it streams at 1 Hz), and UNDEFINED is unknown.
+#[test]
+fn gap_the_landed_state_expires_after_three_seconds() {
+    use aircap_companion::autopilot::state::{LANDED_STATE_STALE_S, StateBuilder};
+    use aircap_protocol::{LinkHealth, Timestamp};
+    assert_eq!(LANDED_STATE_STALE_S, 3.0);
+    let mut b = StateBuilder::new();
+    let origin = FleetOrigin::new(Geodetic::new(ORIGIN.0, ORIGIN.1, ORIGIN.2));
+    let t0 = Timestamp::from_secs_f64(1000.0);
+    let link = LinkHealth {
+        autopilot_link_ok: true,
+        autopilot_silence_s: 0.0,
+        mavlink_errors: 0,
+    };
+    let ess = |l| {
+        MavMessage::EXTENDED_SYS_STATE(mav::EXTENDED_SYS_STATE_DATA {
+            landed_state: l,
+            ..Default::default()
+        })
+    };
+    b.on_message(MavId(1), &origin, &ess(mav::MavLandedState::MAV_LANDED_STATE_ON_GROUND), t0, link);
+    assert_eq!(b.landed_at(t0.plus_secs(2.9)), Some(LandedState::OnGround));
+    assert_eq!(b.landed_at(t0.plus_secs(3.1)), None, "stale after 3 s");
+    let t1 = t0.plus_secs(5.0);
+    b.on_message(MavId(1), &origin, &ess(mav::MavLandedState::MAV_LANDED_STATE_IN_AIR), t1, link);
+    assert_eq!(b.landed_at(t1), Some(LandedState::InAir));
+    b.on_message(MavId(1), &origin, &ess(mav::MavLandedState::MAV_LANDED_STATE_UNDEFINED), t1, link);
+    assert_eq!(b.landed_at(t1), None, "UNDEFINED is unknown");
+}
+
+/// Review s5 gap: the daemon's vehicle snapshot (what the mission sees each tick) carries
+/// the link's landed state. Before: `daemon::snapshot` always said `landed: None` and the
+/// daemon patched it in a closure no test ran (reverting that failed nothing).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gap_the_daemon_snapshot_carries_the_landed_state() {
+    use aircap_companion::daemon::vehicle_snapshot;
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            landed: Some(mav::MavLandedState::MAV_LANDED_STATE_ON_GROUND),
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up()).await;
+    wait_for("ON_GROUND in the daemon's snapshot", || {
+        vehicle_snapshot(&link).is_some_and(|v| v.landed == Some(LandedState::OnGround))
+    })
+    .await;
+    fake.lock().unwrap().landed = Some(mav::MavLandedState::MAV_LANDED_STATE_IN_AIR);
+    wait_for("IN_AIR in the daemon's snapshot", || {
+        vehicle_snapshot(&link).is_some_and(|v| v.landed == Some(LandedState::InAir))
+    })
+    .await;
+}
