@@ -71,6 +71,23 @@ pub fn vehicle_snapshot(link: &AutopilotLink) -> Option<VehicleSnapshot> {
     link.state().borrow().as_ref().map(|s| snapshot(s, landed))
 }
 
+/// Carry out a mission request; its result goes to `results`. The intent epoch is taken
+/// now, in the mission's order (`crate::autopilot::dispatch`), before the I/O task runs.
+pub fn start_request(
+    link: &AutopilotLink,
+    req: AutopilotRequest,
+    results: mpsc::Sender<(AutopilotRequest, Result<(), RequestFailure>)>,
+) {
+    let task = crate::autopilot::dispatch::dispatch(link, req);
+    tokio::spawn(async move {
+        let r = task.await;
+        if let Err(e) = &r {
+            tracing::warn!(?req, %e, "autopilot request failed");
+        }
+        let _ = results.send((req, r)).await;
+    });
+}
+
 struct Alerts {
     recent: VecDeque<(Instant, Alert)>,
 }
@@ -589,16 +606,7 @@ async fn handle_output(
             }
         }
         MissionOutput::Autopilot(req) => {
-            let tx = ap_tx.clone();
-            // The intent epoch is taken now, in the mission's order (crate::autopilot::dispatch).
-            let task = crate::autopilot::dispatch::dispatch(link, req);
-            tokio::spawn(async move {
-                let r = task.await;
-                if let Err(e) = &r {
-                    tracing::warn!(?req, %e, "autopilot request failed");
-                }
-                let _ = tx.send((req, r)).await;
-            });
+            start_request(link, req, ap_tx.clone());
         }
         MissionOutput::Alert(a) => {
             if let Some(r) = lock(recorder).as_ref() {

@@ -798,13 +798,31 @@ fn gap_the_landed_state_expires_after_three_seconds() {
             ..Default::default()
         })
     };
-    b.on_message(MavId(1), &origin, &ess(mav::MavLandedState::MAV_LANDED_STATE_ON_GROUND), t0, link);
+    b.on_message(
+        MavId(1),
+        &origin,
+        &ess(mav::MavLandedState::MAV_LANDED_STATE_ON_GROUND),
+        t0,
+        link,
+    );
     assert_eq!(b.landed_at(t0.plus_secs(2.9)), Some(LandedState::OnGround));
     assert_eq!(b.landed_at(t0.plus_secs(3.1)), None, "stale after 3 s");
     let t1 = t0.plus_secs(5.0);
-    b.on_message(MavId(1), &origin, &ess(mav::MavLandedState::MAV_LANDED_STATE_IN_AIR), t1, link);
+    b.on_message(
+        MavId(1),
+        &origin,
+        &ess(mav::MavLandedState::MAV_LANDED_STATE_IN_AIR),
+        t1,
+        link,
+    );
     assert_eq!(b.landed_at(t1), Some(LandedState::InAir));
-    b.on_message(MavId(1), &origin, &ess(mav::MavLandedState::MAV_LANDED_STATE_UNDEFINED), t1, link);
+    b.on_message(
+        MavId(1),
+        &origin,
+        &ess(mav::MavLandedState::MAV_LANDED_STATE_UNDEFINED),
+        t1,
+        link,
+    );
     assert_eq!(b.landed_at(t1), None, "UNDEFINED is unknown");
 }
 
@@ -833,4 +851,47 @@ async fn gap_the_daemon_snapshot_carries_the_landed_state() {
         vehicle_snapshot(&link).is_some_and(|v| v.landed == Some(LandedState::InAir))
     })
     .await;
+}
+
+/// Review s5 gap ("the daemon's use of `dispatch`"): the daemon's request starter takes the
+/// intent epoch before it returns (in the mission's order), not in the task it spawns; an
+/// Arm started before a Disarm is cancelled and never sent.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gap_the_daemon_takes_the_epoch_when_it_starts_a_request() {
+    use aircap_companion::daemon::start_request;
+    let (link, fake) = start(
+        Fake {
+            sysid: 1,
+            ..Default::default()
+        },
+        1,
+    )
+    .await;
+    wait_for("link up", || link.is_up()).await;
+    let (tx, mut rx) = tokio::sync::mpsc::channel(4);
+    let e0 = link.command_epoch();
+    start_request(&link, AutopilotRequest::Arm, tx.clone());
+    assert_eq!(
+        link.command_epoch(),
+        e0 + 1,
+        "the epoch is taken before start_request returns"
+    );
+    start_request(&link, AutopilotRequest::Disarm, tx);
+    assert_eq!(link.command_epoch(), e0 + 2);
+    let mut arm = None;
+    while arm.is_none() {
+        let (req, r) = tokio::time::timeout(Duration::from_secs(30), rx.recv())
+            .await
+            .expect("a result")
+            .expect("the channel open");
+        if req == AutopilotRequest::Arm {
+            arm = Some(r);
+        }
+    }
+    let arm = arm.unwrap();
+    assert!(arm.as_ref().is_err_and(|e| e.cancelled), "{arm:?}");
+    assert_eq!(
+        count(&fake.lock().unwrap(), MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, Some(1.0)),
+        0
+    );
 }
