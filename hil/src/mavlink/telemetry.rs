@@ -8,6 +8,7 @@ use super::LinkState;
 use super::streams::*;
 use crate::world::World;
 use crate::world::vehicle::autopilot::{StatusText, TextSeverity};
+use crate::world::vehicle::land_detector::LandedState;
 use crate::world::vehicle::modes::CopterMode;
 
 fn time_boot_ms(stamp_ns: i64, boot_ns: i64) -> u32 {
@@ -238,13 +239,13 @@ pub fn build(world: &mut World, link: &LinkState, msg_id: u32) -> Option<MavMess
         }
         EXTENDED_SYS_STATE => MavMessage::EXTENDED_SYS_STATE(ap::EXTENDED_SYS_STATE_DATA {
             vtol_state: ap::MavVtolState::MAV_VTOL_STATE_UNDEFINED,
-            // Like ArduCopter: ON_GROUND from the landed flag, LANDING in LAND, else IN_AIR.
-            landed_state: if r.landed {
-                ap::MavLandedState::MAV_LANDED_STATE_ON_GROUND
-            } else if r.mode == CopterMode::Land {
-                ap::MavLandedState::MAV_LANDED_STATE_LANDING
-            } else {
-                ap::MavLandedState::MAV_LANDED_STATE_IN_AIR
+            // The land detector's verdict (world::vehicle::land_detector): ON_GROUND through
+            // spool-up, TAKEOFF in a takeoff's climb, LANDING in a descent.
+            landed_state: match r.landed_state {
+                LandedState::OnGround => ap::MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+                LandedState::Takeoff => ap::MavLandedState::MAV_LANDED_STATE_TAKEOFF,
+                LandedState::InAir => ap::MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                LandedState::Landing => ap::MavLandedState::MAV_LANDED_STATE_LANDING,
             },
         }),
         _ => return None,

@@ -309,21 +309,49 @@ fn extended_sys_state_reports_the_landed_state_for_both_personalities() {
             l.iter().all(|s| *s == ap::MavLandedState::MAV_LANDED_STATE_ON_GROUND),
             "{personality:?}: {l:?}"
         );
+        run(&mut w, &mut link, 2.0); // a 3D fix
+        // 10 Hz from here, to see the detector's lag (review s5: real autopilots stay
+        // ON_GROUND through spool-up after NAV_TAKEOFF and report TAKEOFF in the climb).
+        let r = handle_inbound(
+            &mut w,
+            &mut link,
+            &cmd_long(
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                [245.0, 100_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ),
+        );
+        assert_eq!(ack_of(&r).unwrap().1, MavResult::MAV_RESULT_ACCEPTED, "{personality:?}");
+        let mut cmds = vec![];
         if personality == Personality::ArduPilot {
-            run(&mut w, &mut link, 2.0); // a 3D fix
-            for (c, p) in [
-                (MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
-                (
-                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                ),
-                (MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 8.0]),
-            ] {
-                let r = handle_inbound(&mut w, &mut link, &cmd_long(c, p));
-                assert_eq!(ack_of(&r).unwrap().1, MavResult::MAV_RESULT_ACCEPTED, "{c:?}");
-            }
-            let l = landed(&run(&mut w, &mut link, 6.0));
-            assert_eq!(l.last(), Some(&ap::MavLandedState::MAV_LANDED_STATE_IN_AIR), "{l:?}");
+            cmds.push((MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
         }
+        cmds.push((
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ));
+        cmds.push((MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 8.0]));
+        for (c, p) in cmds {
+            let r = handle_inbound(&mut w, &mut link, &cmd_long(c, p));
+            assert_eq!(
+                ack_of(&r).unwrap().1,
+                MavResult::MAV_RESULT_ACCEPTED,
+                "{personality:?} {c:?}"
+            );
+        }
+        use ap::MavLandedState::*;
+        let spool = run(&mut w, &mut link, 0.4);
+        let l = landed(&spool);
+        assert!(
+            !l.is_empty() && l.iter().all(|s| *s == MAV_LANDED_STATE_ON_GROUND),
+            "{personality:?}: spool-up {l:?}"
+        );
+        let l = landed(&run(&mut w, &mut link, 20.0));
+        let first_takeoff = l.iter().position(|s| *s == MAV_LANDED_STATE_TAKEOFF);
+        let first_in_air = l.iter().position(|s| *s == MAV_LANDED_STATE_IN_AIR);
+        assert!(
+            first_takeoff.is_some() && first_takeoff < first_in_air,
+            "{personality:?}: TAKEOFF during the climb, then IN_AIR: {l:?}"
+        );
+        assert_eq!(l.last(), Some(&MAV_LANDED_STATE_IN_AIR), "{personality:?}");
     }
 }

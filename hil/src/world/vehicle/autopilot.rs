@@ -220,6 +220,16 @@ impl Autopilot {
         self.landed_since_s.is_some()
     }
 
+    /// A takeoff's climb (GUIDED NAV_TAKEOFF, PX4 AUTO.TAKEOFF) is under way.
+    pub fn taking_off(&self) -> bool {
+        matches!(self.guided, Guided::Takeoff { .. })
+    }
+
+    /// A landing descent (LAND, RTL's final descent).
+    pub fn landing(&self) -> bool {
+        self.mode == CopterMode::Land || self.mode == CopterMode::Rtl && self.rtl == RtlPhase::Descend
+    }
+
     fn set_mode_internal(&mut self, mode: CopterMode, est: &Estimate) {
         if let Some(p) = &mut self.px4 {
             p.mode = Px4Mode::of_behaviour(mode);

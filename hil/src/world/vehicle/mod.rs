@@ -4,6 +4,7 @@ pub mod autopilot;
 pub mod battery;
 pub mod controller;
 pub mod dynamics;
+pub mod land_detector;
 pub mod modes;
 pub mod px4;
 pub mod sensors;
@@ -27,6 +28,8 @@ pub struct AutopilotReport {
     pub px4_mode: Option<px4::Px4Mode>,
     pub armed: bool,
     pub landed: bool,
+    /// What the land detector reports (EXTENDED_SYS_STATE): lags the lift-off (spool-up).
+    pub landed_state: land_detector::LandedState,
     pub estimate: Estimate,
     /// `false` before the EKF origin is set: no position may be reported yet.
     pub position_valid: bool,
@@ -52,6 +55,7 @@ pub struct Vehicle {
     pub boot_ns: i64,
     gps_ok: bool,
     failed: bool,
+    land_detector: land_detector::LandDetector,
 }
 
 impl Vehicle {
@@ -66,6 +70,7 @@ impl Vehicle {
         camera_mount: CameraMount,
         boot_ns: i64,
     ) -> Self {
+        let land_detector = land_detector::LandDetector::new(autopilot.personality());
         Vehicle {
             id,
             truth,
@@ -77,6 +82,7 @@ impl Vehicle {
             boot_ns,
             gps_ok: false,
             failed: false,
+            land_detector,
         }
     }
 
@@ -131,6 +137,15 @@ impl Vehicle {
             self.autopilot.step(&inp)
         };
         dynamics::step(&mut self.truth, act, wind_enu_mps, ground_z_m, &self.limits, dt_s);
+        let ap = &self.autopilot;
+        self.land_detector.update(&land_detector::LandInputs {
+            now_s: now_ns as f64 * 1e-9,
+            armed: ap.armed,
+            landed: ap.landed(),
+            taking_off: ap.taking_off(),
+            landing: ap.landing(),
+            height_m: self.truth.position_enu_m.z,
+        });
         self.battery
             .step(self.autopilot.armed, self.truth.thrust_to_weight, dt_s);
         gps
@@ -149,6 +164,7 @@ impl Vehicle {
             px4_mode: ap.px4_mode(),
             armed: ap.armed,
             landed: ap.landed(),
+            landed_state: self.land_detector.state(),
             estimate: self.estimate(),
             position_valid: ap.ekf_origin_enu_m.is_some(),
             ekf_origin_enu_m: ap.ekf_origin_enu_m,
