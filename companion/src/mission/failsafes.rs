@@ -3,7 +3,7 @@
 //!
 //! | # | failsafe | trigger | action | recovery |
 //! |---|----------|---------|--------|----------|
-//! | 1 | autopilot link | no autopilot HEARTBEAT for `failsafe.autopilot_link_lost_s` while airborne | `Failsafe`, no setpoints (the autopilot's own failsafe flies), Critical alert | HEARTBEATs back: LAND/RTL mode → Landing/RTL; GUIDED → Holding here; any other mode → PilotControl (a pilot flies); disarmed → Landed |
+//! | 1 | autopilot link | no autopilot HEARTBEAT for `failsafe.autopilot_link_lost_s` while airborne (the last landed state heard is latched for the silence: N2) | `Failsafe`, no setpoints (the autopilot's own failsafe flies), Critical alert | HEARTBEATs back: a takeoff that climbs or is in the autopilot's takeoff mode → TakingOff (N4); LAND/RTL mode → Landing/RTL; GUIDED → Holding here; any other mode → PilotControl (a pilot flies); disarmed → Landed |
 //! | 2 | landed | disarmed (after the heartbeat grace) while airborne | pending command Completed, `Landed` | — |
 //! | 3 | estimator | the autopilot's EKF/estimator says the horizontal position is invalid, while airborne | `Failsafe`, no setpoints (steering on a bad position is worse than the autopilot's own EKF failsafe), Critical alert | estimator good again: as for 1 |
 //! | 4 | battery | battery at or below `battery_land_frac` / `battery_land_v` | under our control: LAND (retried until obeyed), `Landing`, Critical alert; a pilot flying: alert only | landed |
