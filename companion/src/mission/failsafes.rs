@@ -51,7 +51,8 @@ impl Mission {
         }
     }
 
-    /// Like `supersede`, but a pending Land/RTL stays pending while its landing is kept.
+    /// Like `supersede`, but a pending Land/RTL stays pending while its landing is kept, and
+    /// a takeoff under way keeps its ack and sub-machine (N4).
     pub(super) fn supersede_unless_landing(&mut self, by: &str, out: &mut Vec<MissionOutput>) {
         let landing = matches!(
             self.pending,
@@ -67,9 +68,11 @@ impl Mission {
                 ..
             })
         ) && self.takeoff_under_way();
+        // N4: a takeoff under way (its ack and sub-machine) is judged when the failsafe ends.
         if takeoff {
-            // N4: a takeoff under way is judged when the failsafe ends (`resume`).
-        } else if landing && self.landing_intent.is_some() {
+            return;
+        }
+        if landing && self.landing_intent.is_some() {
             self.takeoff = None;
         } else {
             self.supersede(by, out);
@@ -85,8 +88,6 @@ impl Mission {
         self.pre_failsafe = pre;
     }
 
-    /// The failsafe ended: back to what it interrupted where that still holds (S5, s1), else
-    /// who flies now decides the state.
     /// The NAV_TAKEOFF went out: climbing (`TakingOff`), or `Armed` with its answer due or
     /// being verified.
     pub(super) fn takeoff_under_way(&self) -> bool {
@@ -139,6 +140,8 @@ impl Mission {
         false
     }
 
+    /// The failsafe ended: back to what it interrupted where that still holds (S5, s1, a
+    /// takeoff: N4), else who flies now decides the state.
     pub(super) fn resume(
         &mut self,
         v: Option<VehicleSnapshot>,

@@ -316,16 +316,19 @@ impl Mission {
             }
             return;
         }
-        let Some(super::machine::Pending {
-            kind: super::machine::PendingKind::Takeoff,
-            ..
-        }) = self.pending
-        else {
-            return;
-        };
         let target = self.takeoff_target_m;
         if v.position_enu_m[2] - self.takeoff_start_alt_m >= self.settings.mission.takeoff_done_frac * target {
-            self.finish_pending(AckResult::Completed, out);
+            // At altitude the climb ends, with or without an ack still due (never stuck in
+            // TakingOff, e.g. after a failsafe resumed it: N4).
+            if matches!(
+                self.pending,
+                Some(super::machine::Pending {
+                    kind: super::machine::PendingKind::Takeoff,
+                    ..
+                })
+            ) {
+                self.finish_pending(AckResult::Completed, out);
+            }
             self.hold_here(Some(v));
             self.go(MissionState::Holding, "takeoff altitude reached", out);
             // PX4: the vehicle holds in AUTO.LOITER; setpoints stream from now on and the
