@@ -1307,12 +1307,16 @@ fn s4_landed_state_decides_may_be_flying() {
     landed(&mut s, Some(LandedState::OnGround));
     s.tick(0.05);
     assert!(!s.m.may_be_flying(s.obs.vehicle.as_ref()));
+    // The silence as the daemon shows it: the landed state unknown (cleared at the heartbeat
+    // timeout, review s5 N2); the mission's latch keeps ON_GROUND for it.
+    landed(&mut s, None);
     s.obs.autopilot_link_ok = false;
     s.obs.autopilot_silence_s = Some(3.5);
     s.tick(0.05);
     assert_eq!(s.m.state(), MissionState::Idle, "no link failsafe on the ground");
     s.obs.autopilot_link_ok = true;
     s.obs.autopilot_silence_s = Some(0.2);
+    landed(&mut s, Some(LandedState::OnGround));
     s.tick(0.05);
     let id = s.cmd(CommandKind::Abort);
     assert_eq!(s.acks(id), vec![AckResult::Accepted, AckResult::Completed]);
