@@ -855,8 +855,10 @@ async fn gap_the_daemon_snapshot_carries_the_landed_state() {
 
 /// Review s5 gap ("the daemon's use of `dispatch`"): the daemon's request starter takes the
 /// intent epoch before it returns (in the mission's order), not in the task it spawns; an
-/// Arm started before a Disarm is cancelled and never sent.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+/// Arm started before a Disarm is cancelled and never sent. One runtime thread: the spawned
+/// tasks run only once the test yields, as both are started in one tick of the daemon (on
+/// several threads an ARM may leave before the Disarm is started; it is then disarmed).
+#[tokio::test(flavor = "current_thread")]
 async fn gap_the_daemon_takes_the_epoch_when_it_starts_a_request() {
     use aircap_companion::daemon::start_request;
     let (link, fake) = start(
