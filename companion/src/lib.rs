@@ -17,6 +17,7 @@ pub mod formation;
 pub mod mavlink_signing;
 pub mod mission;
 pub mod perception;
+pub mod process_memory;
 pub mod recording;
 pub mod safety;
 pub mod sharing;

@@ -90,6 +90,8 @@ fn main() -> ExitCode {
         }
         return ExitCode::SUCCESS;
     }
+    let heap = aircap_companion::process_memory::bound_heap();
+    tracing::info!(?heap, "heap policy");
     let rt = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
