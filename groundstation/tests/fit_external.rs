@@ -1,16 +1,114 @@
 //! The external input format (issue 12): OpenCV calibration + OpenPose-style keypoint files.
-//! Write synthetic observations, read them back, fit both: identical; run the CLI on them.
+//! Write synthetic observations, read them back, fit both: identical; run the CLI on them and
+//! read its `motion.bvh` back with a reader written here (hierarchy, channels, forward
+//! kinematics) against its `joints.json`.
 
 use aircap_body::BodyModel;
 use aircap_body::keypoints::KeypointLayout;
 use aircap_groundstation::external_files::{read_calibration, read_keypoints_dir, write_inputs};
 use aircap_groundstation::fit::external::{
-    CameraSetup, ExternalError, FitReport, FrameParameters, parse_calibration, parse_openpose,
+    CameraSetup, ExternalError, FitReport, FrameJoints, FrameParameters, parse_calibration, parse_openpose,
 };
 use aircap_groundstation::fit::prior::GaussianPosePrior;
 use aircap_groundstation::fit::synthetic::{SyntheticConfig, generate};
 use aircap_groundstation::fit::{FitConfig, FrameFitter, FrameObservation, Solver};
 use aircap_protocol::Timestamp;
+use nalgebra::{Rotation3, Vector3};
+
+/// One BVH joint as read: name, parent, offset, channel names.
+struct BvhJoint {
+    name: String,
+    parent: Option<usize>,
+    offset: Vector3<f64>,
+    channels: Vec<String>,
+}
+
+/// A minimal BVH reader (HIERARCHY with ROOT/JOINT/End Site, MOTION), independent of the
+/// writer: joints in file order, frame time, one row of channel values per frame.
+fn parse_bvh(text: &str) -> (Vec<BvhJoint>, f64, Vec<Vec<f64>>) {
+    let mut joints: Vec<BvhJoint> = Vec::new();
+    let mut stack: Vec<Option<usize>> = Vec::new(); // open blocks: Some(joint) or None (End Site)
+    let mut lines = text.lines();
+    assert_eq!(lines.next().map(str::trim), Some("HIERARCHY"));
+    let mut pending_end = false;
+    for line in lines.by_ref() {
+        let w: Vec<&str> = line.split_whitespace().collect();
+        match w.first().copied() {
+            Some("ROOT") | Some("JOINT") => {
+                let parent = stack.iter().rev().flatten().next().copied();
+                assert!(w.len() == 2, "joint line: {line}");
+                joints.push(BvhJoint {
+                    name: w[1].to_string(),
+                    parent,
+                    offset: Vector3::zeros(),
+                    channels: Vec::new(),
+                });
+            }
+            Some("End") => pending_end = true,
+            Some("{") => {
+                stack.push(if pending_end { None } else { Some(joints.len() - 1) });
+                pending_end = false;
+            }
+            Some("}") => {
+                stack.pop().expect("balanced braces");
+            }
+            Some("OFFSET") => {
+                let v: Vec<f64> = w[1..].iter().map(|x| x.parse().expect("offset number")).collect();
+                assert_eq!(v.len(), 3, "{line}");
+                if let Some(Some(j)) = stack.last() {
+                    joints[*j].offset = Vector3::new(v[0], v[1], v[2]);
+                }
+            }
+            Some("CHANNELS") => {
+                let n: usize = w[1].parse().expect("channel count");
+                assert_eq!(w.len(), n + 2, "{line}");
+                let j = stack.last().copied().flatten().expect("channels inside a joint");
+                joints[j].channels = w[2..].iter().map(|c| c.to_string()).collect();
+            }
+            Some("MOTION") => break,
+            _ => panic!("unexpected BVH line: {line}"),
+        }
+    }
+    assert!(stack.is_empty(), "unclosed blocks");
+    let frames: usize = lines.next().and_then(|l| l.strip_prefix("Frames:")).expect("Frames:").trim().parse().unwrap();
+    let frame_time: f64 =
+        lines.next().and_then(|l| l.strip_prefix("Frame Time:")).expect("Frame Time:").trim().parse().unwrap();
+    let rows: Vec<Vec<f64>> = lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| l.split_whitespace().map(|x| x.parse().expect("motion number")).collect())
+        .collect();
+    assert_eq!(rows.len(), frames, "the Frames: count matches the motion rows");
+    (joints, frame_time, rows)
+}
+
+/// Forward kinematics of one BVH frame: each joint's position (the file's frame).
+fn bvh_positions(joints: &[BvhJoint], row: &[f64]) -> Vec<Vector3<f64>> {
+    let mut k = 0;
+    let mut glob: Vec<(Rotation3<f64>, Vector3<f64>)> = Vec::new();
+    for j in joints {
+        let mut r = Rotation3::identity();
+        let mut pos = Vector3::zeros();
+        for c in &j.channels {
+            let v = row[k];
+            k += 1;
+            match c.as_str() {
+                "Xposition" => pos.x = v,
+                "Yposition" => pos.y = v,
+                "Zposition" => pos.z = v,
+                "Xrotation" => r *= Rotation3::from_axis_angle(&Vector3::x_axis(), v.to_radians()),
+                "Yrotation" => r *= Rotation3::from_axis_angle(&Vector3::y_axis(), v.to_radians()),
+                "Zrotation" => r *= Rotation3::from_axis_angle(&Vector3::z_axis(), v.to_radians()),
+                other => panic!("unknown channel {other}"),
+            }
+        }
+        glob.push(match j.parent {
+            None => (r, pos + j.offset),
+            Some(p) => (glob[p].0 * r, glob[p].1 + glob[p].0 * j.offset),
+        });
+    }
+    assert_eq!(k, row.len(), "every channel value used");
+    glob.into_iter().map(|(_, p)| p).collect()
+}
 
 /// Synthetic frames as an external user has them: one static calibration per camera, frames at
 /// `k / fps`, every detection on its camera's static pose.
@@ -19,7 +117,9 @@ fn static_rig_frames(fps: f64) -> (Vec<CameraSetup>, Vec<FrameObservation>) {
     let seq = generate(
         &m,
         &SyntheticConfig {
-            num_frames: 4,
+            // 5 frames at 30 fps: 4/30 s spans 3.9999999999999996 frame times in f64, which
+            // once dropped the BVH's last frame.
+            num_frames: 5,
             seed: 3,
             detectors: vec![KeypointLayout::MediaPipe33, KeypointLayout::Body25],
             view_drop_probability: 0.1,
@@ -134,7 +234,56 @@ fn write_read_fit_round_trip_and_cli() {
     assert!(report.median_reprojection_px.is_some_and(|px| px < 15.0), "{report:?}");
     let refined = read_calibration(&out.join("refined_calibration.json")).expect("refined calibration reads back");
     assert_eq!(refined.len(), cameras.len());
-    assert!(out.join("joints.json").is_file());
+    // motion.bvh: the model's joints, one row per fitted frame (all fitted here, at 1/fps), every
+    // value finite; its forward kinematics = the body model's joints of parameters.json's poses
+    // with the last frame's shape (the BVH has one skeleton), to the file's 6-decimal rounding,
+    // and within the per-frame shape differences of joints.json.
+    let joints: Vec<FrameJoints> =
+        serde_json::from_str(&std::fs::read_to_string(out.join("joints.json")).expect("joints")).expect("json");
+    let (bvh, frame_time, rows) = parse_bvh(&std::fs::read_to_string(out.join("motion.bvh")).expect("motion.bvh"));
+    let names: Vec<&str> = bvh.iter().map(|j| j.name.as_str()).collect();
+    let model_names: Vec<String> = m.joint_names().iter().map(|n| n.replace(char::is_whitespace, "_")).collect();
+    assert_eq!(names.len(), m.num_joints());
+    for n in &model_names {
+        assert!(names.contains(&n.as_str()), "joint {n} missing from the BVH: {names:?}");
+    }
+    assert!((frame_time - 1.0 / fps).abs() < 1e-6, "frame time {frame_time}");
+    assert!(params.iter().all(|p| p.cost.is_some()), "every synthetic frame fits");
+    assert_eq!(rows.len(), frames.len(), "one BVH frame per fitted frame");
+    assert_eq!(report.bvh_frames, rows.len());
+    assert_eq!(report.bvh_start_s, Some(0.0));
+    assert!(rows.iter().flatten().all(|v| v.is_finite()), "finite BVH values");
+    let enu_from_body = aircap_body::frames::enu_from_body_model();
+    let bvh_shape = aircap_body::Shape(params.last().unwrap().shape.clone());
+    let (mut worst, mut worst_json) = (0.0_f64, 0.0_f64);
+    for ((row, fj), p) in rows.iter().zip(&joints).zip(&params) {
+        let pos = bvh_positions(&bvh, row);
+        let pose = aircap_body::BodyPose {
+            root_translation_m: Vector3::from(p.root_translation_m),
+            joint_axis_angle: p.joint_axis_angle_rad.iter().map(|w| Vector3::from(*w)).collect(),
+        };
+        let want = m.joints(&pose, &bvh_shape);
+        for (j, name) in model_names.iter().enumerate() {
+            let b = names.iter().position(|n| n == name).unwrap();
+            worst = worst.max((pos[b] - want[j]).abs().max());
+            worst_json = worst_json.max((enu_from_body * pos[b] - Vector3::from(fj.joints_world_m[j])).norm());
+        }
+    }
+    eprintln!(
+        "BVH: {} frames × {} joints, worst joint vs the model {worst:.1e} m, vs joints.json {worst_json:.3} m",
+        rows.len(),
+        bvh.len()
+    );
+    assert!(worst < 1e-4, "BVH forward kinematics off the body model by {worst} m");
+    // Per-frame mode fits β per frame (2.7 cm joint differences seen): the last frame matches.
+    assert!(worst_json < 0.05, "BVH joints off joints.json by {worst_json} m (more than shape differences)");
+    let last = bvh_positions(&bvh, rows.last().unwrap());
+    let fj = joints.last().unwrap();
+    for (j, name) in model_names.iter().enumerate() {
+        let b = names.iter().position(|n| n == name).unwrap();
+        let d = (enu_from_body * last[b] - Vector3::from(fj.joints_world_m[j])).norm();
+        assert!(d < 1e-4, "last BVH frame off joints.json at {name} by {d} m");
+    }
 }
 
 #[test]

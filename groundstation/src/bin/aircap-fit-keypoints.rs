@@ -1,13 +1,12 @@
 //! Fits the body to a user's own calibrated cameras and 2D keypoints (issue 12):
 //! `aircap-fit-keypoints --calibration cams.json --keypoints DIR --out DIR`.
 //! Input format: docs/fitting.md, "External inputs". Writes `parameters.json`, `joints.json`,
-//! `refined_calibration.json` (same format as the input calibration) and `report.json`.
-//! No BVH yet: the offline job's BVH writer (groundstation/src/offline/bvh.rs) lives on another
-//! branch; wire it here once merged.
+//! `refined_calibration.json` (same format as the input calibration), `motion.bvh` (the offline
+//! job's writer, `offline::bvh`) and `report.json`.
 
 use std::path::PathBuf;
 
-use aircap_body::BodyModel;
+use aircap_body::{BodyModel, Shape};
 use aircap_groundstation::external_files::{read_calibration, read_keypoints_dir};
 use aircap_groundstation::fit::external::{
     FitReport, format_calibration, frame_joints, frame_parameters, refined_cameras,
@@ -17,6 +16,7 @@ use aircap_groundstation::fit::prior::GaussianPosePrior;
 use aircap_groundstation::fit::reprojection::{median, pixel_errors};
 use aircap_groundstation::fit::sequence::SequenceConfig;
 use aircap_groundstation::fit::{FitConfig, FrameFitter, Solver};
+use aircap_groundstation::offline::bvh::{TimedPose, resample, write_bvh};
 use anyhow::Context;
 use clap::Parser;
 
@@ -53,6 +53,9 @@ struct Args {
     /// Known standing height of the person (metres): a prior on the shape.
     #[arg(long)]
     known_height_m: Option<f64>,
+    /// Frame rate of `motion.bvh` (the fitted frames are resampled to it); default: --fps.
+    #[arg(long)]
+    bvh_fps: Option<f64>,
     /// The prepared models cache (for the DeepMimic-fitted pose prior).
     #[arg(long, default_value = "models/cache")]
     models_cache: PathBuf,
@@ -88,6 +91,26 @@ fn main() -> anyhow::Result<()> {
         .flat_map(|(f, o)| pixel_errors(&model, &f.state, o, min_confidence))
         .collect();
     let finite = |v: f64| v.is_finite().then_some(v);
+    // BVH: the confidently fitted frames (finite cost), resampled to a constant frame time, with
+    // the last fitted shape (the shared one in sequence mode), as the offline job writes it.
+    let bvh_fps = args.bvh_fps.unwrap_or(args.fps);
+    anyhow::ensure!(bvh_fps.is_finite() && bvh_fps > 0.0, "--bvh-fps must be positive, got {bvh_fps}");
+    let good: Vec<TimedPose> = fits
+        .iter()
+        .zip(&frames)
+        .filter(|(f, _)| f.cost.is_finite())
+        .map(|(f, o)| TimedPose {
+            time_s: o.timestamp.as_secs_f64(),
+            pose: f.state.pose.clone(),
+        })
+        .collect();
+    let shape = fits
+        .iter()
+        .rev()
+        .find(|f| f.cost.is_finite())
+        .map(|f| f.state.shape.clone())
+        .unwrap_or_else(|| Shape::zeros(model.num_shape()));
+    let bvh_frames = resample(&good, bvh_fps);
     let report = FitReport {
         frames: frames.len(),
         low_confidence_frames: fits.iter().filter(|f| f.low_confidence).count(),
@@ -98,16 +121,19 @@ fn main() -> anyhow::Result<()> {
         holdout_refined_px: finite(decision.refined_px),
         holdout_logged_px: finite(decision.logged_px),
         median_reprojection_px: finite(median(errors)),
-        note: format!(
-            "body model: embedded default; pose prior: {}; no BVH writer yet",
-            prior.source
-        ),
+        bvh_frames: bvh_frames.len(),
+        bvh_fps,
+        bvh_start_s: bvh_frames.first().map(|p| p.time_s),
+        note: format!("body model: embedded default; pose prior: {}", prior.source),
     };
     write_json(&args.out, "parameters.json", &frame_parameters(&fits, &frames))?;
     write_json(&args.out, "joints.json", &frame_joints(&model, &fits))?;
     let refined = refined_cameras(&cameras, &fits, &frames);
     let path = args.out.join("refined_calibration.json");
     std::fs::write(&path, format_calibration(&refined)).with_context(|| format!("writing {}", path.display()))?;
+    let path = args.out.join("motion.bvh");
+    std::fs::write(&path, write_bvh(&model, &shape, &bvh_frames, bvh_fps))
+        .with_context(|| format!("writing {}", path.display()))?;
     write_json(&args.out, "report.json", &report)?;
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())

@@ -396,5 +396,9 @@ pub struct FitReport {
     pub holdout_logged_px: Option<f64>,
     /// Median reprojection error of the final fit over all usable keypoints.
     pub median_reprojection_px: Option<f64>,
+    /// `motion.bvh`: frames, frame rate and the time (s, keypoint-file clock) of its first frame.
+    pub bvh_frames: usize,
+    pub bvh_fps: f64,
+    pub bvh_start_s: Option<f64>,
     pub note: String,
 }

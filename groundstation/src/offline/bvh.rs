@@ -20,7 +20,9 @@ pub fn resample(poses: &[TimedPose], fps: f64) -> Vec<TimedPose> {
     let (Some(first), Some(last)) = (poses.first(), poses.last()) else {
         return Vec::new();
     };
-    let n = ((last.time_s - first.time_s) * fps).floor() as usize + 1;
+    // The tolerance keeps the last frame of a span of whole frame times: k/fps in f64 nanosecond
+    // stamps times fps is often a hair below k (4/30 s · 30 = 3.9999999999999996).
+    let n = ((last.time_s - first.time_s) * fps + 1e-6).floor() as usize + 1;
     (0..n)
         .map(|k| {
             let t = first.time_s + k as f64 / fps;
@@ -173,5 +175,23 @@ mod tests {
         assert_eq!(r.len(), 11);
         assert!((r[3].pose.root_translation_m.x - 3.0).abs() < 1e-9);
         assert!((r[10].time_s - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn resampling_keeps_the_last_frame_of_whole_frame_spans() {
+        let p = |t: f64| TimedPose {
+            time_s: t,
+            pose: BodyPose {
+                root_translation_m: Vector3::new(t, 0.0, 0.0),
+                joint_axis_angle: vec![Vector3::zeros(); 2],
+            },
+        };
+        for n in 1..100_usize {
+            // Frame times as nanosecond timestamps give them (`Timestamp::as_secs_f64`).
+            let t = |k: usize| ((k as f64 / 30.0 * 1e9).round() as i64) as f64 * 1e-9;
+            let r = resample(&(0..=n).map(|k| p(t(k))).collect::<Vec<_>>(), 30.0);
+            assert_eq!(r.len(), n + 1, "span of {n} frames");
+            assert!((r[n].pose.root_translation_m.x - t(n)).abs() < 1e-9);
+        }
     }
 }
