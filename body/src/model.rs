@@ -193,6 +193,11 @@ impl BodyModel {
         self.v_template.len()
     }
 
+    /// The rest mesh at β = 0 (`shaped_vertices` of zero shape, without the shape products).
+    pub fn template_vertices(&self) -> &[Vector3<f64>] {
+        &self.v_template
+    }
+
     /// The covering of a vertex; an out-of-range index gives [`BodyPart::Skin`].
     pub fn vertex_part(&self, v: usize) -> BodyPart {
         self.vertex_parts.get(v).copied().unwrap_or(BodyPart::Skin)

@@ -39,8 +39,9 @@ impl SolePoints {
         }
         let shape = Shape::zeros(model.num_shape());
         let rest = model.rest_joints(&shape);
+        // The template is the β = 0 mesh (called once per frame problem: no shape products).
         let sole_y_m = model
-            .shaped_vertices(&shape)
+            .template_vertices()
             .iter()
             .map(|v| v.y)
             .fold(f64::INFINITY, f64::min);

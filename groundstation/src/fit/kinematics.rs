@@ -13,14 +13,14 @@ use nalgebra::{Matrix3, Matrix3xX, Vector3};
 
 /// A keypoint in the world (ENU) with its derivatives.
 #[derive(Debug, Clone)]
-pub struct PointJacobian {
+pub struct PointJacobian<'k> {
     pub position_enu_m: Vector3<f64>,
     /// ∂X/∂root (3×3).
     pub d_root: Matrix3<f64>,
-    /// (joint, ∂X/∂ω_joint) for every joint that moves the point.
+    /// (joint, ∂X/∂ω_joint) for every joint that moves the point, from the carrier to the root.
     pub d_pose: Vec<(usize, Matrix3<f64>)>,
-    /// ∂X/∂β (3×S).
-    pub d_shape: Matrix3xX<f64>,
+    /// ∂X/∂β (3×S), the carrier joint's (borrowed from the [`Kinematics`]).
+    pub d_shape: &'k Matrix3xX<f64>,
 }
 
 /// Per-frame kinematic quantities reused by every keypoint.
@@ -92,7 +92,18 @@ impl Kinematics {
     }
 
     /// A keypoint's world position and Jacobians.
-    pub fn point_jacobian(&self, src: &KeypointSource) -> PointJacobian {
+    pub fn point_jacobian(&self, src: &KeypointSource) -> PointJacobian<'_> {
+        self.point_jacobian_into(src, Vec::new())
+    }
+
+    /// [`Self::point_jacobian`] filling `d_pose` (cleared first): hand the previous keypoint's
+    /// vector back to avoid an allocation per keypoint.
+    pub fn point_jacobian_into(
+        &self,
+        src: &KeypointSource,
+        mut d_pose: Vec<(usize, Matrix3<f64>)>,
+    ) -> PointJacobian<'_> {
+        d_pose.clear();
         let x = self.body_position(src);
         let e = &self.world_from_body;
         // The first joint whose rotation moves the point.
@@ -100,7 +111,6 @@ impl Kinematics {
             KeypointSource::Joint(j) => (self.parents[j], j),
             KeypointSource::Landmark { joint, .. } => (Some(joint), joint),
         };
-        let mut d_pose = Vec::new();
         let mut cur = first;
         while let Some(j) = cur {
             let d = -(x - self.joints_m[j]).cross_matrix() * self.a[j];
@@ -111,7 +121,7 @@ impl Kinematics {
             position_enu_m: e * x,
             d_root: *e,
             d_pose,
-            d_shape: self.d_joint_shape_world[carrier].clone(),
+            d_shape: &self.d_joint_shape_world[carrier],
         }
     }
 }

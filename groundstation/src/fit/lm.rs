@@ -3,6 +3,7 @@
 use nalgebra::DVector;
 
 use super::objective::Objective;
+use super::ordered_cholesky::OrderedCholesky;
 
 /// Outcome of a solve.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,6 +41,7 @@ pub fn levenberg_marquardt_tol(
     tolerance: f64,
 ) -> SolveReport {
     let mut x = x0.clone();
+    let order = problem.elimination_order();
     let mut lambda = 1e-3;
     let mut evaluations = 0;
     let mut ne = problem.evaluate(&x, true);
@@ -53,15 +55,21 @@ pub fn levenberg_marquardt_tol(
         mask(&mut h, &mut g, problem.fixed());
         let mut accepted = false;
         for _ in 0..8 {
-            let mut a = h.clone();
-            for i in 0..a.nrows() {
-                a[(i, i)] += lambda * h[(i, i)].max(1e-6);
-            }
-            let Some(chol) = a.cholesky() else {
+            let damping: Vec<f64> = (0..h.nrows()).map(|i| lambda * h[(i, i)].max(1e-6)).collect();
+            let step = match &order {
+                Some(order) => OrderedCholesky::factor(&h, &damping, order).map(|c| c.solve(&(-&g))),
+                None => {
+                    let mut a = h.clone();
+                    for (i, d) in damping.iter().enumerate() {
+                        a[(i, i)] += d;
+                    }
+                    a.cholesky().map(|c| c.solve(&(-&g)))
+                }
+            };
+            let Some(step) = step else {
                 lambda *= 10.0;
                 continue;
             };
-            let step = chol.solve(&(-&g));
             let candidate = &x + &step;
             let c = problem.cost(&candidate);
             evaluations += 1;

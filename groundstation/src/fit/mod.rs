@@ -26,6 +26,7 @@ pub mod lm;
 pub mod normal_equations;
 pub mod objective;
 pub mod observation;
+pub mod ordered_cholesky;
 pub mod params;
 pub mod prior;
 pub mod reprojection;

@@ -30,7 +30,8 @@ impl NormalEquations {
 
     /// One residual row: `r` with sparse Jacobian `(cols[i], jac[i])` (distinct columns) and
     /// IRLS weight `w`. The cost is added separately by the caller (robust terms are not `w·r²`).
-    /// Only the upper triangle of `H` is accumulated; [`Self::symmetrize`] completes it.
+    /// Only the lower triangle of `H` is accumulated (column-major: a column's entries below the
+    /// diagonal are contiguous); [`Self::symmetrize`] completes it.
     pub fn add_row(&mut self, cols: &[usize], jac: &[f64], r: f64, w: f64) {
         if w == 0.0 {
             return;
@@ -41,29 +42,46 @@ impl NormalEquations {
             if self.with_hessian {
                 for (b, &cb) in cols.iter().enumerate() {
                     if ca <= cb {
-                        self.h[(ca, cb)] += ja * jac[b];
+                        self.h[(cb, ca)] += ja * jac[b];
                     }
                 }
             }
         }
     }
 
-    /// Two rows on the same columns (a keypoint's u and v), in one pass over `H`.
+    /// Two rows on the same columns (a keypoint's u and v), in one pass over `H`. Fastest with
+    /// ascending `cols` (each column's update is then one forward sweep).
     pub fn add_row_pair(&mut self, cols: &[usize], jx: &[f64], jy: &[f64], r: (f64, f64), w: (f64, f64)) {
+        if !self.with_hessian || !cols.windows(2).all(|p| p[0] < p[1]) {
+            return self.add_row_pair_any_order(cols, jx, jy, r, w);
+        }
+        let n = self.h.nrows();
+        let h = self.h.as_mut_slice();
+        for (a, &ca) in cols.iter().enumerate() {
+            let (xa, ya) = (w.0 * jx[a], w.1 * jy[a]);
+            self.g[ca] += xa * r.0 + ya * r.1;
+            let column = &mut h[ca * n..(ca + 1) * n];
+            for ((&cb, &x), &y) in cols[a..].iter().zip(&jx[a..]).zip(&jy[a..]) {
+                column[cb] += xa * x + ya * y;
+            }
+        }
+    }
+
+    fn add_row_pair_any_order(&mut self, cols: &[usize], jx: &[f64], jy: &[f64], r: (f64, f64), w: (f64, f64)) {
         for (a, &ca) in cols.iter().enumerate() {
             let (xa, ya) = (w.0 * jx[a], w.1 * jy[a]);
             self.g[ca] += xa * r.0 + ya * r.1;
             if self.with_hessian {
                 for (b, &cb) in cols.iter().enumerate() {
                     if ca <= cb {
-                        self.h[(ca, cb)] += xa * jx[b] + ya * jy[b];
+                        self.h[(cb, ca)] += xa * jx[b] + ya * jy[b];
                     }
                 }
             }
         }
     }
 
-    /// Copies the accumulated upper triangle of `H` into the lower one.
+    /// Copies the accumulated lower triangle of `H` into the upper one.
     pub fn symmetrize(&mut self) {
         if !self.with_hessian {
             return;
@@ -71,7 +89,7 @@ impl NormalEquations {
         let n = self.h.nrows();
         for j in 0..n {
             for i in j + 1..n {
-                self.h[(i, j)] = self.h[(j, i)];
+                self.h[(j, i)] = self.h[(i, j)];
             }
         }
     }

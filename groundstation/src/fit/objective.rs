@@ -79,6 +79,11 @@ pub trait Objective {
         self.evaluate(x, false).cost
     }
     fn fixed(&self) -> &[bool];
+    /// An elimination order for the LM system that keeps its factor sparse
+    /// ([`super::ordered_cholesky`]); `None`: dense Cholesky in the natural order.
+    fn elimination_order(&self) -> Option<Vec<usize>> {
+        None
+    }
 }
 
 impl Objective for FrameProblem<'_> {
@@ -90,6 +95,9 @@ impl Objective for FrameProblem<'_> {
     }
     fn fixed(&self) -> &[bool] {
         &self.fixed
+    }
+    fn elimination_order(&self) -> Option<Vec<usize>> {
+        Some(FrameProblem::elimination_order(self))
     }
 }
 
@@ -159,6 +167,29 @@ impl<'a> FrameProblem<'a> {
                 layouts.into_iter().map(|l| (l, model.keypoint_sources(l))).collect()
             },
         }
+    }
+
+    /// Pose joints 1… deepest first (every joint before its parent: no fill among them), then
+    /// the border every keypoint touches: global orientation, root, shape, cameras.
+    pub fn elimination_order(&self) -> Vec<usize> {
+        let l = &self.layout;
+        let parents = self.model.parents();
+        let depth = |mut j: usize| {
+            let mut d = 0;
+            while let Some(p) = parents.get(j).copied().flatten() {
+                d += 1;
+                j = p;
+            }
+            d
+        };
+        let mut joints: Vec<usize> = (1..l.num_joints).collect();
+        joints.sort_by_key(|&j| (std::cmp::Reverse(depth(j)), std::cmp::Reverse(j)));
+        let mut order: Vec<usize> = joints.iter().flat_map(|&j| l.pose(j)..l.pose(j) + 3).collect();
+        order.extend(l.pose(0)..l.pose(0) + 3);
+        order.extend(Layout::ROOT..Layout::ROOT + 3);
+        order.extend(l.shape()..l.len());
+        debug_assert_eq!(order.len(), l.len());
+        order
     }
 
     /// Joints 1…21 come from the VPoser decoder: their own prior terms are dropped.
@@ -257,8 +288,9 @@ impl<'a> FrameProblem<'a> {
         let l = &self.layout;
 
         let ns = l.num_shape;
-        // One row buffer for every keypoint (no allocation per keypoint).
+        // One row buffer and one chain buffer for every keypoint (no allocation per keypoint).
         let mut row = RowPair::default();
+        let mut chain = Vec::new();
         for view in &self.obs.views {
             let corr = s.cameras.get(view.camera).copied().unwrap_or_default();
             let pose = corr.apply(&view.logged_pose);
@@ -271,22 +303,25 @@ impl<'a> FrameProblem<'a> {
                     if !self.usable(kp) {
                         continue;
                     }
-                    let pj = kin.point_jacobian(src);
-                    let Some((px, j_point, j_pose)) =
-                        view.intrinsics.project_world_with_jacobians(&pose, &pj.position_enu_m)
-                    else {
+                    let pj = kin.point_jacobian_into(src, std::mem::take(&mut chain));
+                    let projected = view.intrinsics.project_world_with_jacobians(&pose, &pj.position_enu_m);
+                    let Some((px, j_point, j_pose)) = projected else {
+                        chain = pj.d_pose;
                         continue;
                     };
                     let e = px - kp.pixel_px;
                     row.clear();
                     row.push3(Layout::ROOT, &(j_point * pj.d_root));
-                    for (j, d) in &pj.d_pose {
+                    // Root-first (ascending columns: the fast path of `add_row_pair`).
+                    for (j, d) in pj.d_pose.iter().rev() {
                         row.push3(l.pose(*j), &(j_point * d));
                     }
-                    for k in 0..ns {
-                        let d = j_point * pj.d_shape.column(k);
+                    for k in 0..ns.min(pj.d_shape.ncols()) {
+                        let c: Vector3<f64> = pj.d_shape.fixed_view::<3, 1>(0, k).into_owned();
+                        let d = j_point * c;
                         row.push(l.shape() + k, d.x, d.y);
                     }
+                    chain = pj.d_pose;
                     if view.camera < l.num_cameras {
                         let jr: Matrix2x3<f64> = j_pose.fixed_view::<2, 3>(0, 0) * jl_cam;
                         let jt: Matrix2x3<f64> = j_pose.fixed_view::<2, 3>(0, 3).into_owned();
