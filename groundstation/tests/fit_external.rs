@@ -70,12 +70,27 @@ fn parse_bvh(text: &str) -> (Vec<BvhJoint>, f64, Vec<Vec<f64>>) {
         }
     }
     assert!(stack.is_empty(), "unclosed blocks");
-    let frames: usize = lines.next().and_then(|l| l.strip_prefix("Frames:")).expect("Frames:").trim().parse().unwrap();
-    let frame_time: f64 =
-        lines.next().and_then(|l| l.strip_prefix("Frame Time:")).expect("Frame Time:").trim().parse().unwrap();
+    let frames: usize = lines
+        .next()
+        .and_then(|l| l.strip_prefix("Frames:"))
+        .expect("Frames:")
+        .trim()
+        .parse()
+        .unwrap();
+    let frame_time: f64 = lines
+        .next()
+        .and_then(|l| l.strip_prefix("Frame Time:"))
+        .expect("Frame Time:")
+        .trim()
+        .parse()
+        .unwrap();
     let rows: Vec<Vec<f64>> = lines
         .filter(|l| !l.trim().is_empty())
-        .map(|l| l.split_whitespace().map(|x| x.parse().expect("motion number")).collect())
+        .map(|l| {
+            l.split_whitespace()
+                .map(|x| x.parse().expect("motion number"))
+                .collect()
+        })
         .collect();
     assert_eq!(rows.len(), frames, "the Frames: count matches the motion rows");
     (joints, frame_time, rows)
@@ -242,7 +257,11 @@ fn write_read_fit_round_trip_and_cli() {
         serde_json::from_str(&std::fs::read_to_string(out.join("joints.json")).expect("joints")).expect("json");
     let (bvh, frame_time, rows) = parse_bvh(&std::fs::read_to_string(out.join("motion.bvh")).expect("motion.bvh"));
     let names: Vec<&str> = bvh.iter().map(|j| j.name.as_str()).collect();
-    let model_names: Vec<String> = m.joint_names().iter().map(|n| n.replace(char::is_whitespace, "_")).collect();
+    let model_names: Vec<String> = m
+        .joint_names()
+        .iter()
+        .map(|n| n.replace(char::is_whitespace, "_"))
+        .collect();
     assert_eq!(names.len(), m.num_joints());
     for n in &model_names {
         assert!(names.contains(&n.as_str()), "joint {n} missing from the BVH: {names:?}");
@@ -276,7 +295,10 @@ fn write_read_fit_round_trip_and_cli() {
     );
     assert!(worst < 1e-4, "BVH forward kinematics off the body model by {worst} m");
     // Per-frame mode fits β per frame (2.7 cm joint differences seen): the last frame matches.
-    assert!(worst_json < 0.05, "BVH joints off joints.json by {worst_json} m (more than shape differences)");
+    assert!(
+        worst_json < 0.05,
+        "BVH joints off joints.json by {worst_json} m (more than shape differences)"
+    );
     let last = bvh_positions(&bvh, rows.last().unwrap());
     let fj = joints.last().unwrap();
     for (j, name) in model_names.iter().enumerate() {

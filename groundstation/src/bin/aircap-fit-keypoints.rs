@@ -94,7 +94,10 @@ fn main() -> anyhow::Result<()> {
     // BVH: the confidently fitted frames (finite cost), resampled to a constant frame time, with
     // the last fitted shape (the shared one in sequence mode), as the offline job writes it.
     let bvh_fps = args.bvh_fps.unwrap_or(args.fps);
-    anyhow::ensure!(bvh_fps.is_finite() && bvh_fps > 0.0, "--bvh-fps must be positive, got {bvh_fps}");
+    anyhow::ensure!(
+        bvh_fps.is_finite() && bvh_fps > 0.0,
+        "--bvh-fps must be positive, got {bvh_fps}"
+    );
     let good: Vec<TimedPose> = fits
         .iter()
         .zip(&frames)

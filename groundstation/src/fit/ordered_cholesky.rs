@@ -142,7 +142,9 @@ mod tests {
         }
         let b = DVector::from_element(n, 1.0);
         let order: Vec<usize> = (0..n).rev().collect();
-        let x = OrderedCholesky::factor(&lower_only, &vec![0.0; n], &order).expect("spd").solve(&b);
+        let x = OrderedCholesky::factor(&lower_only, &vec![0.0; n], &order)
+            .expect("spd")
+            .solve(&b);
         let want = a.cholesky().expect("spd").solve(&b);
         assert!((&x - &want).amax() < 1e-9);
     }
