@@ -240,6 +240,21 @@ fn write_read_fit_round_trip_and_cli() {
         .output()
         .expect("run the CLI");
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let bad_fps = std::process::Command::new(env!("CARGO_BIN_EXE_aircap-fit-keypoints"))
+        .args(["--bvh-fps", "0", "--calibration"])
+        .arg(&calib)
+        .arg("--keypoints")
+        .arg(&kp)
+        .arg("--out")
+        .arg(dir.path().join("bad"))
+        .output()
+        .expect("run the CLI");
+    assert!(!bad_fps.status.success(), "--bvh-fps 0 must be refused");
+    assert!(
+        String::from_utf8_lossy(&bad_fps.stderr).contains("--bvh-fps"),
+        "the error names the option: {}",
+        String::from_utf8_lossy(&bad_fps.stderr)
+    );
     let params: Vec<FrameParameters> =
         serde_json::from_str(&std::fs::read_to_string(out.join("parameters.json")).expect("parameters")).expect("json");
     assert_eq!(params.len(), frames.len());

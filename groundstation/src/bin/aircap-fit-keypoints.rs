@@ -68,6 +68,12 @@ fn write_json<T: serde::Serialize>(dir: &std::path::Path, name: &str, v: &T) -> 
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    // Checked before the fit: the BVH's frame count is (span · fps), as the offline job bounds it.
+    let bvh_fps = args.bvh_fps.unwrap_or(args.fps);
+    anyhow::ensure!(
+        bvh_fps.is_finite() && bvh_fps > 0.0 && bvh_fps <= 1000.0,
+        "--bvh-fps (default --fps) must be in (0, 1000], got {bvh_fps}"
+    );
     let cameras = read_calibration(&args.calibration)?;
     let frames = read_keypoints_dir(&args.keypoints, &cameras, args.fps)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
@@ -93,11 +99,6 @@ fn main() -> anyhow::Result<()> {
     let finite = |v: f64| v.is_finite().then_some(v);
     // BVH: the confidently fitted frames (finite cost), resampled to a constant frame time, with
     // the last fitted shape (the shared one in sequence mode), as the offline job writes it.
-    let bvh_fps = args.bvh_fps.unwrap_or(args.fps);
-    anyhow::ensure!(
-        bvh_fps.is_finite() && bvh_fps > 0.0,
-        "--bvh-fps must be positive, got {bvh_fps}"
-    );
     let good: Vec<TimedPose> = fits
         .iter()
         .zip(&frames)
