@@ -1701,6 +1701,35 @@ fn n4_a_link_blip_after_nav_takeoff_while_climbing_is_a_takeoff() {
     );
 }
 
+/// Review s6 M1: after a blip in `Armed` (NAV_TAKEOFF sent, its answer lost), a climb in a
+/// pilot's mode (LOITER here; PX4 POSCTL alike) is the pilot's, not our takeoff: the mission
+/// hands over and never sends GUIDED over the pilot. Before: the climb was resumed as our
+/// takeoff with the pilot's mode taken for the takeoff's own, answered Completed at altitude,
+/// then `Holding` sent SetGuided.
+#[test]
+fn s6_m1_a_climb_in_a_pilots_mode_after_a_blip_is_not_our_takeoff() {
+    let mut s = Sim::new(NetworkLostAction::Land);
+    let id = takeoff_sent_answer_lost(&mut s);
+    s.obs.vehicle = Some(vehicle(1.5, true, FlightMode::Loiter));
+    link_blip(&mut s, FlightMode::Loiter);
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+    assert!(
+        matches!(&s.acks(id)[..], [AckResult::Failed { .. }]),
+        "{:?}",
+        s.acks(id)
+    );
+    s.obs.vehicle = Some(vehicle(7.7, true, FlightMode::Loiter));
+    for _ in 0..40 {
+        s.tick(0.05);
+        assert!(
+            !s.requests().iter().any(|r| matches!(r, AutopilotRequest::SetGuided)),
+            "GUIDED taken from the pilot: {:?}",
+            s.requests()
+        );
+    }
+    assert_eq!(s.m.state(), MissionState::PilotControl);
+}
+
 /// N5: a pilot lands in a position mode (PX4 COM_DISARM_LAND ≤ 0: it stays armed); the
 /// mission is `PilotControl`. Abort disarms once the autopilot has said ON_GROUND for ≥ 2 s,
 /// as in Landing. Before: Abort sent LAND; a second Abort was needed.

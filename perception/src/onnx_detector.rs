@@ -86,18 +86,6 @@ impl OnnxDetector {
         let session = Session::builder(env)
             .and_then(|b| Ok(b.with_optimization_level(GraphOptimizationLevel::Level3)?))
             .and_then(|b| Ok(b.with_intra_threads(config.intra_threads.max(1))?))
-            .and_then(|b| {
-                let arena = std::env::var("AIRCAP_ORT_ARENA").map(|v| v == "1").unwrap_or(true);
-                Ok(b.with_execution_providers([ort::ep::CPU::default().with_arena_allocator(arena).build()])?)
-            })
-            .and_then(|b| {
-                let pattern = std::env::var("AIRCAP_ORT_PATTERN").map(|v| v == "1").unwrap_or(true);
-                Ok(b.with_memory_pattern(pattern)?)
-            })
-            .and_then(|b| {
-                let prepack = std::env::var("AIRCAP_ORT_PREPACK").map(|v| v == "1").unwrap_or(true);
-                Ok(b.with_prepacking(prepack)?)
-            })
             .and_then(|mut b| b.commit_from_memory(model))
             .map_err(|e| model_err(e.to_string()))?;
         for name in [Some(&desc.boxes_output), desc.scores_output.as_ref()]

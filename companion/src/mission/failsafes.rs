@@ -118,10 +118,19 @@ impl Mission {
         }
         if let Some(v) = v.filter(|v| v.armed && !matches!(v.mode, FlightMode::Land | FlightMode::Rtl)) {
             let climbs = super::machine::climbing(&v, self.takeoff_start_alt_m);
+            let autopilot_mode = autopilot_takeoff_mode(family, v.custom_mode);
             // The mode the takeoff was accepted in counts only for that takeoff (`TakingOff`).
-            let own_mode = autopilot_takeoff_mode(family, v.custom_mode)
-                || pre == Some(MissionState::TakingOff) && self.takeoff_mode0 == Some(v.custom_mode);
-            if climbs || own_mode && pre == Some(MissionState::TakingOff) {
+            let own_mode =
+                autopilot_mode || pre == Some(MissionState::TakingOff) && self.takeoff_mode0 == Some(v.custom_mode);
+            // After a blip in `Armed` the takeoff was never seen accepted: a climb is ours only
+            // in the autopilot's own takeoff mode; in a pilot's mode (LOITER, POSCTL) it is the
+            // pilot's (review s6 M1). From `TakingOff` the climb's mode is checked by the
+            // takeoff tick, which hands a pilot's mode over.
+            let resumes = match pre {
+                Some(MissionState::TakingOff) => climbs || own_mode,
+                _ => climbs && autopilot_mode,
+            };
+            if resumes {
                 if pre == Some(MissionState::Armed) {
                     self.takeoff_since = self.last_now;
                     self.takeoff_mode0 = Some(v.custom_mode);
@@ -133,6 +142,12 @@ impl Mission {
             if own_mode {
                 // Not climbing yet: still the NAV_TAKEOFF step, verified by the state.
                 self.go(MissionState::Armed, why, out);
+                return true;
+            }
+            if climbs {
+                // A pilot's climb (M1): the takeoff is answered Failed, the pilot keeps it.
+                self.supersede("a pilot's climb after the autopilot link loss", out);
+                self.hand_over(v.mode, why, out);
                 return true;
             }
         }
