@@ -17,6 +17,7 @@
 
 use nalgebra::Vector3;
 
+use crate::Shape;
 use crate::joints::*;
 use crate::model::{BodyModel, Skeleton};
 
@@ -215,7 +216,8 @@ fn mesh_anchor(m: Mark) -> Option<(&'static str, Mark)> {
 }
 
 /// A mark from the model's mesh regressors, or `None` when the model has no regressor for it.
-fn mesh_mark(model: &BodyModel, m: Mark, left: bool) -> Option<KeypointSource> {
+/// `shape = None` takes the β = 0 rest mesh (precomputed); `Some(β)` the rest mesh of that shape.
+fn mesh_mark(model: &BodyModel, m: Mark, left: bool, shape: Option<&Shape>) -> Option<KeypointSource> {
     let (base, anchor) = mesh_anchor(m)?;
     let name = match base {
         "nose" => base.to_string(),
@@ -228,10 +230,12 @@ fn mesh_mark(model: &BodyModel, m: Mark, left: bool) -> Option<KeypointSource> {
     else {
         return None;
     };
-    // β = 0 rest mesh and joints: all global rotations are identity there, so the world
-    // difference is the offset in the joint's frame.
-    let rest_joint_m = model.joint_template.get(joint)?;
-    let landmark_m = reg.rest_position_m();
+    // Rest mesh and joints: all global rotations are identity there, so the world difference is
+    // the offset in the joint's frame. Both are linear in β, so is the offset.
+    let (rest_joint_m, landmark_m) = match shape {
+        None => (*model.joint_template.get(joint)?, reg.rest_position_m()),
+        Some(b) => (model.rest_joint_at(joint, b)?, model.shaped_landmark_m(reg, b)),
+    };
     Some(KeypointSource::Landmark {
         joint,
         offset_m: landmark_m - rest_joint_m + (offset_m - anchor_m),
@@ -246,9 +250,9 @@ impl Spec {
         }
     }
 
-    fn on_model(self, model: &BodyModel) -> KeypointSource {
+    fn on_model(self, model: &BodyModel, shape: Option<&Shape>) -> KeypointSource {
         match self {
-            Spec::Mark(m, left) => mesh_mark(model, m, left).unwrap_or_else(|| table_mark(m, left)),
+            Spec::Mark(m, left) => mesh_mark(model, m, left, shape).unwrap_or_else(|| table_mark(m, left)),
             Spec::Joint(_) => self.table(),
         }
     }
@@ -335,7 +339,21 @@ impl KeypointLayout {
         if model.landmark_regressors().is_empty() || !model.is_smpl24() {
             return self.sources();
         }
-        self.specs().into_iter().map(|s| s.on_model(model)).collect()
+        self.specs().into_iter().map(|s| s.on_model(model, None)).collect()
+    }
+
+    /// [`Self::sources_for_model`] for a body of shape `shape`: the mesh-regressed offsets are
+    /// taken on that shape's rest mesh (`o(β) = o₀ + (R·S − B_joint)·β`), so the landmarks follow
+    /// the shaped mesh, not the β = 0 one (up to 2 cm apart at |β_k| ≤ 1.5 on the anny body).
+    /// Table offsets do not depend on β. Same sources as `sources_for_model` at β = 0.
+    pub fn sources_for_model_at(&self, model: &BodyModel, shape: &Shape) -> Vec<KeypointSource> {
+        if model.landmark_regressors().is_empty() || !model.is_smpl24() {
+            return self.sources();
+        }
+        self.specs()
+            .into_iter()
+            .map(|s| s.on_model(model, Some(shape)))
+            .collect()
     }
 
     fn specs(&self) -> Vec<Spec> {

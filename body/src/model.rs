@@ -228,6 +228,36 @@ impl BodyModel {
         layout.sources_for_model(self)
     }
 
+    /// [`Self::keypoint_sources`] for a body of shape `shape`: mesh-regressed landmark offsets
+    /// taken on that shape's rest mesh, so they follow β (see
+    /// [`KeypointLayout::sources_for_model_at`]).
+    ///
+    /// [`KeypointLayout::sources_for_model_at`]: crate::keypoints::KeypointLayout::sources_for_model_at
+    pub fn keypoint_sources_at(
+        &self,
+        layout: crate::keypoints::KeypointLayout,
+        shape: &Shape,
+    ) -> Vec<crate::keypoints::KeypointSource> {
+        layout.sources_for_model_at(self, shape)
+    }
+
+    /// The rest position of joint `j` for a shape; `None` when out of range.
+    pub(crate) fn rest_joint_at(&self, j: usize, shape: &Shape) -> Option<Vector3<f64>> {
+        let b = self.shape_vector(shape);
+        Some(self.joint_template.get(j)? + self.joint_shapedirs.get(j)? * &b)
+    }
+
+    /// A landmark on the rest mesh of `shape`, from its vertices alone (no full mesh shaped).
+    pub(crate) fn shaped_landmark_m(&self, reg: &LandmarkRegressor, shape: &Shape) -> Vector3<f64> {
+        let b = self.shape_vector(shape);
+        reg.weights.iter().fold(Vector3::zeros(), |acc, &(v, w)| {
+            match (self.v_template.get(v), self.shapedirs.get(v)) {
+                (Some(t), Some(d)) => acc + w * (t + d * &b),
+                _ => acc,
+            }
+        })
+    }
+
     /// Whether the joints are the SMPL-24 set in SMPL order.
     pub fn is_smpl24(&self) -> bool {
         crate::joints::is_smpl24(&self.joint_names, &self.parents)

@@ -335,3 +335,80 @@ fn prepared_anny_landmarks_are_plausible_and_follow_the_skinned_mesh() {
         println!("{file}: β uniform in [-1.5, 1.5]^S, worst mesh landmark vs β = 0 offset (m): {worst_m:?}");
     }
 }
+
+/// Per landmark the largest distance (m) between the regressor applied to the LBS-posed mesh of
+/// `shape` and the keypoint `sources` put there, over `n` random poses (`a` as in
+/// [`rigid_vs_lbs_m`]; `a = 0` is the rest pose alone).
+fn sources_vs_mesh_m(
+    m: &BodyModel,
+    src: &[KeypointSource],
+    shape: &Shape,
+    n: usize,
+    a: f64,
+) -> Vec<(&'static str, f64)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let mut worst: Vec<(&str, f64)> = halpe_regressed().into_iter().map(|(_, n)| (n, 0.0)).collect();
+    for _ in 0..n {
+        let pose = if a > 0.0 {
+            random_pose(&mut rng, a)
+        } else {
+            BodyPose::rest(24)
+        };
+        let posed = m.pose(&pose, shape);
+        let sk = m.skeleton(&pose, shape);
+        for ((i, name), w) in halpe_regressed().into_iter().zip(worst.iter_mut()) {
+            let mesh = m.landmark_regressor(name).unwrap().apply(&posed.vertices_m);
+            w.1 = w.1.max((mesh - src[i].position(&sk)).norm());
+        }
+    }
+    worst
+}
+
+/// Issue 12: landmark offsets that follow β. On the prepared anny body, at β ≠ 0 the shape-aware
+/// sources (`keypoint_sources_at`) put every regressed landmark on the shaped mesh: exactly at the
+/// rest pose (offsets are linear in β; 1e-9 m allows rounding), and under pose within the bounds
+/// the β = 0 test measured for pose alone (1 mm face/toes, 5 mm heels). The β = 0 sources on the
+/// same bodies must miss by more than 5 mm somewhere (measured up to ≈ 2 cm), so the test tells
+/// the two apart. At β = 0 both constructions agree exactly.
+#[test]
+fn prepared_anny_landmarks_follow_the_shaped_mesh() {
+    for path in prepared_anny() {
+        let m = BodyModel::load_smpl_npz(&path).unwrap();
+        let file = m.name().to_string();
+        let zero = Shape::zeros(m.num_shape());
+        assert_eq!(
+            m.keypoint_sources_at(KeypointLayout::Halpe26, &zero),
+            m.keypoint_sources(KeypointLayout::Halpe26),
+            "{file}: β = 0"
+        );
+        let fixed = m.keypoint_sources(KeypointLayout::Halpe26);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut fixed_worst_m = 0.0_f64;
+        for k in 0..6 {
+            let shape = Shape((0..m.num_shape()).map(|_| rng.random_range(-1.5..1.5)).collect());
+            let shaped = m.keypoint_sources_at(KeypointLayout::Halpe26, &shape);
+            let rest = sources_vs_mesh_m(&m, &shaped, &shape, 1, 0.0);
+            for (name, err) in &rest {
+                assert!(
+                    *err < 1e-9,
+                    "{file} shape {k}: {name} at rest {err} m from the shaped mesh"
+                );
+            }
+            let posed = sources_vs_mesh_m(&m, &shaped, &shape, 10, 0.5);
+            for (name, err) in &posed {
+                let bound_m = if name.ends_with("heel") { 0.005 } else { 0.001 };
+                assert!(
+                    *err < bound_m,
+                    "{file} shape {k}: {name} posed {err} m (bound {bound_m} m)"
+                );
+            }
+            let old = sources_vs_mesh_m(&m, &fixed, &shape, 1, 0.0);
+            fixed_worst_m = old.iter().fold(fixed_worst_m, |a, (_, e)| a.max(*e));
+            println!("{file} shape {k}: shaped sources posed worst {posed:?}; β = 0 sources at rest {old:?}");
+        }
+        assert!(
+            fixed_worst_m > 0.005,
+            "{file}: β = 0 offsets miss the shaped mesh by only {fixed_worst_m} m: the test would not tell them apart"
+        );
+    }
+}
