@@ -7,9 +7,9 @@
 //!
 //! ρ is Geman–McClure, applied per pixel coordinate as in the original code.
 
-use aircap_body::BodyModel;
 use aircap_body::keypoints::KeypointSource;
 use aircap_body::rotation::so3_left_jacobian;
+use aircap_body::{BodyModel, Shape};
 use nalgebra::{DVector, Matrix2x3, Vector3};
 
 use super::config::{CameraPriorModel, FitConfig};
@@ -164,7 +164,16 @@ impl<'a> FrameProblem<'a> {
                     .collect();
                 layouts.sort_by_key(|l| l.id());
                 layouts.dedup();
-                layouts.into_iter().map(|l| (l, model.keypoint_sources(l))).collect()
+                // A held (known) shape gives the mesh landmarks of that shape; a free β uses
+                // the β = 0 offsets (their β-dependence is not in the Jacobians).
+                let known = config.known_shape.as_ref().map(|b| Shape(b.clone()));
+                layouts
+                    .into_iter()
+                    .map(|l| match &known {
+                        Some(b) => (l, model.keypoint_sources_at(l, b)),
+                        None => (l, model.keypoint_sources(l)),
+                    })
+                    .collect()
             },
         }
     }

@@ -19,7 +19,12 @@ pub fn pixel_errors(model: &BodyModel, state: &FrameState, obs: &FrameObservatio
             .map(|c| c.apply(&view.logged_pose))
             .unwrap_or(view.logged_pose);
         for det in &view.detections {
-            for (kp, src) in det.keypoints.iter().zip(model.keypoint_sources(det.layout)) {
+            // The fitted body's own landmarks: mesh-regressed offsets follow its shape.
+            for (kp, src) in det
+                .keypoints
+                .iter()
+                .zip(model.keypoint_sources_at(det.layout, &state.shape))
+            {
                 let Some(kp) = kp else { continue };
                 if kp.confidence.is_nan()
                     || kp.confidence <= min_confidence

@@ -142,13 +142,14 @@ pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
         p
     };
     let to_world = |p_body: &Vector3<f64>| origin + world_from_body * p_body;
-    // The detected person's keypoints: the model's, with scaled landmark offsets.
+    // The detected person's keypoints: the model's at the person's shape (mesh landmarks follow
+    // β), with scaled landmark offsets.
     let sources: Vec<Vec<KeypointSource>> = cfg
         .detectors
         .iter()
         .map(|layout| {
             model
-                .keypoint_sources(*layout)
+                .keypoint_sources_at(*layout, &shape)
                 .into_iter()
                 .map(|src| match src {
                     KeypointSource::Landmark { joint, offset_m } => KeypointSource::Landmark {
