@@ -40,6 +40,9 @@ struct Report {
     median_radius_error_m: f64,
     max_spacing_error_rad: f64,
     min_separation_m: f64,
+    /// Between the safety layer's outputs (the references) and the teammates, for the data:
+    /// the references can keep the separation while the vehicles, lagging them, do not.
+    min_reference_separation_m: f64,
 }
 
 fn limits() -> Limits {
@@ -115,7 +118,8 @@ fn run(r: &Run) -> Report {
     let mut rng = ChaCha8Rng::seed_from_u64(r.seed);
     let lim = limits();
     let n = r.mavs;
-    let radius = r.params.radius_m;
+    // The circle grows with N so that neighbouring slots are a comfortable distance apart.
+    let radius = r.params.formation_radius_m(r.mavs);
     let mut planners: Vec<MpcFormationPlanner> = (0..n)
         .map(|i| MpcFormationPlanner::new(r.params, MavId(i as u16 + 1)).unwrap())
         .collect();
@@ -147,6 +151,7 @@ fn run(r: &Run) -> Report {
     let vel_noise = Normal::new(0.0, 0.5 * r.person_noise_m.max(1e-12)).unwrap();
     let mut rep = Report {
         min_separation_m: f64::INFINITY,
+        min_reference_separation_m: f64::INFINITY,
         ..Default::default()
     };
     let mut radius_errors = vec![];
@@ -253,6 +258,13 @@ fn run(r: &Run) -> Report {
                     .sqrt();
                 rep.min_separation_m = rep.min_separation_m.min(d);
             }
+            for j in (0..n).filter(|&j| j != i) {
+                let d = (0..3)
+                    .map(|a| (targets[i].position_enu_m[a] - vehicles[j].p[a]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                rep.min_reference_separation_m = rep.min_reference_separation_m.min(d);
+            }
         }
     }
     radius_errors.sort_by(f64::total_cmp);
@@ -261,12 +273,19 @@ fn run(r: &Run) -> Report {
     rep
 }
 
+/// The MPC's flight area: ±28 m (inside the 40 m geofence cylinder), or ±`FORMATION_AREA_M`
+/// for a diagnosis (the walk ends 24 m north, where the north slots of a 10 m circle lie
+/// outside ±28 m).
 fn area() -> FlightArea {
+    let half_m: f64 = std::env::var("FORMATION_AREA_M")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(28.0);
     FlightArea {
-        east_min_m: -28.0,
-        east_max_m: 28.0,
-        north_min_m: -28.0,
-        north_max_m: 28.0,
+        east_min_m: -half_m,
+        east_max_m: half_m,
+        north_min_m: -half_m,
+        north_max_m: half_m,
         up_min_m: 2.0,
         up_max_m: 20.0,
     }
@@ -274,7 +293,7 @@ fn area() -> FlightArea {
 
 fn print(name: &str, r: &Run, rep: &Report) {
     eprintln!(
-        "{name} | {} MAVs | seed {} | {} plans | holds {:?} | |d−r| median {:.2} max {:.2} m | spacing err max {:.1}° | min sep {:.2} m",
+        "{name} | {} MAVs | seed {} | {} plans | holds {:?} | |d−r| median {:.2} max {:.2} m | spacing err max {:.1}° | min sep {:.2} m (reference–teammate {:.2} m)",
         r.mavs,
         r.seed,
         rep.plans,
@@ -282,8 +301,56 @@ fn print(name: &str, r: &Run, rep: &Report) {
         rep.median_radius_error_m,
         rep.max_radius_error_m,
         rep.max_spacing_error_rad.to_degrees(),
-        rep.min_separation_m
+        rep.min_separation_m,
+        rep.min_reference_separation_m
     );
+}
+
+/// Runs seeds `seeds` of `mavs` MAVs on two threads; the reports in seed order.
+fn sweep(mavs: usize, seeds: std::ops::Range<u64>) -> Vec<(Run, Report)> {
+    let runs: Vec<Run> = seeds.map(|s| base_run(mavs, s)).collect();
+    let mut out: Vec<Option<(Run, Report)>> = vec![None; runs.len()];
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).min(4);
+    std::thread::scope(|scope| {
+        for (k, chunk) in out.chunks_mut(runs.len().div_ceil(threads).max(1)).enumerate() {
+            let runs = &runs;
+            let base = k * runs.len().div_ceil(threads).max(1);
+            scope.spawn(move || {
+                for (i, slot) in chunk.iter_mut().enumerate() {
+                    let r = runs[base + i];
+                    *slot = Some((r, run(&r)));
+                }
+            });
+        }
+    });
+    out.into_iter().flatten().collect()
+}
+
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[xs.len() / 2]
+}
+
+/// One markdown row over seeds: held steps (sum / plans), |d−r| median (median over seeds) and
+/// max (worst seed), spacing error max (median seed / worst seed), min inter-MAV distance
+/// (worst seed / median seed), seeds under the safety layer's separation.
+fn summary_row(mavs: usize, reps: &[(Run, Report)], separation_m: f64) -> String {
+    let held: usize = reps.iter().map(|(_, r)| r.holds.values().sum::<usize>()).sum();
+    let plans: usize = reps.iter().map(|(_, r)| r.plans).sum();
+    let med = median(reps.iter().map(|(_, r)| r.median_radius_error_m).collect());
+    let max = reps.iter().map(|(_, r)| r.max_radius_error_m).fold(0.0, f64::max);
+    let sp: Vec<f64> = reps.iter().map(|(_, r)| r.max_spacing_error_rad.to_degrees()).collect();
+    let sp_max = sp.iter().copied().fold(0.0, f64::max);
+    let seps: Vec<f64> = reps.iter().map(|(_, r)| r.min_separation_m).collect();
+    let worst = seps.iter().copied().fold(f64::INFINITY, f64::min);
+    let under = seps.iter().filter(|&&d| d < separation_m).count();
+    format!(
+        "| {mavs} | {} | {:.2} m | {held} / {plans} | {med:.2} m | {max:.2} m | {:.1}° / {sp_max:.1}° | **{worst:.2} m** / {:.2} m | {under} |",
+        reps.len(),
+        reps[0].0.params.formation_radius_m(mavs),
+        median(sp),
+        median(seps),
+    )
 }
 
 fn base_run(mavs: usize, seed: u64) -> Run {
@@ -329,10 +396,44 @@ fn formation_holds_in_closed_loop() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(0);
+    if seeds == 0 {
+        return;
+    }
+    let mut rows = vec![];
     for mavs in [3, 6, 8] {
-        for seed in 100..100 + seeds {
-            let r = base_run(mavs, seed);
-            print("sweep", &r, &run(&r));
+        let reps = sweep(mavs, 100..100 + seeds);
+        for (r, rep) in &reps {
+            print("sweep", r, rep);
         }
+        rows.push(summary_row(mavs, &reps, limits().min_separation_m));
+    }
+    eprintln!(
+        "\n| MAVs | seeds | radius | held steps | |d−r| median (median seed) | |d−r| max (worst seed) | spacing error max (median / worst seed) | min inter-MAV distance (worst / median seed) | seeds < 3 m |"
+    );
+    eprintln!("|---|---|---|---|---|---|---|---|---|");
+    for row in rows {
+        eprintln!("{row}");
+    }
+}
+
+/// 6 and 8 MAVs: the circle grows with N (slots ≥ the teammate field's reach apart) and the
+/// safety layer keeps the vehicles (not only its references) 3 m apart. Before: 8 MAVs on the
+/// 8 m circle came within 0.37 m of each other (docs/formation.md).
+#[test]
+fn six_and_eight_mavs_keep_the_separation() {
+    for (mavs, seed) in [(6, 1), (8, 1), (8, 2)] {
+        let r = base_run(mavs, seed);
+        let rep = run(&r);
+        print("large fleet", &r, &rep);
+        assert!(rep.holds.is_empty(), "{mavs} MAVs seed {seed}: holds {:?}", rep.holds);
+        assert!(
+            rep.min_separation_m >= limits().min_separation_m,
+            "{mavs} MAVs seed {seed}: vehicles {:.2} m apart (limit 3 m): {rep:?}",
+            rep.min_separation_m
+        );
+        // The walk ends 24 m north, the ±28 m flight area cuts the north slots of the grown
+        // circle (10.5 m for 8) by up to 6.5 m: the soft box, not the spacing, sets |d − r|
+        // here (with ±38 m: median 0.45 / 0.67 / 0.62 m for these runs).
+        assert!(rep.median_radius_error_m < 3.0, "{mavs} MAVs seed {seed}: {rep:?}");
     }
 }

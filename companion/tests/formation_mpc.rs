@@ -1109,3 +1109,31 @@ fn mpc_limits_beyond_the_safety_layer_are_refused() {
         "{msg}"
     );
 }
+
+/// (11) The circle grows with N so that neighbouring slots lie beyond the teammate field
+/// (`neighbour_max_m` + the 1 m margin for its dilation): 8 MAVs on the fixed 8 m circle were
+/// 6.1 m apart, inside each other's 7 m field (docs/formation.md, "Sweep").
+#[test]
+fn the_circle_grows_so_that_neighbouring_slots_are_apart() {
+    let p = FormationMpcParams::default();
+    for n in [1, 2, 3, 4, 5, 6] {
+        assert_eq!(
+            p.formation_radius_m(n),
+            p.radius_m,
+            "{n} MAVs fit the configured circle"
+        );
+    }
+    for n in 2..=16 {
+        let r = p.formation_radius_m(n);
+        let chord_m = 2.0 * r * (std::f64::consts::PI / n as f64).sin();
+        assert!(
+            r >= p.radius_m && chord_m >= p.neighbour_max_m + 1.0 - 1e-9,
+            "{n} MAVs: r {r} m, chord {chord_m} m"
+        );
+    }
+    let r8 = p.formation_radius_m(8);
+    assert!(
+        (r8 - 4.0 / (std::f64::consts::PI / 8.0).sin()).abs() < 1e-9,
+        "8 MAVs: {r8} m"
+    );
+}

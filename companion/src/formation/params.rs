@@ -91,6 +91,26 @@ pub struct FormationMpcParams {
     pub flight_area: FlightArea,
 }
 
+/// How far beyond the teammate field's reach (`neighbour_max_m`) neighbouring slots lie: the
+/// field is dilated by the self σ and by the teammates' plan age × 5 m/s (≈ 0.5 m at 10 Hz).
+pub const SLOT_MARGIN_M: f64 = 1.0;
+
+impl FormationMpcParams {
+    /// The circle's radius for a formation of `n` MAVs: `radius_m`, or larger so that
+    /// neighbouring slots (chord 2r·sin(π/N)) are at least `neighbour_max_m` + [`SLOT_MARGIN_M`]
+    /// apart. On a fixed 8 m circle 8 MAVs sit 6.1 m apart, inside each other's repulsion:
+    /// pushed off the circle (|d − r| 1.9 m median) and, with the vehicles' lag, within 0.37 m
+    /// of each other (docs/formation.md).
+    pub fn formation_radius_m(&self, n: usize) -> f64 {
+        if n < 2 {
+            return self.radius_m;
+        }
+        let chord_m = self.neighbour_max_m + SLOT_MARGIN_M;
+        self.radius_m
+            .max(chord_m / (2.0 * (std::f64::consts::PI / n as f64).sin()))
+    }
+}
+
 impl Default for FormationMpcParams {
     fn default() -> Self {
         FormationMpcParams {

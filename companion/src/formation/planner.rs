@@ -282,14 +282,15 @@ impl MpcFormationPlanner {
         // How far the slot may move round the circle per plan: no further than the horizon
         // can fly, and little enough that the straight line to it stays outside the keep-out
         // (chord midpoint r·cos(Δ/2) ≥ keep-out).
-        let reach = p.max_horizontal_speed_mps * h as f64 * dt / p.radius_m;
-        let chord = 2.0 * (p.person_keepout_m / p.radius_m).acos();
+        let radius_m = p.formation_radius_m(n_formation);
+        let reach = p.max_horizontal_speed_mps * h as f64 * dt / radius_m;
+        let chord = 2.0 * (p.person_keepout_m / radius_m).acos();
         let bearing = spaced_bearing_rad(own_bearing, self.own.0, &teammate_bearings, reach.min(0.9 * chord));
         let goal = formation_goal(
             &inp.person_position_enu_m,
             &inp.person_velocity_enu_mps,
             bearing,
-            p.radius_m,
+            radius_m,
             p.altitude_above_person_m,
         );
         let person_at =

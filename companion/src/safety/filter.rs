@@ -3,13 +3,16 @@
 //! The output is a reference that moves at most at the speed and acceleration limits toward
 //! the (fenced) desired position, so the autopilot's own position controller is never asked
 //! to jump. Priorities, highest first: geofence and altitude band, separation from
-//! teammates, speed limits, acceleration limit. Lower ones yield only when a higher one
+//! teammates (between the vehicles: closing speed and lead bounded by the stopping distance,
+//! see `closing.rs`; and between the reference and the teammates), speed limits,
+//! acceleration limit. Lower ones yield only when a higher one
 //! intervened, and every intervention is reported.
 
 use aircap_protocol::Timestamp;
 use nalgebra::Vector3;
 
 use super::Setpoint;
+use super::closing;
 use super::limits::Limits;
 
 /// A teammate's latest shared position.
@@ -207,9 +210,23 @@ impl SafetyFilter {
             })
             .map(|t| Vector3::from(t.position_enu_m))
             .collect();
+        let own_p = Vector3::from(inp.vehicle_position_enu_m);
+        let own_v = Vector3::from(inp.vehicle_velocity_enu_mps);
+        let own_known = own_p.iter().chain(own_v.iter()).all(|x| x.is_finite());
+        if l.min_separation_m > 0.0 && own_known && !fresh.is_empty() {
+            let (q, w) = closing::limit(&l, &own_p, &own_v, &p, &v, &fresh);
+            if (q - p).norm() > 1e-9 || (w - v).norm() > 1e-9 {
+                why.push(Intervention::Separation);
+            }
+            p = l.clamp_position(&q);
+            v = l.clamp_velocity(&w);
+        }
         if l.min_separation_m > 0.0 && !fresh.is_empty() && !separated(&p, &fresh, l.min_separation_m) {
-            why.push(Intervention::Separation);
-            let (q, resolved) = self.separate(&p, &prev_p, &fresh);
+            if !why.contains(&Intervention::Separation) {
+                why.push(Intervention::Separation);
+            }
+            let side = own_known.then_some(own_p);
+            let (q, resolved) = self.separate(&p, &prev_p, side.as_ref(), &fresh);
             if !resolved {
                 why.push(Intervention::SeparationUnresolved);
             }
@@ -243,7 +260,16 @@ impl SafetyFilter {
 
     /// Move `p` to the nearest candidate that keeps the separation from every teammate and
     /// stays inside the fence. Returns whether one was found.
-    fn separate(&self, p: &Vector3<f64>, prev_p: &Vector3<f64>, mates: &[Vector3<f64>]) -> (Vector3<f64>, bool) {
+    /// `own_p` (the vehicle, when known) picks the side of a teammate to push toward: the
+    /// reference may lead the vehicle past a teammate, and pushing it out on the far side would
+    /// fly the vehicle through the teammate (measured: head-on MAVs met at 0.01 m).
+    fn separate(
+        &self,
+        p: &Vector3<f64>,
+        prev_p: &Vector3<f64>,
+        own_p: Option<&Vector3<f64>>,
+        mates: &[Vector3<f64>],
+    ) -> (Vector3<f64>, bool) {
         let l = &self.limits;
         let s = l.min_separation_m * (1.0 + 1e-6) + 1e-9;
         // First: push out of each violated sphere in turn, re-fencing each round.
@@ -253,7 +279,12 @@ impl SafetyFilter {
             for t in mates {
                 let d = q - t;
                 if d.norm() < l.min_separation_m {
-                    let dir = if d.norm() > 1e-9 {
+                    let vehicle_side = own_p.map(|o| o - t).filter(|w| w.norm() > 1e-9);
+                    let dir = if let Some(w) = vehicle_side
+                        && d.dot(&w) <= 0.0
+                    {
+                        w.normalize()
+                    } else if d.norm() > 1e-9 {
                         d.normalize()
                     } else if (prev_p - t).norm() > 1e-9 {
                         (prev_p - t).normalize()

@@ -3,6 +3,7 @@
 //! [`Limits`] holds the geofence and the kinematic limits; [`SafetyFilter`] turns a desired
 //! setpoint into a safe one, step by step, and reports each intervention.
 
+pub mod closing;
 mod filter;
 mod limits;
 
