@@ -368,8 +368,8 @@ fn base_run(mavs: usize, seed: u64) -> Run {
 }
 
 /// The planner as the daemon runs it (20 Hz control, 0.1 s plans), 3 MAVs, two seeds: never a
-/// hold, on the circle, apart. `FORMATION_SWEEP=N` adds N seeds each of 3, 6 and 8 MAVs and
-/// prints the table (docs/formation.md).
+/// hold, on the circle, apart. `FORMATION_SWEEP=N` adds N seeds (100..100+N) each of 3, 6
+/// and 8 MAVs (`FORMATION_SWEEP_MAVS=6,8` to choose) and prints the table (docs/formation.md).
 #[test]
 fn formation_holds_in_closed_loop() {
     for seed in 1..=2 {
@@ -399,13 +399,20 @@ fn formation_holds_in_closed_loop() {
     if seeds == 0 {
         return;
     }
+    // `FORMATION_SWEEP_MAVS=6,8` picks the fleet sizes (default 3, 6, 8).
+    let sizes: Vec<usize> = std::env::var("FORMATION_SWEEP_MAVS")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![3, 6, 8]);
     let mut rows = vec![];
-    for mavs in [3, 6, 8] {
+    for mavs in sizes {
         let reps = sweep(mavs, 100..100 + seeds);
         for (r, rep) in &reps {
             print("sweep", r, rep);
         }
-        rows.push(summary_row(mavs, &reps, limits().min_separation_m));
+        let row = summary_row(mavs, &reps, limits().min_separation_m);
+        eprintln!("summary {row}");
+        rows.push(row);
     }
     eprintln!(
         "\n| MAVs | seeds | radius | held steps | |d−r| median (median seed) | |d−r| max (worst seed) | spacing error max (median / worst seed) | min inter-MAV distance (worst / median seed) | seeds < 3 m |"
