@@ -318,7 +318,10 @@ fn sweep(mavs: usize, seeds: std::ops::Range<u64>) -> Vec<(Run, Report)> {
             scope.spawn(move || {
                 for (i, slot) in chunk.iter_mut().enumerate() {
                     let r = runs[base + i];
-                    *slot = Some((r, run(&r)));
+                    let rep = run(&r);
+                    // At once, so that a sweep cut short still leaves its seeds.
+                    print("sweep", &r, &rep);
+                    *slot = Some((r, rep));
                 }
             });
         }
@@ -407,9 +410,6 @@ fn formation_holds_in_closed_loop() {
     let mut rows = vec![];
     for mavs in sizes {
         let reps = sweep(mavs, 100..100 + seeds);
-        for (r, rep) in &reps {
-            print("sweep", r, rep);
-        }
         let row = summary_row(mavs, &reps, limits().min_separation_m);
         eprintln!("summary {row}");
         rows.push(row);
