@@ -1118,7 +1118,10 @@ fn the_circle_grows_so_that_neighbouring_slots_are_apart() {
     let p = FormationMpcParams::default();
     for n in [1, 2, 3, 4, 5, 6] {
         let r = p.formation_radius_m(n);
-        assert!((r - p.radius_m).abs() < 1e-9, "{n} MAVs fit the configured circle: {r} m");
+        assert!(
+            (r - p.radius_m).abs() < 1e-9,
+            "{n} MAVs fit the configured circle: {r} m"
+        );
     }
     for n in 2..=16 {
         let r = p.formation_radius_m(n);
