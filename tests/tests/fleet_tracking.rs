@@ -16,6 +16,14 @@ use aircap_transport::free_loopback_port;
 use companion_support::{GcsCli, free_mavlink_base, hil_companion_config, spawn_companions};
 
 const MEDIAN_ERROR_BOUND_M: f64 = 1.0;
+/// Measured in session 6 (two runs while two other cargo builds loaded the 2 cores, the CI
+/// condition): every MAV 100 % Tracking, horizontal median 0.73–0.78 m, p95 1.11–1.26 m (README,
+/// idle machine: 0.48 / 1.17 m). The bounds keep a margin for a busier CI machine, where the
+/// error grows with the detector's latency: the median 1.0 m (+28 % over the worst run), the
+/// p95 2.5 m (tails move most under load), Tracking ≥ 95 % (was 80 %: a track lost for more
+/// than 1 s of the 25 s fails).
+const TRACKING_MIN_PERCENT: f64 = 95.0;
+const P95_ERROR_BOUND_M: f64 = 2.5;
 
 /// The test's changes to the hil companion configs (beyond `hil_companion_config`'s).
 fn config_extra(i: u16) -> Vec<(String, String)> {
@@ -101,7 +109,16 @@ fn three_companion_processes_track_the_walking_person() {
             .nth(2)
             .and_then(|c| c.trim_end_matches('%').parse().ok())
             .unwrap_or_else(|| panic!("no tracking column in {row:?}"));
-        assert!(tracking >= 80.0, "{row}");
+        assert!(tracking >= TRACKING_MIN_PERCENT, "{row}");
+        let p95: f64 = row
+            .split_whitespace()
+            .nth(5)
+            .and_then(|c| c.parse().ok())
+            .unwrap_or_else(|| panic!("no horizontal p95 column in {row:?}"));
+        assert!(
+            p95 < P95_ERROR_BOUND_M,
+            "horizontal p95 {p95} m ≥ {P95_ERROR_BOUND_M} m: {row}"
+        );
     }
     // The formation: each MAV's median horizontal distance to the person near the 8 m radius,
     // and the smallest angular gap near 120° most of the time. The formation MPC plans about
