@@ -7,9 +7,11 @@
 //! the per-fault table, and for every run with a violation the command that replays it.
 //! Exit 1 when any invariant was violated.
 //!
-//! Soak: `--soak-s 3600 [--first S] [--keep DIR] [--battery-mah C]` flies seed S without a
-//! fault for that long (simulated), recording, and prints the process's resident memory
-//! every simulated minute; exit 1 on a violation.
+//! Soak: `--soak-s 3600 [--first S] [--keep DIR] [--battery-mah C] [--images-hz HZ]` flies
+//! seed S without a fault for that long (simulated), recording every state and every camera
+//! capture as an image (40 Hz by default; `--images-hz 0`: states only), and prints the
+//! process's resident memory every simulated minute; exit 1 on a violation (a state or an image
+//! missing from the files among them).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -22,6 +24,7 @@ fn main() -> ExitCode {
     let (mut seeds, mut first, mut one, mut kind, mut report, mut verbose) =
         (100u64, 0u64, None, None, None::<PathBuf>, false);
     let (mut soak_s, mut keep, mut battery_mah) = (None::<f64>, None::<PathBuf>, None::<f64>);
+    let mut images_hz: f64 = 40.0;
     while let Some(a) = args.next() {
         let mut val = || args.next().unwrap_or_else(|| panic!("{a} needs a value"));
         match a.as_str() {
@@ -37,6 +40,13 @@ fn main() -> ExitCode {
             "--soak-s" => soak_s = Some(val().parse().expect("--soak-s SECONDS")),
             "--keep" => keep = Some(PathBuf::from(val())),
             "--battery-mah" => battery_mah = Some(val().parse().expect("--battery-mah MAH")),
+            "--images-hz" => {
+                images_hz = val().parse().expect("--images-hz HZ");
+                if !(images_hz.is_finite() && (0.0..=200.0).contains(&images_hz)) {
+                    eprintln!("--images-hz must be in [0, 200], got {images_hz}");
+                    return ExitCode::from(2);
+                }
+            }
             "-h" | "--help" => {
                 println!("fault-campaign [--seeds N] [--first S] [--seed S --kind KIND] [--report FILE] [--verbose]");
                 println!("kinds: {}", FaultKind::ALL.map(|k| k.name()).join(", "));
@@ -50,7 +60,8 @@ fn main() -> ExitCode {
     }
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     if let Some(s) = soak_s {
-        return soak(first, s, keep, battery_mah, &workspace);
+        let images = (images_hz > 0.0).then_some(images_hz);
+        return soak(first, s, keep, battery_mah, images, &workspace);
     }
     let list: Vec<u64> = match one {
         Some(s) => vec![s],
@@ -131,12 +142,20 @@ fn rss_kb() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
-fn soak(seed: u64, seconds: f64, keep: Option<PathBuf>, battery_mah: Option<f64>, workspace: &Path) -> ExitCode {
+fn soak(
+    seed: u64,
+    seconds: f64,
+    keep: Option<PathBuf>,
+    battery_mah: Option<f64>,
+    images_hz: Option<f64>,
+    workspace: &Path,
+) -> ExitCode {
     use aircap_campaign::faults::{RunOptions, run_seed_with};
     let opts = RunOptions {
         end_s: Some(seconds),
         keep_recordings: keep.clone(),
         battery_capacity_mah: battery_mah,
+        record_images_hz: images_hz,
     };
     let t0 = std::time::Instant::now();
     let mut samples: Vec<(f64, u64)> = Vec::new();
@@ -177,14 +196,16 @@ fn soak(seed: u64, seconds: f64, keep: Option<PathBuf>, battery_mah: Option<f64>
         .collect();
     let max = samples.iter().map(|s| s.1).max().unwrap_or(0);
     println!(
-        "{seconds:.0} s simulated in {wall:.1} s wall ({:.0}× real time); RSS median min 5–15 {:.1} MiB, last 10 min {:.1} MiB, max {:.1} MiB; states missing from the files: {}; final states {:?}",
+        "{seconds:.0} s simulated in {wall:.1} s wall ({:.0}× real time); RSS median min 5–15 {:.1} MiB, last 10 min {:.1} MiB, max {:.1} MiB; states or images missing from the files: {}; final states {:?}",
         seconds / wall,
         median(&mut early) as f64 / 1024.0,
         median(&mut late) as f64 / 1024.0,
         max as f64 / 1024.0,
         r.violations
             .iter()
-            .filter(|v| v.invariant.contains("recorded") || v.invariant.contains("crash"))
+            .filter(|v| v.invariant.contains("recorded")
+                || v.invariant.contains("crash")
+                || v.invariant.contains("image"))
             .count(),
         r.transitions
             .iter()

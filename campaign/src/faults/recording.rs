@@ -11,6 +11,11 @@
 //!   stopped, its file finished, a new one started there): that recorder must fail with
 //!   `recording.disk_full` and its MAV keep flying the mission (the run's other invariants).
 //!
+//! With `images` (the soak) every camera capture is recorded too, as a small RGB frame through the
+//! recorder's JPEG encoder and writer (the pixels are not the point; the image path's queues,
+//! threads and files are): the campaign waits for the encoder queue to have room rather than
+//! outrun it faster than real time, and every image must read back from the finished file.
+//!
 //! The recorders' threads run on wall time, so when a write fails relative to the virtual
 //! clock is not checked here (the `/dev/full` test in the companion covers the alert path);
 //! that it fails, and that flight does not depend on it, is.
@@ -18,8 +23,15 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use std::sync::atomic::Ordering;
+
+use aircap_companion::camera::CapturedFrame;
 use aircap_companion::recording::{Recorder, RecorderOptions, topics};
-use aircap_protocol::VehicleState;
+use aircap_protocol::{ImageEncoding, Timestamp, VehicleState};
+
+/// The recorded frames' size: small, so that an hour of 40 Hz images encodes in seconds.
+const FRAME_W_PX: u32 = 80;
+const FRAME_H_PX: u32 = 60;
 
 /// The states recorded into a file, in O(1) memory after the crash point: their count, an
 /// order-sensitive hash (FNV-1a over the stamps), and the stamps themselves only until the
@@ -58,6 +70,8 @@ impl StampLog {
 struct File {
     path: PathBuf,
     recorded: StampLog,
+    /// The images queued into it (with `images`).
+    images: StampLog,
     /// On `/dev/full`: expected to fail.
     full: bool,
 }
@@ -65,6 +79,8 @@ struct File {
 struct MavRecording {
     recorder: Option<Recorder>,
     files: Vec<File>,
+    /// Images handed to the current recorder (its encoder queue's producer side).
+    images_queued: u64,
 }
 
 /// A broken recording invariant: (MAV index, invariant, detail).
@@ -79,6 +95,8 @@ pub struct FleetRecording {
     /// (MAV index, copy of its current file at the crash point, states recorded by then).
     crash_copies: Vec<(usize, Vec<u8>, usize)>,
     crashed: bool,
+    /// Record every camera capture as an image too.
+    images: bool,
 }
 
 /// The campaign commits often, so the crash copy holds most of what was recorded (the
@@ -97,6 +115,12 @@ fn options(kept: bool) -> RecorderOptions {
 /// The stamps (ns) of the `/vehicle/state` messages in an MCAP file, in file order; an error
 /// names what could not be read.
 pub fn state_stamps_ns(bytes: &[u8]) -> Result<Vec<i64>, String> {
+    topic_stamps_ns(bytes, topics::STATE)
+}
+
+/// The log times (ns) of one topic's messages in an MCAP file, in file order (linear reader,
+/// chunk CRCs checked).
+pub fn topic_stamps_ns(bytes: &[u8], topic: &str) -> Result<Vec<i64>, String> {
     use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
@@ -104,7 +128,7 @@ pub fn state_stamps_ns(bytes: &[u8]) -> Result<Vec<i64>, String> {
             .with_prevalidate_chunk_crcs(true),
     );
     let mut rest = bytes;
-    let mut state_channels = Vec::new();
+    let mut channels = Vec::new();
     let mut out = Vec::new();
     while let Some(event) = reader.next_event() {
         match event.map_err(|e| e.to_string())? {
@@ -119,8 +143,8 @@ pub fn state_stamps_ns(bytes: &[u8]) -> Result<Vec<i64>, String> {
             }
             LinearReadEvent::Record { opcode, data } => {
                 match mcap::parse_record(opcode, data).map_err(|e| e.to_string())? {
-                    mcap::records::Record::Channel(c) if c.topic == topics::STATE => state_channels.push(c.id),
-                    mcap::records::Record::Message { header, .. } if state_channels.contains(&header.channel_id) => {
+                    mcap::records::Record::Channel(c) if c.topic == topic => channels.push(c.id),
+                    mcap::records::Record::Message { header, .. } if channels.contains(&header.channel_id) => {
                         out.push(header.log_time as i64)
                     }
                     _ => {}
@@ -131,9 +155,29 @@ pub fn state_stamps_ns(bytes: &[u8]) -> Result<Vec<i64>, String> {
     Ok(out)
 }
 
+/// A small RGB frame whose pixels change with `seq` (no two neighbours alike for the encoder).
+fn frame(stamp: Timestamp, seq: u64) -> CapturedFrame {
+    let mut data = Vec::with_capacity((FRAME_W_PX * FRAME_H_PX * 3) as usize);
+    for y in 0..FRAME_H_PX {
+        for x in 0..FRAME_W_PX {
+            let v = (x as u64 * 3 + y as u64 * 5 + seq * 7) as u8;
+            data.extend_from_slice(&[v, v.wrapping_add(85), v.wrapping_add(170)]);
+        }
+    }
+    CapturedFrame {
+        stamp,
+        seq,
+        width_px: FRAME_W_PX,
+        height_px: FRAME_H_PX,
+        encoding: ImageEncoding::Rgb8,
+        data,
+        truth: None,
+    }
+}
+
 impl FleetRecording {
     /// Start every MAV's recorder in a scratch directory, or in `keep` (files kept).
-    pub fn start(seed: u64, num_mavs: usize, keep: Option<PathBuf>) -> Result<Self, String> {
+    pub fn start(seed: u64, num_mavs: usize, keep: Option<PathBuf>, images: bool) -> Result<Self, String> {
         let kept = keep.is_some();
         let dir =
             keep.unwrap_or_else(|| std::env::temp_dir().join(format!("aircap-campaign-{}-{seed}", std::process::id())));
@@ -156,8 +200,10 @@ impl FleetRecording {
                 files: vec![File {
                     path,
                     recorded: StampLog::default(),
+                    images: StampLog::default(),
                     full: false,
                 }],
+                images_queued: 0,
             });
         }
         Ok(FleetRecording {
@@ -166,6 +212,7 @@ impl FleetRecording {
             mavs,
             crash_copies: Vec::new(),
             crashed: false,
+            images,
         })
     }
 
@@ -176,6 +223,35 @@ impl FleetRecording {
             r.record_vehicle_state(s);
             f.recorded.push(s.stamp.as_nanos(), !self.crashed);
         }
+    }
+
+    /// Record MAV `i`'s camera capture as an image (with `images`). Waits (wall time) while
+    /// the encoder queue is half full: faster than real time the campaign would outrun the
+    /// encoder, where a real camera cannot.
+    pub fn record_image(&mut self, i: usize, stamp: Timestamp, seq: u64) {
+        if !self.images {
+            return;
+        }
+        let half_queue = (options(self.keep).image_queue_len as u64 / 2).max(1);
+        let m = &mut self.mavs[i];
+        let (Some(r), Some(f)) = (&m.recorder, m.files.last_mut()) else {
+            return;
+        };
+        if r.is_failed() {
+            return;
+        }
+        let t0 = std::time::Instant::now();
+        loop {
+            let s = r.stats();
+            let done = s.images_written.load(Ordering::Relaxed) + s.images_dropped.load(Ordering::Relaxed);
+            if m.images_queued.saturating_sub(done) < half_queue || r.is_failed() || t0.elapsed().as_secs() >= 10 {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+        r.record_image(&frame(stamp, seq), "camera");
+        m.images_queued += 1;
+        f.images.push(stamp.as_nanos(), false);
     }
 
     /// States recorded so far per MAV (all files).
@@ -208,9 +284,11 @@ impl FleetRecording {
         let r =
             Recorder::start(&path, &options(self.keep), None).map_err(|e| format!("recording onto /dev/full: {e}"))?;
         m.recorder = Some(r);
+        m.images_queued = 0;
         m.files.push(File {
             path,
             recorded: StampLog::default(),
+            images: StampLog::default(),
             full: true,
         });
         Ok(())
@@ -224,6 +302,15 @@ impl FleetRecording {
         for (i, m) in self.mavs.iter_mut().enumerate() {
             let stopped = m.recorder.take().map(|r| r.stop());
             let last_full = m.files.last().is_some_and(|f| f.full);
+            if let Some(Ok(summary)) = &stopped
+                && summary.images_dropped > 0
+            {
+                bad.push((
+                    i,
+                    "every recorded image in the file",
+                    format!("{}: {} images dropped", summary.path.display(), summary.images_dropped),
+                ));
+            }
             match (stopped, last_full) {
                 (Some(Err(e)), true) => {
                     let text = e.to_string();
@@ -236,6 +323,29 @@ impl FleetRecording {
                 }
                 (Some(Err(e)), false) => bad.push((i, "recording", e.to_string())),
                 _ => {}
+            }
+            for f in m.files.iter().filter(|f| !f.full && self.images) {
+                match std::fs::read(&f.path)
+                    .map_err(|e| e.to_string())
+                    .and_then(|b| topic_stamps_ns(&b, topics::IMAGE))
+                {
+                    Ok(stamps) if StampLog::of(&stamps) == (f.images.count, f.images.hash) => {}
+                    Ok(stamps) => bad.push((
+                        i,
+                        "every recorded image in the file",
+                        format!(
+                            "{}: {} images recorded, {} read back (or not the same, in order)",
+                            f.path.display(),
+                            f.images.count,
+                            stamps.len()
+                        ),
+                    )),
+                    Err(e) => bad.push((
+                        i,
+                        "every recorded image in the file",
+                        format!("{}: {e}", f.path.display()),
+                    )),
+                }
             }
             for f in m.files.iter().filter(|f| !f.full) {
                 match std::fs::read(&f.path)

@@ -151,6 +151,9 @@ pub struct RunOptions {
     pub keep_recordings: Option<std::path::PathBuf>,
     /// Battery capacity override (mAh): the soak flies longer than one pack.
     pub battery_capacity_mah: Option<f64>,
+    /// Record every camera capture as an image too, at this camera rate (the soak: 40 Hz, as
+    /// in flight); `None`: states only, captures at 10 Hz for the sim detector.
+    pub record_images_hz: Option<f64>,
 }
 
 pub fn run_seed(seed: u64, fault: Fault, workspace: &Path) -> Result<RunResult, String> {
@@ -176,7 +179,7 @@ pub fn run_seed_with(
     // The recorded motion clips need models/cache; the procedural walk needs nothing.
     scenario.person.motion_dir = None;
     // Camera captures only feed the sim detector (truth boxes, no rendering): 10 Hz suffices.
-    scenario.camera.rate_hz = 10.0;
+    scenario.camera.rate_hz = opts.record_images_hz.unwrap_or(10.0);
     scenario.faults = fault.hil_faults();
     let mut world = World::new(&scenario, BodyModel::embedded_default(), workspace).map_err(|e| e.to_string())?;
     let n = world.num_mavs();
@@ -202,7 +205,12 @@ pub fn run_seed_with(
     let mut took_off = false;
     let mut followed = false;
     let mut prev_out: Vec<Option<aircap_companion::safety::SafeOutput>> = vec![None; n];
-    let mut recording = super::recording::FleetRecording::start(seed, n, opts.keep_recordings.clone())?;
+    let mut recording = super::recording::FleetRecording::start(
+        seed,
+        n,
+        opts.keep_recordings.clone(),
+        opts.record_images_hz.is_some(),
+    )?;
     let mut next_minute_s = 60.0;
     let crash_at_s = if fault.kind == FaultKind::None {
         30.0
@@ -269,6 +277,9 @@ pub fn run_seed_with(
         // Detections: each MAV's newest capture; published ones reach the teammates.
         let occluded = fault.kind == FaultKind::Occlusion && fault.active(t);
         let mut published = Vec::new();
+        for cap in &events.captures {
+            recording.record_image(cap.mav_index, cap.stamp, cap.seq);
+        }
         for cap in events.captures.iter().rev() {
             let i = cap.mav_index;
             if published.iter().any(|(j, _)| *j == i) {
