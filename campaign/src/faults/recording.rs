@@ -435,7 +435,7 @@ mod tests {
     #[test]
     fn crash_copies_and_files_hold_what_was_recorded_and_a_full_disk_fails() {
         let s = states(300);
-        let mut r = FleetRecording::start(9_000_001, 2, None).unwrap();
+        let mut r = FleetRecording::start(9_000_001, 2, None, false).unwrap();
         for x in &s[..100] {
             r.record(0, x);
             r.record(1, x);
@@ -463,7 +463,7 @@ mod tests {
     #[test]
     fn a_lost_state_and_a_disk_that_did_not_fail_are_violations() {
         let s = states(50);
-        let mut r = FleetRecording::start(9_000_002, 1, None).unwrap();
+        let mut r = FleetRecording::start(9_000_002, 1, None, false).unwrap();
         for x in &s {
             r.record(0, x);
         }
