@@ -118,40 +118,19 @@ pub fn state_stamps_ns(bytes: &[u8]) -> Result<Vec<i64>, String> {
     topic_stamps_ns(bytes, topics::STATE)
 }
 
-/// The log times (ns) of one topic's messages in an MCAP file, in file order (linear reader,
-/// chunk CRCs checked).
+/// The log times (ns) of one topic's messages in an MCAP file, in file order (the campaign's
+/// linear read: record length limit, chunk CRCs checked).
 pub fn topic_stamps_ns(bytes: &[u8], topic: &str) -> Result<Vec<i64>, String> {
-    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_record_length_limit(crate::inputs::RECORD_LENGTH_LIMIT)
-            .with_prevalidate_chunk_crcs(true),
-    );
-    let mut rest = bytes;
     let mut channels = Vec::new();
     let mut out = Vec::new();
-    while let Some(event) = reader.next_event() {
-        match event.map_err(|e| e.to_string())? {
-            LinearReadEvent::ReadRequest(need) => {
-                let n = need.min(rest.len());
-                reader.insert(n).copy_from_slice(&rest[..n]);
-                reader.notify_read(n);
-                rest = &rest[n..];
-                if n == 0 {
-                    break;
-                }
-            }
-            LinearReadEvent::Record { opcode, data } => {
-                match mcap::parse_record(opcode, data).map_err(|e| e.to_string())? {
-                    mcap::records::Record::Channel(c) if c.topic == topic => channels.push(c.id),
-                    mcap::records::Record::Message { header, .. } if channels.contains(&header.channel_id) => {
-                        out.push(header.log_time as i64)
-                    }
-                    _ => {}
-                }
-            }
+    crate::inputs::for_each_record(bytes, |record| match record {
+        mcap::records::Record::Channel(c) if c.topic == topic => channels.push(c.id),
+        mcap::records::Record::Message { header, .. } if channels.contains(&header.channel_id) => {
+            out.push(header.log_time as i64)
         }
-    }
+        _ => {}
+    })
+    .map_err(|e| e.to_string())?;
     Ok(out)
 }
 

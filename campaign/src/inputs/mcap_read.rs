@@ -11,6 +11,14 @@ pub const RECORD_LENGTH_LIMIT: usize = 256 << 20;
 /// Every record of `data` through the crate's linear reader with a record length limit, the
 /// way our readers must read a file (see the known defect below), decompressing chunks.
 pub fn read_all_records(data: &[u8]) -> Result<u64, mcap::McapError> {
+    let mut records = 0;
+    for_each_record(data, |_| records += 1)?;
+    Ok(records)
+}
+
+/// The linear read behind [`read_all_records`]: every parsed record of `data` to `f`, in file
+/// order (record length limit, chunk CRCs checked).
+pub fn for_each_record(data: &[u8], mut f: impl FnMut(mcap::records::Record<'_>)) -> Result<(), mcap::McapError> {
     use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
@@ -18,7 +26,6 @@ pub fn read_all_records(data: &[u8]) -> Result<u64, mcap::McapError> {
             .with_prevalidate_chunk_crcs(true),
     );
     let mut rest = data;
-    let mut records = 0;
     while let Some(event) = reader.next_event() {
         match event? {
             LinearReadEvent::ReadRequest(need) => {
@@ -30,13 +37,10 @@ pub fn read_all_records(data: &[u8]) -> Result<u64, mcap::McapError> {
                     break;
                 }
             }
-            LinearReadEvent::Record { opcode, data } => {
-                mcap::parse_record(opcode, data)?;
-                records += 1;
-            }
+            LinearReadEvent::Record { opcode, data } => f(mcap::parse_record(opcode, data)?),
         }
     }
-    Ok(records)
+    Ok(())
 }
 
 /// Known defect (upstream, mcap 0.26.0): `mcap::MessageStream` reads without a record length

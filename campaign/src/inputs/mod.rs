@@ -11,7 +11,7 @@ mod protocol_codec;
 
 pub use config::companion_config;
 pub use mavlink_state::{mavlink_frames, mavlink_messages};
-pub use mcap_read::{RECORD_LENGTH_LIMIT, mcap_read, read_all_records};
+pub use mcap_read::{RECORD_LENGTH_LIMIT, for_each_record, mcap_read, read_all_records};
 pub use model_description::model_description;
 pub use protocol_codec::protocol_codec;
 
