@@ -19,6 +19,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+mod vehicle_model;
+use vehicle_model::Vehicle;
+
 #[derive(Debug, Clone, Copy)]
 struct Run {
     mavs: usize,
@@ -82,31 +85,6 @@ fn person_at(t: f64) -> ([f64; 3], [f64; 3]) {
         t0 += len;
     }
     ([p[0], p[1], 0.0], [0.0; 3])
-}
-
-/// A multicopter position controller (P on position, P on velocity with feed-forward), the
-/// acceleration limited to the safety layer's, integrated at 100 Hz.
-#[derive(Clone, Copy)]
-struct Vehicle {
-    p: [f64; 3],
-    v: [f64; 3],
-}
-
-impl Vehicle {
-    fn step(&mut self, sp: &Setpoint, max_accel: f64, dt: f64) {
-        let mut a = [0, 1, 2].map(|i| {
-            let v_cmd = sp.velocity_enu_mps[i] + 1.0 * (sp.position_enu_m[i] - self.p[i]);
-            2.5 * (v_cmd - self.v[i])
-        });
-        let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-        if n > max_accel {
-            a = a.map(|x| x * max_accel / n);
-        }
-        for ((p, v), a) in self.p.iter_mut().zip(self.v.iter_mut()).zip(a) {
-            *p += dt * *v + 0.5 * dt * dt * a;
-            *v += dt * a;
-        }
-    }
 }
 
 fn hold_kind(e: &aircap_companion::formation::FormationError) -> String {

@@ -11,6 +11,9 @@ use aircap_protocol::Timestamp;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+mod vehicle_model;
+use vehicle_model::Vehicle;
+
 const SEPARATION_M: f64 = 3.0;
 
 fn limits() -> Limits {
@@ -24,29 +27,6 @@ fn limits() -> Limits {
         min_separation_m: SEPARATION_M,
         teammate_stale_s: 2.0,
         plan_stale_s: 1.0,
-    }
-}
-
-#[derive(Clone, Copy)]
-struct Vehicle {
-    p: [f64; 3],
-    v: [f64; 3],
-}
-
-impl Vehicle {
-    fn step(&mut self, sp: &Setpoint, max_accel: f64, dt: f64) {
-        let mut a = [0, 1, 2].map(|i| {
-            let v_cmd = sp.velocity_enu_mps[i] + 1.0 * (sp.position_enu_m[i] - self.p[i]);
-            2.5 * (v_cmd - self.v[i])
-        });
-        let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-        if n > max_accel {
-            a = a.map(|x| x * max_accel / n);
-        }
-        for ((p, v), a) in self.p.iter_mut().zip(self.v.iter_mut()).zip(a) {
-            *p += dt * *v + 0.5 * dt * dt * a;
-            *v += dt * a;
-        }
     }
 }
 
