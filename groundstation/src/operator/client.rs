@@ -143,6 +143,26 @@ impl Operator {
         Ok(found)
     }
 
+    /// Companions heard, waiting up to `first_within` for the first heartbeat and then until
+    /// `settle` passes without a new MAV. A fixed short window misses the whole fleet when the
+    /// ground station's session is slow to get its subscription routed (a loaded laptop, a
+    /// busy hub); a long fixed window makes every command slow.
+    pub async fn discover_settled(&self, first_within: Duration, settle: Duration) -> anyhow::Result<BTreeSet<MavId>> {
+        let mut sub = TypedSubscriber::<Heartbeat>::new(&self.session, self.keys.every_node(Topic::Heartbeat)).await?;
+        let hard_deadline = tokio::time::Instant::now() + first_within + settle;
+        let mut deadline = tokio::time::Instant::now() + first_within;
+        let mut found = BTreeSet::new();
+        while let Ok(Some(r)) = tokio::time::timeout_at(deadline, sub.recv()).await {
+            if let Some((Node::Mav(m), _)) = self.keys.parse(&r.key)
+                && r.msg.role == NodeRole::Companion
+                && found.insert(m)
+            {
+                deadline = (tokio::time::Instant::now() + settle).min(hard_deadline);
+            }
+        }
+        Ok(found)
+    }
+
     /// Send `kind` to `targets` (all discovered MAVs when empty) and wait for their acks.
     pub async fn command(
         &self,
@@ -155,7 +175,9 @@ impl Operator {
         let (_ack_sub, mut acks) = self.ack_feed().await?;
         let mut sent_counters: Vec<u64> = Vec::new();
         let (targets, sends): (Vec<MavId>, Vec<(String, CommandTarget)>) = if targets.is_empty() {
-            let found = self.discover(Duration::from_millis(1500)).await?;
+            let found = self
+                .discover_settled(Duration::from_secs(8), Duration::from_millis(1500))
+                .await?;
             if found.is_empty() {
                 anyhow::bail!(
                     "no companion heartbeats heard on fleet {:?}: nobody to command",
@@ -274,5 +296,66 @@ impl Operator {
             lines.push(format!("no companion heartbeats on fleet {:?}", self.keys.fleet()));
         }
         Ok(lines)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aircap_transport::{ZenohEndpoints, free_loopback_port, open_session};
+
+    fn companion_beat(id: u16) -> Heartbeat {
+        Heartbeat {
+            node: format!("mav{id}"),
+            role: NodeRole::Companion,
+            mav: Some(MavId(id)),
+            stamp: wall_now(),
+            uptime_s: 1.0,
+            mission: None,
+            recording: false,
+            alerts: vec![],
+            recorder: None,
+        }
+    }
+
+    /// The CI failure this guards against: a loaded machine delayed every heartbeat past the
+    /// old fixed 1.5 s window and `cmd record-stop` found nobody. A companion that is first
+    /// heard 3 s into discovery, and a second one 1 s after it, are both found; and discovery
+    /// ends by itself once the fleet is quiet rather than waiting out the whole window.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn late_heartbeats_are_still_discovered_and_discovery_settles() {
+        let port = free_loopback_port();
+        let hub = open_session(&ZenohEndpoints::loopback(port, &[])).await.unwrap();
+        let gcs_session = open_session(&ZenohEndpoints::loopback(free_loopback_port(), &[port]))
+            .await
+            .unwrap();
+        let keys = FleetKeys::new("discovery").unwrap();
+        let op = Operator::new(gcs_session, keys.clone()).await.unwrap();
+        let beats = |id: u16, after_ms: u64| {
+            let (s, key) = (hub.clone(), keys.mav(MavId(id), Topic::Heartbeat));
+            tokio::spawn(async move {
+                tokio::time::sleep(Duration::from_millis(after_ms)).await;
+                let p = TypedPublisher::<Heartbeat>::new(&s, key).await.unwrap();
+                loop {
+                    p.put(&companion_beat(id)).await.unwrap();
+                    tokio::time::sleep(Duration::from_millis(500)).await;
+                }
+            })
+        };
+        let t0 = tokio::time::Instant::now();
+        let a = beats(1, 3000);
+        let b = beats(2, 4000);
+        let found = op
+            .discover_settled(Duration::from_secs(8), Duration::from_millis(1500))
+            .await
+            .unwrap();
+        let took = t0.elapsed();
+        a.abort();
+        b.abort();
+        assert_eq!(found, BTreeSet::from([MavId(1), MavId(2)]), "found {found:?}");
+        assert!(
+            took < Duration::from_millis(9000),
+            "discovery should settle 1.5 s after the last new MAV, took {took:?}"
+        );
     }
 }
