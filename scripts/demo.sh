@@ -7,7 +7,7 @@
 # take off, start recording, follow, and after the capture stop, land, and print each MAV's
 # tracking error against the simulator's ground truth. Then the offline job (`aircap-gs fit`)
 # turns the session's recordings into the person's 3D motion: report.md with the accuracy
-# against the simulator's truth, motion.bvh, fit.npz / fit.json.
+# against the simulator's truth, motion.bvh, motion.glb, fit.npz / fit.json.
 #
 # Binaries are release builds (what a user runs is what is measured); the first build takes
 # a while on 2 cores.
@@ -96,4 +96,5 @@ echo "== offline job: aircap-gs fit (detector, track smoothing, 2D keypoints, bo
 echo "== done: tracking errors above, logs in $logs"
 echo "   report: $sessdir/fit/report.md"
 echo "   BVH:    $sessdir/fit/motion.bvh"
+echo "   glTF:   $sessdir/fit/motion.glb (skinned body + animation: Blender File > Import > glTF 2.0)"
 echo "   data:   $sessdir/fit/fit.npz, $sessdir/fit/fit.json"

@@ -39,4 +39,18 @@ if [[ -f $req ]] && [[ "$(cat "$stamp" 2>/dev/null)" != "$(sha256sum "$req" | cu
   mkdir -p "$(dirname "$stamp")"; sha256sum "$req" | cut -d' ' -f1 > "$stamp"
 fi
 
+# Independent implementations the tests check outputs against, from npm (the Khronos glTF
+# validator for the offline job's GLB). Pinned by scripts/node-tools/package-lock.json.
+if [[ "$(cat scripts/node-tools/node_modules/.aircap-lock.sha256 2>/dev/null)" != "$(sha256sum scripts/node-tools/package-lock.json | cut -d' ' -f1)" ]]; then
+  if ! command -v npm >/dev/null 2>&1; then
+    echo "[setup] apt-get install npm"
+    SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq npm >/dev/null
+  fi
+  echo "[setup] npm ci (scripts/node-tools)"
+  (cd scripts/node-tools && npm ci --no-audit --no-fund --silent)
+  sha256sum scripts/node-tools/package-lock.json | cut -d' ' -f1 > scripts/node-tools/node_modules/.aircap-lock.sha256
+fi
+
 scripts/prepare-models.sh

@@ -42,7 +42,8 @@ impl BodyPose {
         }
     }
 
-    fn rotation(&self, j: usize) -> Vector3<f64> {
+    /// Joint `j`'s local axis-angle rotation (zero for a joint the pose does not list).
+    pub fn rotation(&self, j: usize) -> Vector3<f64> {
         self.joint_axis_angle.get(j).copied().unwrap_or_else(Vector3::zeros)
     }
 }
@@ -201,6 +202,11 @@ impl BodyModel {
     /// The covering of a vertex; an out-of-range index gives [`BodyPart::Skin`].
     pub fn vertex_part(&self, v: usize) -> BodyPart {
         self.vertex_parts.get(v).copied().unwrap_or(BodyPart::Skin)
+    }
+
+    /// Vertex `v`'s skinning weights, (joint, weight) summing to 1; empty past the last vertex.
+    pub fn skinning_weights(&self, v: usize) -> &[(usize, f64)] {
+        self.weights.get(v).map(Vec::as_slice).unwrap_or(&[])
     }
 
     pub fn has_pose_blend_shapes(&self) -> bool {

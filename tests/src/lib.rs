@@ -66,3 +66,33 @@ impl Drop for ChildGuard {
         let _ = self.child.wait();
     }
 }
+
+/// The Khronos glTF validator (npm `gltf-validator`, installed into scripts/node-tools by
+/// scripts/setup.sh) on one .glb/.gltf file: its JSON report, or why it could not run / what
+/// it found wrong. Fails (never skips) when node or the package is missing.
+pub fn khronos_validate_gltf(path: &Path) -> Result<serde_json::Value, String> {
+    let tools = workspace_root().join("scripts/node-tools");
+    if !tools.join("node_modules/gltf-validator").is_dir() {
+        return Err(format!(
+            "the glTF validator is not installed in {}: run scripts/setup.sh",
+            tools.display()
+        ));
+    }
+    let out = Command::new("node")
+        .arg(tools.join("validate_gltf.mjs"))
+        .arg(path)
+        .output()
+        .map_err(|e| format!("node must be installed (scripts/setup.sh): {e}"))?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let report: serde_json::Value = serde_json::from_str(stdout.trim()).map_err(|e| {
+        format!(
+            "validator output is not JSON ({e}):\n{stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })?;
+    let issues = &report["issues"];
+    if !out.status.success() || issues["numErrors"] != 0 || issues["numWarnings"] != 0 {
+        return Err(format!("{}: the glTF validator reports {issues:#}", path.display()));
+    }
+    Ok(report)
+}

@@ -4,8 +4,9 @@
 //! takeoff, follow, stop; then `aircap-gs fit` over the session folder. Asserted from its
 //! `summary.json`: the fitted motion against the simulator's truth (MPJPE, PA-MPJPE, root
 //! error under bounds, see docs/offline.md for the measurements behind them), Step 2's root
-//! error below Step 1's, Step 3 with camera refinement not worse than without, the BVH and
-//! the data files written; a re-run hits the keypoint cache.
+//! error below Step 1's, Step 3 with camera refinement not worse than without, the BVH, the GLB
+//! (Khronos validator) and the data files written; a re-run hits the keypoint cache. A synthetic
+//! motion's GLB passes the validator with the model's exact counts.
 
 mod companion_support;
 
@@ -13,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use aircap_tests::{ChildGuard, bin_path, workspace_root};
+use aircap_tests::{ChildGuard, bin_path, khronos_validate_gltf, workspace_root};
 use aircap_transport::free_loopback_port;
 use companion_support::{GcsCli, free_mavlink_base, hil_companion_config, spawn_companions};
 
@@ -138,6 +139,7 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
     for file in [
         "report.md",
         "motion.bvh",
+        "motion.glb",
         "fit.npz",
         "fit.json",
         "summary.json",
@@ -156,6 +158,10 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
         let bytes = std::fs::read(p).unwrap();
         assert!(bytes.starts_with(b"\x89PNG"), "{} is not a PNG", p.display());
     }
+    // The skinned body with the motion passes the Khronos validator, with every fitted frame a key.
+    let glb = khronos_validate_gltf(&out.join("motion.glb")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(glb["info"]["animationCount"], 1, "{glb}");
+    assert_eq!(glb["info"]["hasSkins"], true, "{glb}");
     // Times are seconds since the session's start (not since 1970: calibrations are latched
     // at log time 0 and must not start the session).
     let fit_json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
@@ -189,4 +195,41 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
     let s2 = run(&out2);
     assert_eq!(f(&s2, &["keypoint_cache", "computed"]), 0.0, "{s2}");
     assert_eq!(s2["variants"][0]["mpjpe_m"], main["mpjpe_m"], "not deterministic");
+}
+
+/// The GLB writer on a synthetic motion (irregular frame times, every joint moving, a large
+/// rotation), checked by the Khronos validator: no errors, no warnings, and the counts it reports
+/// are the model's own. (The skinning maths is checked against the model's LBS by the unit test
+/// `offline::glb::tests`.)
+#[test]
+fn a_synthetic_motions_glb_passes_the_khronos_validator() {
+    use aircap_body::motion::{MotionClip, Playback};
+    use aircap_body::{BodyModel, Shape};
+    use aircap_groundstation::offline::bvh::TimedPose;
+    use aircap_groundstation::offline::glb::write_glb;
+    let model = BodyModel::embedded_default();
+    let clip = MotionClip::procedural_walk(1.2);
+    let mut poses = Vec::new();
+    let mut t = 0.0;
+    while t < 3.0 {
+        let mut pose = clip.sample(t, Playback::Loop);
+        pose.root_translation_m.x += 0.5 * t;
+        poses.push(TimedPose { time_s: 2.0 + t, pose });
+        t += 0.025 + 0.03 * (t * 5.0).sin().abs();
+    }
+    let (bytes, stats) = write_glb(&model, &Shape(vec![0.4; model.num_shape()]), &poses).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("motion.glb");
+    std::fs::write(&path, &bytes).unwrap();
+    let r = khronos_validate_gltf(&path).unwrap_or_else(|e| panic!("{e}"));
+    eprintln!("{}", r["info"]);
+    let info = &r["info"];
+    assert_eq!(info["totalVertexCount"], model.num_vertices(), "{info}");
+    assert_eq!(info["totalTriangleCount"], model.faces().len(), "{info}");
+    assert_eq!(info["animationCount"], 1, "{info}");
+    assert_eq!(info["hasSkins"], true, "{info}");
+    assert_eq!(info["hasDefaultScene"], true, "{info}");
+    assert!(info["maxInfluences"].as_u64().unwrap() <= 4, "{info}");
+    assert_eq!(stats.keyframes, poses.len());
+    assert_eq!(stats.joints, model.num_joints());
 }

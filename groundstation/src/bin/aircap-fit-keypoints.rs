@@ -2,7 +2,8 @@
 //! `aircap-fit-keypoints --calibration cams.json --keypoints DIR --out DIR`.
 //! Input format: docs/fitting.md, "External inputs". Writes `parameters.json`, `joints.json`,
 //! `refined_calibration.json` (same format as the input calibration), `motion.bvh` (the offline
-//! job's writer, `offline::bvh`) and `report.json`.
+//! job's writer, `offline::bvh`), `motion.glb` (the skinned body with the motion, `offline::glb`)
+//! and `report.json`.
 
 use std::path::PathBuf;
 
@@ -17,6 +18,7 @@ use aircap_groundstation::fit::reprojection::{median, pixel_errors};
 use aircap_groundstation::fit::sequence::SequenceConfig;
 use aircap_groundstation::fit::{FitConfig, FrameFitter, Solver};
 use aircap_groundstation::offline::bvh::{TimedPose, resample, write_bvh};
+use aircap_groundstation::offline::glb::write_glb;
 use anyhow::Context;
 use clap::Parser;
 
@@ -138,6 +140,12 @@ fn main() -> anyhow::Result<()> {
     let path = args.out.join("motion.bvh");
     std::fs::write(&path, write_bvh(&model, &shape, &bvh_frames, bvh_fps))
         .with_context(|| format!("writing {}", path.display()))?;
+    if !good.is_empty() {
+        // The skinned body keyed at the fitted frames' own times, in the calibration's world frame.
+        let path = args.out.join("motion.glb");
+        let (glb, _) = write_glb(&model, &shape, &good).with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(&path, glb).with_context(|| format!("writing {}", path.display()))?;
+    }
     write_json(&args.out, "report.json", &report)?;
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())

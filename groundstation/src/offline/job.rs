@@ -366,6 +366,17 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
     std::fs::write(&bvh_path, write_bvh(&model, &shape, &bvh_frames, job.bvh_fps))
         .map_err(|e| OfflineError::output(&bvh_path, e))?;
     write_npz(&npz, &out_frames, calibrations.len(), &model, &bvh_frames, &shape)?;
+    // The skinned body with the motion keyed at the fitted frames' own times (no resampling).
+    // Not written when no frame fitted (the BVH then has no frames either).
+    let glb_path = job.out.join("motion.glb");
+    let glb_stats = if good.is_empty() {
+        None
+    } else {
+        let (glb, stats) =
+            super::glb::write_glb(&model, &shape, &good).map_err(|e| OfflineError::output(&glb_path, e))?;
+        std::fs::write(&glb_path, glb).map_err(|e| OfflineError::output(&glb_path, e))?;
+        Some(stats)
+    };
     write_json(
         &json,
         &serde_json::json!({
@@ -382,6 +393,14 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
             "frames": out_frames,
             // The BVH's own frames as joint positions (body-model frame, metres), to check any
             // BVH reader's forward kinematics against.
+            "glb": glb_stats.as_ref().map(|g| serde_json::json!({
+                "file": "motion.glb",
+                "vertices": g.vertices,
+                "triangles": g.triangles,
+                "joints": g.joints,
+                "keyframes": g.keyframes,
+                "truncated_influences": g.truncated_influences,
+            })),
             "bvh": {
                 "fps": job.bvh_fps,
                 "time_s": bvh_frames.iter().map(|p| p.time_s).collect::<Vec<_>>(),

@@ -13,6 +13,7 @@ pub mod error;
 pub mod evaluate;
 pub mod evaluation_out;
 pub mod fleet_smoother;
+pub mod glb;
 pub mod images;
 pub mod job;
 pub mod keypoint_cache;

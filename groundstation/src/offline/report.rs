@@ -432,8 +432,9 @@ impl Report {
         let _ = writeln!(s, "  {:.1} s; report {}", self.total_s, out.join("report.md").display());
         let _ = writeln!(
             s,
-            "  BVH {}, data {}",
+            "  BVH {}, glTF {}, data {}",
             out.join("motion.bvh").display(),
+            out.join("motion.glb").display(),
             out.join("fit.npz").display()
         );
         s
@@ -539,6 +540,7 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
         "fit.npz",
         "fit.json",
         "motion.bvh",
+        "motion.glb",
         "error-over-time.png",
         "root-error.png",
     ] {
