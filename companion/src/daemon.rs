@@ -153,6 +153,8 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let inbox_ready = Arc::new(Notify::new());
     let watch: Arc<Mutex<LinkWatch>> = Arc::new(Mutex::new(LinkWatch::new()));
     let teammates: Arc<Mutex<Vec<(MavId, Teammate)>>> = Arc::new(Mutex::new(Vec::new()));
+    // Each teammate's mission state from its heartbeat: whether it steers through its filter.
+    let mate_missions: Arc<Mutex<Vec<(MavId, Option<MissionState>)>>> = Arc::new(Mutex::new(Vec::new()));
     let person: Arc<Mutex<Option<PersonEstimate>>> = Arc::new(Mutex::new(None));
     // Commands pass the signature/replay gate (docs/security.md) before reaching the mission;
     // only an accepted command counts as the ground station being heard.
@@ -175,6 +177,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     {
         let mut sub = TypedSubscriber::<VehicleState>::new(&session, keys.every_node(Topic::State)).await?;
         let (watch, mates, keys2) = (watch.clone(), teammates.clone(), keys.clone());
+        let missions = mate_missions.clone();
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 let Some((Node::Mav(id), _)) = keys2.parse(&r.key) else {
@@ -184,10 +187,9 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     continue;
                 }
                 lock(&watch).on_teammate(wall_now());
-                let t = Teammate {
-                    position_enu_m: r.msg.position_enu_m,
-                    stamp: r.msg.stamp,
-                };
+                // Velocity, uncertainty, armed and mode all count (safety/teammate.rs).
+                let mission = lock(&missions).iter().find(|(m, _)| *m == id).and_then(|(_, s)| *s);
+                let t = Teammate::from_shared(&r.msg, mission);
                 let mut g = lock(&mates);
                 match g.iter_mut().find(|(m, _)| *m == id) {
                     Some(e) => e.1 = t,
@@ -198,12 +200,19 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     }
     {
         let mut sub = TypedSubscriber::<Heartbeat>::new(&session, keys.every_node(Topic::Heartbeat)).await?;
-        let (watch, keys2) = (watch.clone(), keys.clone());
+        let (watch, keys2, missions) = (watch.clone(), keys.clone(), mate_missions.clone());
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 match keys2.parse(&r.key) {
                     Some((Node::GroundStation, _)) => lock(&watch).on_ground(wall_now()),
-                    Some((Node::Mav(id), _)) if id != mav => lock(&watch).on_teammate(wall_now()),
+                    Some((Node::Mav(id), _)) if id != mav => {
+                        lock(&watch).on_teammate(wall_now());
+                        let mut g = lock(&missions);
+                        match g.iter_mut().find(|(m, _)| *m == id) {
+                            Some(e) => e.1 = r.msg.mission,
+                            None => g.push((id, r.msg.mission)),
+                        }
+                    }
                     _ => {}
                 }
             }

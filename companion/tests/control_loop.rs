@@ -178,10 +178,7 @@ fn setpoints_come_out_of_the_safety_layer_and_stop_when_not_steering() {
         last = sp.position_enu_m;
     }
     // A teammate in the way: separation held whatever the goal.
-    let mate = aircap_companion::safety::Teammate {
-        position_enu_m: [last[0] + 2.0, last[1], last[2]],
-        stamp: r.obs.now,
-    };
+    let mate = aircap_companion::safety::Teammate::hovering([last[0] + 2.0, last[1], last[2]], r.obs.now);
     let input = LoopInput {
         teammates: vec![mate],
         ..Default::default()

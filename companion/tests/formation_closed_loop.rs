@@ -178,8 +178,8 @@ fn run(r: &Run) -> Report {
                 let mates: Vec<Teammate> = (0..n)
                     .filter(|&j| j != i)
                     .map(|j| Teammate {
-                        position_enu_m: vehicles[j].p,
-                        stamp: now,
+                        velocity_enu_mps: vehicles[j].v,
+                        ..Teammate::hovering(vehicles[j].p, now)
                     })
                     .collect();
                 let out = safety[i].step(&SafetyInputs {

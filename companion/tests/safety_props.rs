@@ -93,7 +93,7 @@ proptest! {
         for s in &steps {
             now = now.plus_nanos(s.dt_ms * 1_000_000);
             let mates: Vec<Teammate> =
-                s.mates.iter().map(|(p, age_ms)| Teammate { position_enu_m: *p, stamp: now.plus_nanos(-age_ms * 1_000_000) }).collect();
+                s.mates.iter().map(|(p, age_ms)| Teammate::hovering(*p, now.plus_nanos(-age_ms * 1_000_000))).collect();
             let desired = s.desired.map(|(p, v, yaw, age_ms)| {
                 (Setpoint { position_enu_m: p, velocity_enu_mps: v, yaw_ned_rad: yaw }, now.plus_nanos(-age_ms * 1_000_000))
             });
@@ -153,7 +153,7 @@ proptest! {
         let l = limits(Fence::Cylinder { radius_m: 40.0 }, 2.0, 18.0, 5.0, 1.0, 3.0, sep);
         let mut f = SafetyFilter::new(l);
         let mut now = Timestamp::from_secs_f64(50.0);
-        let mates = [Teammate { position_enu_m: mate, stamp: now }];
+        let mates = [Teammate::hovering(mate, now)];
         for _ in 0..40 {
             now = now.plus_nanos(50_000_000);
             let out = f

@@ -1,12 +1,19 @@
 //! The safety layer's minimum separation holds between the *vehicles*, not only between the
 //! references it outputs, whatever the planner asks: each MAV's setpoints pass its own
-//! `SafetyFilter` (teammates = their measured positions), and each vehicle flies them with a
-//! multicopter position controller that lags the reference (P on position, P on velocity with
-//! feed-forward, the safety layer's acceleration limit, 100 Hz: the model of
-//! `formation_closed_loop.rs`). The planners here are adversarial: they steer MAVs straight at
-//! each other at full speed.
+//! `SafetyFilter` (teammates = their shared states as the link delivers them), and each
+//! vehicle flies them with a multicopter position controller that lags the reference (P on
+//! position, P on velocity with feed-forward, the safety layer's acceleration limit, 100 Hz:
+//! the model of `formation_closed_loop.rs`). The planners here are adversarial: they steer
+//! MAVs straight at each other at full speed. The link is ideal (20 Hz, no latency, no loss)
+//! or degraded (10 Hz, 100–300 ms latency, loss bursts); teammates may go silent (companion
+//! or link dead, autopilot hovering) or fly without the filter (Land/RTL, a pilot, a failsafe).
+//!
+//! `cargo test --workspace --test safety_separation_flown -- --nocapture` prints every
+//! minimum distance.
 
-use aircap_companion::safety::{Fence, Limits, SafetyFilter, SafetyInputs, Setpoint, Teammate};
+use std::collections::VecDeque;
+
+use aircap_companion::safety::{Fence, Intervention, Limits, SafetyFilter, SafetyInputs, Setpoint, Teammate};
 use aircap_protocol::Timestamp;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -15,6 +22,10 @@ mod vehicle_model;
 use vehicle_model::Vehicle;
 
 const SEPARATION_M: f64 = 3.0;
+/// The design point on the ideal link: separation + `closing::MARGIN_M`, less what the
+/// vehicle's lag may eat (measured 3.45–3.50 m).
+const IDEAL_M: f64 = 3.4;
+const SIM_DT_S: f64 = 0.01;
 
 fn limits() -> Limits {
     Limits {
@@ -25,7 +36,8 @@ fn limits() -> Limits {
         max_vertical_speed_mps: 1.0,
         max_acceleration_mps2: 3.0,
         min_separation_m: SEPARATION_M,
-        teammate_stale_s: 2.0,
+        // The config's default.
+        teammate_stale_s: 0.5,
         plan_stale_s: 1.0,
     }
 }
@@ -34,58 +46,187 @@ fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
 }
 
-/// Flies `starts` for `duration_s` with the planner `desired(i, t, vehicles)` behind each MAV's
-/// safety filter (20 Hz); returns the smallest distance between any two vehicles.
-fn fly(starts: &[[f64; 3]], duration_s: f64, desired: impl Fn(usize, f64, &[Vehicle]) -> Setpoint) -> f64 {
-    let lim = limits();
-    let n = starts.len();
-    let mut vehicles: Vec<Vehicle> = starts.iter().map(|&p| Vehicle { p, v: [0.0; 3] }).collect();
-    let mut filters: Vec<SafetyFilter> = (0..n).map(|_| SafetyFilter::new(lim)).collect();
-    let mut targets: Vec<Setpoint> = starts
+/// How the teammates' states reach each MAV.
+#[derive(Debug, Clone, Copy)]
+struct Link {
+    name: &'static str,
+    rate_hz: f64,
+    latency_s: f64,
+    /// Seeded loss bursts: per link and sample, a burst starts with probability 2 %, lasting
+    /// 0.1–0.6 s.
+    bursts: Option<u64>,
+}
+
+const IDEAL: Link = Link {
+    name: "ideal 20 Hz",
+    rate_hz: 20.0,
+    latency_s: 0.0,
+    bursts: None,
+};
+
+const DEGRADED: [Link; 4] = [
+    Link {
+        name: "10 Hz",
+        rate_hz: 10.0,
+        latency_s: 0.0,
+        bursts: None,
+    },
+    Link {
+        name: "10 Hz, 100 ms",
+        rate_hz: 10.0,
+        latency_s: 0.1,
+        bursts: None,
+    },
+    Link {
+        name: "10 Hz, 300 ms",
+        rate_hz: 10.0,
+        latency_s: 0.3,
+        bursts: None,
+    },
+    Link {
+        name: "10 Hz, 300 ms, loss bursts",
+        rate_hz: 10.0,
+        latency_s: 0.3,
+        bursts: Some(7),
+    },
+];
+
+/// Who flies a MAV.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Pilot {
+    /// Its companion: the planner behind the safety filter.
+    Companion,
+    /// No filter (Land/RTL, a pilot, a failsafe): flies `velocity_enu_mps` from its start,
+    /// whatever is in the way; shares its state with `filtered = false`.
+    Unfiltered { velocity_enu_mps: [f64; 3] },
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Mav {
+    start: [f64; 3],
+    pilot: Pilot,
+    /// From this time its companion is dead and its states stop: the autopilot holds the last
+    /// reference's position.
+    silent_after_s: Option<f64>,
+}
+
+fn companions(starts: &[[f64; 3]]) -> Vec<Mav> {
+    starts
         .iter()
-        .map(|&p| Setpoint {
-            position_enu_m: p,
+        .map(|&start| Mav {
+            start,
+            pilot: Pilot::Companion,
+            silent_after_s: None,
+        })
+        .collect()
+}
+
+#[derive(Debug, Default)]
+struct Flight {
+    min_distance_m: f64,
+    /// Every intervention each MAV's filter reported, once.
+    interventions: Vec<Vec<Intervention>>,
+}
+
+/// Flies `mavs` for `duration_s`, the planner `desired(i, t, vehicles)` behind each companion's
+/// safety filter (20 Hz), the states shared over `link`.
+fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, &[Vehicle]) -> Setpoint) -> Flight {
+    let lim = limits();
+    let n = mavs.len();
+    let mut vehicles: Vec<Vehicle> = mavs.iter().map(|m| Vehicle { p: m.start, v: [0.0; 3] }).collect();
+    let mut filters: Vec<SafetyFilter> = (0..n).map(|_| SafetyFilter::new(lim)).collect();
+    let mut targets: Vec<Setpoint> = mavs
+        .iter()
+        .map(|m| Setpoint {
+            position_enu_m: m.start,
             velocity_enu_mps: [0.0; 3],
             yaw_ned_rad: 0.0,
         })
         .collect();
-    let mut min_d = f64::INFINITY;
-    let sim_dt = 0.01;
-    for step in 0..(duration_s / sim_dt).round() as usize {
-        let t = step as f64 * sim_dt;
+    // In flight on each link (receiver): (delivery time, sender, state); the latest delivered.
+    let mut in_flight: Vec<VecDeque<(f64, usize, Teammate)>> = vec![VecDeque::new(); n];
+    let mut latest: Vec<Vec<Option<Teammate>>> = vec![vec![None; n]; n];
+    let mut rng = ChaCha8Rng::seed_from_u64(link.bursts.unwrap_or(0));
+    let mut burst_until = vec![vec![f64::NEG_INFINITY; n]; n];
+    let share_every = (1.0 / (link.rate_hz * SIM_DT_S)).round() as usize;
+    let mut flight = Flight {
+        min_distance_m: f64::INFINITY,
+        interventions: vec![vec![]; n],
+    };
+    for step in 0..(duration_s / SIM_DT_S).round() as usize {
+        let t = step as f64 * SIM_DT_S;
         let now = Timestamp::from_secs_f64(100.0 + t);
+        let silent = |i: usize| mavs[i].silent_after_s.is_some_and(|s| t >= s);
+        if step % share_every == 0 {
+            for from in (0..n).filter(|&i| !silent(i)) {
+                let mate = Teammate {
+                    velocity_enu_mps: vehicles[from].v,
+                    filtered: mavs[from].pilot == Pilot::Companion,
+                    ..Teammate::hovering(vehicles[from].p, now)
+                };
+                for to in (0..n).filter(|&j| j != from) {
+                    if let Some(_seed) = link.bursts
+                        && t >= burst_until[from][to]
+                        && rng.random_bool(0.02)
+                    {
+                        burst_until[from][to] = t + rng.random_range(0.1..0.6);
+                    }
+                    if t < burst_until[from][to] {
+                        continue;
+                    }
+                    in_flight[to].push_back((t + link.latency_s, from, mate));
+                }
+            }
+        }
+        for to in 0..n {
+            while in_flight[to].front().is_some_and(|(at, _, _)| *at <= t + 1e-9) {
+                let (_, from, mate) = in_flight[to].pop_front().unwrap();
+                latest[to][from] = Some(mate);
+            }
+        }
         if step % 5 == 0 {
             for i in 0..n {
-                let mates: Vec<Teammate> = (0..n)
-                    .filter(|&j| j != i)
-                    .map(|j| Teammate {
-                        position_enu_m: vehicles[j].p,
-                        stamp: now,
-                    })
-                    .collect();
-                let out = filters[i].step(&SafetyInputs {
-                    now,
-                    desired: Some((desired(i, t, &vehicles), now)),
-                    vehicle_position_enu_m: vehicles[i].p,
-                    vehicle_velocity_enu_mps: vehicles[i].v,
-                    vehicle_yaw_ned_rad: 0.0,
-                    teammates: &mates,
-                });
-                if let Some(o) = out {
-                    targets[i] = o.setpoint;
+                match mavs[i].pilot {
+                    Pilot::Unfiltered { velocity_enu_mps: u } => {
+                        targets[i] = Setpoint {
+                            position_enu_m: [0, 1, 2].map(|a| mavs[i].start[a] + u[a] * t),
+                            velocity_enu_mps: u,
+                            yaw_ned_rad: 0.0,
+                        };
+                    }
+                    Pilot::Companion if silent(i) => targets[i].velocity_enu_mps = [0.0; 3],
+                    Pilot::Companion => {
+                        let mates: Vec<Teammate> = latest[i].iter().flatten().copied().collect();
+                        let out = filters[i].step(&SafetyInputs {
+                            now,
+                            desired: Some((desired(i, t, &vehicles), now)),
+                            vehicle_position_enu_m: vehicles[i].p,
+                            vehicle_velocity_enu_mps: vehicles[i].v,
+                            vehicle_yaw_ned_rad: 0.0,
+                            teammates: &mates,
+                        });
+                        if let Some(o) = out {
+                            targets[i] = o.setpoint;
+                            for w in o.interventions {
+                                if !flight.interventions[i].contains(&w) {
+                                    flight.interventions[i].push(w);
+                                }
+                            }
+                        }
+                    }
                 }
             }
         }
         for (v, sp) in vehicles.iter_mut().zip(&targets) {
-            v.step(sp, lim.max_acceleration_mps2, sim_dt);
+            v.step(sp, lim.max_acceleration_mps2, SIM_DT_S);
         }
         for i in 0..n {
             for j in i + 1..n {
-                min_d = min_d.min(dist(&vehicles[i].p, &vehicles[j].p));
+                flight.min_distance_m = flight.min_distance_m.min(dist(&vehicles[i].p, &vehicles[j].p));
             }
         }
     }
-    min_d
+    flight
 }
 
 /// A setpoint at `goal` with the full 5 m/s toward it from where the vehicle is.
@@ -98,50 +239,180 @@ fn charge(from: &[f64; 3], goal: &[f64; 3]) -> Setpoint {
     }
 }
 
-/// Two MAVs told to swap places through each other at full speed.
-#[test]
-fn head_on_mavs_keep_the_separation() {
-    let starts = [[-15.0, 0.0, 8.0], [15.0, 0.0, 8.0]];
-    let min_d = fly(&starts, 20.0, |i, _, v| charge(&v[i].p, &starts[1 - i]));
-    assert!(
-        min_d >= SEPARATION_M,
-        "head-on: vehicles {min_d:.2} m apart (limit {SEPARATION_M} m)"
-    );
+fn hold_at(p: &[f64; 3]) -> Setpoint {
+    Setpoint {
+        position_enu_m: *p,
+        velocity_enu_mps: [0.0; 3],
+        yaw_ned_rad: 0.0,
+    }
 }
 
-/// Eight MAVs on a ring told to fly to its centre, and random fleets told to fly at each other.
-#[test]
-fn converging_fleets_keep_the_separation() {
-    let ring: Vec<[f64; 3]> = (0..8)
+const HEAD_ON: [[f64; 3]; 2] = [[-15.0, 0.0, 8.0], [15.0, 0.0, 8.0]];
+
+fn ring() -> Vec<[f64; 3]> {
+    (0..8)
         .map(|k| {
             let b = k as f64 * std::f64::consts::TAU / 8.0;
             [12.0 * b.cos(), 12.0 * b.sin(), 8.0]
         })
-        .collect();
-    let min_d = fly(&ring, 20.0, |i, _, v| charge(&v[i].p, &[0.0, 0.0, 8.0]));
-    assert!(min_d >= SEPARATION_M, "ring to centre: vehicles {min_d:.2} m apart");
+        .collect()
+}
 
-    for seed in 0..10 {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let n = rng.random_range(2..7usize);
-        // Starts at least 4 m apart, 6–10 m up.
-        let mut starts: Vec<[f64; 3]> = vec![];
-        while starts.len() < n {
-            let p = [
-                rng.random_range(-15.0..15.0),
-                rng.random_range(-15.0..15.0),
-                rng.random_range(6.0..10.0),
-            ];
-            if starts.iter().all(|q| dist(&p, q) >= 4.0) {
-                starts.push(p);
-            }
+/// Random fleets of 2–6 MAVs, starts at least 4 m apart, 6–10 m up.
+fn pursuit_fleet(seed: u64) -> Vec<[f64; 3]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = rng.random_range(2..7usize);
+    let mut starts: Vec<[f64; 3]> = vec![];
+    while starts.len() < n {
+        let p = [
+            rng.random_range(-15.0..15.0),
+            rng.random_range(-15.0..15.0),
+            rng.random_range(6.0..10.0),
+        ];
+        if starts.iter().all(|q| dist(&p, q) >= 4.0) {
+            starts.push(p);
         }
+    }
+    starts
+}
+
+/// The cooperative scenarios on one link: (name, minimum distance).
+fn cooperative_scenarios(link: &Link) -> Vec<(String, f64)> {
+    let mut out = vec![];
+    let f = fly(&companions(&HEAD_ON), link, 20.0, |i, _, v| charge(&v[i].p, &HEAD_ON[1 - i]));
+    out.push(("head-on".to_string(), f.min_distance_m));
+    let f = fly(&companions(&ring()), link, 20.0, |i, _, v| charge(&v[i].p, &[0.0, 0.0, 8.0]));
+    out.push(("ring of 8 to the centre".to_string(), f.min_distance_m));
+    for seed in 0..10 {
+        let starts = pursuit_fleet(seed);
         // Each MAV chases another one's current position (a pursuit cycle).
-        let min_d = fly(&starts, 20.0, |i, _, v| charge(&v[i].p, &v[(i + 1) % v.len()].p));
-        assert!(
-            min_d >= SEPARATION_M,
-            "seed {seed}, {n} MAVs in pursuit: vehicles {min_d:.2} m apart"
-        );
+        let f = fly(&companions(&starts), link, 20.0, |i, _, v| {
+            charge(&v[i].p, &v[(i + 1) % v.len()].p)
+        });
+        out.push((format!("pursuit seed {seed} ({} MAVs)", starts.len()), f.min_distance_m));
+    }
+    for (name, d) in &out {
+        eprintln!("{} | {name} | {d:.3} m", link.name);
+    }
+    out
+}
+
+/// Two MAVs told to swap places through each other at full speed (ideal link).
+#[test]
+fn head_on_mavs_keep_the_separation() {
+    let f = fly(&companions(&HEAD_ON), &IDEAL, 20.0, |i, _, v| charge(&v[i].p, &HEAD_ON[1 - i]));
+    eprintln!("head-on, ideal link: {:.3} m", f.min_distance_m);
+    assert!(
+        f.min_distance_m >= IDEAL_M,
+        "head-on: vehicles {:.3} m apart (design point {IDEAL_M} m)",
+        f.min_distance_m
+    );
+}
+
+/// Eight MAVs on a ring told to fly to its centre, and random fleets told to fly at each other
+/// (ideal link).
+#[test]
+fn converging_fleets_keep_the_separation() {
+    for (name, d) in cooperative_scenarios(&IDEAL) {
+        assert!(d >= IDEAL_M, "{name}, ideal link: vehicles {d:.3} m apart (design point {IDEAL_M} m)");
+    }
+}
+
+/// The same fleets with the states at 10 Hz, 100–300 ms late, with loss bursts.
+#[test]
+fn degraded_links_keep_the_separation() {
+    for link in &DEGRADED {
+        for (name, d) in cooperative_scenarios(link) {
+            assert!(
+                d >= SEPARATION_M,
+                "{name}, {}: vehicles {d:.3} m apart (limit {SEPARATION_M} m)",
+                link.name
+            );
+        }
+    }
+}
+
+/// A teammate hovering in its slot goes silent (companion or link dead, the autopilot holding
+/// its last reference) while a neighbour is steered into that slot at full speed: the
+/// neighbour holds (reported) and never comes within the separation, on every link, whenever
+/// the silence starts (before the fix: forgotten after `teammate_stale_s` and flown through).
+#[test]
+fn a_silent_teammate_is_not_flown_into() {
+    let slot = [0.0, 0.0, 8.0];
+    for link in std::iter::once(&IDEAL).chain(&DEGRADED) {
+        for silent_after_s in [0.5, 1.0, 2.0, 3.0, 5.0] {
+            let mavs = [
+                Mav {
+                    start: slot,
+                    pilot: Pilot::Companion,
+                    silent_after_s: Some(silent_after_s),
+                },
+                Mav {
+                    start: [-15.0, 0.5, 8.0],
+                    pilot: Pilot::Companion,
+                    silent_after_s: None,
+                },
+            ];
+            let f = fly(&mavs, link, 20.0, |i, _, v| {
+                if i == 0 { hold_at(&slot) } else { charge(&v[i].p, &slot) }
+            });
+            eprintln!(
+                "{} | silent after {silent_after_s} s | {:.3} m",
+                link.name, f.min_distance_m
+            );
+            assert!(
+                f.min_distance_m >= SEPARATION_M,
+                "{}, silent after {silent_after_s} s: vehicles {:.3} m apart",
+                link.name,
+                f.min_distance_m
+            );
+            assert!(
+                f.interventions[1].contains(&Intervention::TeammateSilent),
+                "{}: the neighbour's filter did not report the silent teammate: {:?}",
+                link.name,
+                f.interventions[1]
+            );
+        }
+    }
+}
+
+/// A teammate without the filter (Land/RTL, a pilot, a failsafe) flies head-on at 2 m/s
+/// through a hovering MAV's position, straight or 1 m off its line; and through a MAV that is
+/// itself flying toward it. The filtered MAV takes the whole gap and backs away.
+#[test]
+fn an_unfiltered_intruder_is_avoided() {
+    let here = [0.0, 0.0, 8.0];
+    for link in std::iter::once(&IDEAL).chain(&DEGRADED) {
+        for (name, offset_m, toward) in [
+            ("straight, hovering", 0.0, false),
+            ("1 m off the line, hovering", 1.0, false),
+            ("straight, flying toward it", 0.0, true),
+        ] {
+            let mavs = [
+                Mav {
+                    start: here,
+                    pilot: Pilot::Companion,
+                    silent_after_s: None,
+                },
+                Mav {
+                    start: [-20.0, offset_m, 8.0],
+                    pilot: Pilot::Unfiltered {
+                        velocity_enu_mps: [2.0, 0.0, 0.0],
+                    },
+                    silent_after_s: None,
+                },
+            ];
+            let f = fly(&mavs, link, 14.0, |_, _, v| {
+                if toward { charge(&v[0].p, &[-30.0, 0.0, 8.0]) } else { hold_at(&here) }
+            });
+            eprintln!("{} | unfiltered intruder, {name} | {:.3} m", link.name, f.min_distance_m);
+            assert!(
+                f.min_distance_m >= SEPARATION_M,
+                "unfiltered intruder, {name}, {}: vehicles {:.3} m apart",
+                link.name,
+                f.min_distance_m
+            );
+        }
     }
 }
 

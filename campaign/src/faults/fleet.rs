@@ -188,10 +188,8 @@ impl Companion {
     pub fn on_teammate_state(&mut self, s: &VehicleState) {
         self.teammates.insert(
             s.mav,
-            Teammate {
-                position_enu_m: s.position_enu_m,
-                stamp: s.stamp,
-            },
+            // No teammate heartbeats here: counted as not filtering (the whole gap).
+            Teammate::from_shared(s, None),
         );
     }
 

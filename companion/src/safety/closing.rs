@@ -15,6 +15,7 @@
 use nalgebra::Vector3;
 
 use super::limits::Limits;
+use super::teammate::MateView;
 
 /// The autopilot's reaction to a new reference (its velocity loop's time constant and the
 /// link's latency), s.
@@ -40,33 +41,73 @@ pub fn max_closing_mps(budget_m: f64, brake_mps2: f64) -> f64 {
     brake_mps2 * (-REACTION_S + (REACTION_S * REACTION_S + 2.0 * b / brake_mps2).sqrt())
 }
 
-/// The reference (`p`, `v`) bounded against each teammate in `mates` (their positions), given
-/// the vehicle's measured `own_p`/`own_v`. Inputs finite; returns the bounded reference.
+/// Inside the (known) gap, the reference moves away from the teammate at least this fast per
+/// metre of intrusion, 1/s: a push-back speed, not only a position behind the vehicle (at the
+/// position loop's 1/s that alone retreats at 0.25 m/s at 3 m; an unfiltered teammate
+/// closing at 2 m/s then flies through).
+pub const AWAY_GAIN_PER_S: f64 = 2.0;
+
+/// The budget (m) this MAV may use toward one teammate, and the teammate's approach speed to
+/// add to this MAV's own closing speed (m/s), for the gap `gap_m` (above separation + margin).
+/// A cooperating teammate brakes within its half of the gap; when it already closes too
+/// fast for that half, the excess comes out of this MAV's half. Any other teammate is
+/// assumed to keep its velocity: this MAV takes the whole gap, in the teammate's frame.
+fn share(gap_m: f64, approach_mps: f64, cooperative: bool, brake: f64) -> (f64, f64) {
+    if cooperative {
+        let half = 0.5 * gap_m;
+        let excess = (stopping_m(approach_mps, brake) - half.max(0.0)).max(0.0);
+        (half - excess, 0.0)
+    } else {
+        (gap_m, approach_mps)
+    }
+}
+
+/// The reference (`p`, `v`) bounded against each teammate in `mates`, given the vehicle's
+/// measured `own_p`/`own_v`. Inputs finite; returns the bounded reference.
+///
+/// Per teammate the gap is counted from its extrapolated position, less separation,
+/// [`MARGIN_M`], its position uncertainty and how far it may have got since its state (its
+/// `unknown_m`). When only that last part makes the gap negative (a silent teammate's
+/// growing sphere), the reference may not close on it, but is not pushed away: a sphere
+/// growing at the speed limit cannot be outrun, and fleeing it would scatter the fleet. Inside
+/// the known gap, the reference moves away at [`AWAY_GAIN_PER_S`] per metre.
 pub fn limit(
     l: &Limits,
     own_p: &Vector3<f64>,
     own_v: &Vector3<f64>,
     p: &Vector3<f64>,
     v: &Vector3<f64>,
-    mates: &[Vector3<f64>],
+    mates: &[MateView],
 ) -> (Vector3<f64>, Vector3<f64>) {
     let brake = BRAKE_FRACTION * l.max_acceleration_mps2;
     let (mut p, mut v) = (*p, *v);
     for _ in 0..ROUNDS {
         let mut changed = false;
-        for t in mates {
+        for m in mates {
+            let t = &m.position_enu_m;
             let d = own_p - t;
             let dist = d.norm();
-            // Away from the teammate; straight up when on top of it (the push below separates).
+            // Away from the teammate; straight up when on top of it (the push separates).
             let away = if dist > 1e-9 { d / dist } else { Vector3::z() };
-            let budget = 0.5 * (dist - l.min_separation_m - MARGIN_M);
-            let c_max = max_closing_mps(budget, brake);
-            let closing = -v.dot(&away);
+            // Only an approach counts: a teammate flying away may turn round.
+            let approach = m.velocity_enu_mps.dot(&away).max(0.0);
+            let known_gap = dist - l.min_separation_m - MARGIN_M - m.sigma_m;
+            let (known, rel) = share(known_gap, approach, m.cooperative, brake);
+            let (budget, _) = share(known_gap - m.unknown_m, approach, m.cooperative, brake);
+            let budget = if budget >= 0.0 { budget } else { known.min(0.0) };
+            // Closing speeds relative to the teammate (its approach added when it does not
+            // brake for its own share).
+            let c_max = if budget >= 0.0 {
+                max_closing_mps(budget, brake)
+            } else {
+                -(AWAY_GAIN_PER_S * -budget).min(l.max_horizontal_speed_mps)
+            };
+            let closing = -v.dot(&away) + rel;
             if closing > c_max + 1e-12 {
                 v += away * (closing - c_max);
                 changed = true;
             }
-            let own_closing = -own_v.dot(&away);
+            let own_closing = -own_v.dot(&away) + rel;
             let lead_max = budget - stopping_m(closing.min(c_max).max(own_closing), brake);
             let lead = -(p - own_p).dot(&away);
             if lead > lead_max + 1e-12 {

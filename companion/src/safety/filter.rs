@@ -14,13 +14,7 @@ use nalgebra::Vector3;
 use super::Setpoint;
 use super::closing;
 use super::limits::Limits;
-
-/// A teammate's latest shared position.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Teammate {
-    pub position_enu_m: [f64; 3],
-    pub stamp: Timestamp,
-}
+use super::teammate::{MateView, Teammate};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Intervention {
@@ -42,6 +36,9 @@ pub enum Intervention {
     NonFinite,
     /// The reference restarted from the vehicle state (first step or after a pause).
     Restart,
+    /// A teammate last seen airborne has not been heard for longer than `teammate_stale_s`:
+    /// holding (its last known position is still avoided, with a growing margin).
+    TeammateSilent,
 }
 
 pub struct SafetyInputs<'a> {
@@ -158,6 +155,15 @@ impl SafetyFilter {
             }
             Some((sp, _)) => sp,
         };
+        let mates: Vec<MateView> = inp.teammates.iter().filter_map(|t| t.view(inp.now, &l)).collect();
+        // A silent teammate may be anywhere near where it was, and the planner (which spaces
+        // the formation from the teammates it hears) no longer accounts for it: hold.
+        let goal = if mates.iter().any(|m| m.silent) {
+            why.push(Intervention::TeammateSilent);
+            hold
+        } else {
+            goal
+        };
 
         let goal_p = Vector3::from(goal.position_enu_m);
         let target_p = l.clamp_position(&goal_p);
@@ -200,39 +206,30 @@ impl SafetyFilter {
             why.push(Intervention::Fence);
         }
 
-        let fresh: Vec<Vector3<f64>> = inp
-            .teammates
-            .iter()
-            .filter(|t| {
-                let age = inp.now.seconds_since(t.stamp);
-                (-l.teammate_stale_s..=l.teammate_stale_s).contains(&age)
-                    && t.position_enu_m.iter().all(|x| x.is_finite())
-            })
-            .map(|t| Vector3::from(t.position_enu_m))
-            .collect();
+        let mate_points: Vec<Vector3<f64>> = mates.iter().map(|m| m.position_enu_m).collect();
         let own_p = Vector3::from(inp.vehicle_position_enu_m);
         let own_v = Vector3::from(inp.vehicle_velocity_enu_mps);
         let own_known = own_p.iter().chain(own_v.iter()).all(|x| x.is_finite());
-        if l.min_separation_m > 0.0 && own_known && !fresh.is_empty() {
-            let (q, w) = closing::limit(&l, &own_p, &own_v, &p, &v, &fresh);
+        if l.min_separation_m > 0.0 && own_known && !mate_points.is_empty() {
+            let (q, w) = closing::limit(&l, &own_p, &own_v, &p, &v, &mates);
             if (q - p).norm() > 1e-9 || (w - v).norm() > 1e-9 {
                 why.push(Intervention::Separation);
             }
             p = l.clamp_position(&q);
             v = l.clamp_velocity(&w);
         }
-        if l.min_separation_m > 0.0 && !fresh.is_empty() && !separated(&p, &fresh, l.min_separation_m) {
+        if l.min_separation_m > 0.0 && !mate_points.is_empty() && !separated(&p, &mate_points, l.min_separation_m) {
             if !why.contains(&Intervention::Separation) {
                 why.push(Intervention::Separation);
             }
             let side = own_known.then_some(own_p);
-            let (q, resolved) = self.separate(&p, &prev_p, side.as_ref(), &fresh);
+            let (q, resolved) = self.separate(&p, &prev_p, side.as_ref(), &mate_points);
             if !resolved {
                 why.push(Intervention::SeparationUnresolved);
             }
             p = q;
             // Do not keep flying toward a teammate we were pushed away from.
-            for t in &fresh {
+            for t in &mate_points {
                 let away = p - t;
                 if away.norm() > 1e-9 {
                     let u = away.normalize();

@@ -6,8 +6,10 @@
 pub mod closing;
 mod filter;
 mod limits;
+mod teammate;
 
-pub use filter::{Intervention, SafeOutput, SafetyFilter, SafetyInputs, Teammate};
+pub use filter::{Intervention, SafeOutput, SafetyFilter, SafetyInputs};
+pub use teammate::{MateView, SIGMA_K, Teammate};
 pub use limits::{Fence, Limits};
 
 /// A position + velocity + yaw setpoint in the fleet frame.
