@@ -459,8 +459,10 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             _ = control.tick() => {
                 let t0 = Instant::now();
                 let obs = observe(&link);
+                let mates = lock(&teammates).clone();
                 let input = LoopInput {
-                    teammates: lock(&teammates).iter().map(|(_, t)| *t).collect(),
+                    left_formation: mates.iter().filter(|(_, t)| !t.airborne).map(|(m, _)| *m).collect(),
+                    teammates: mates.into_iter().map(|(_, t)| t).collect(),
                     team_plans: lock(&team_plans).values().cloned().collect(),
                     self_sigma_m: state_rx.borrow().as_ref().and_then(horizontal_sigma_m),
                 };

@@ -1137,3 +1137,53 @@ fn the_circle_grows_so_that_neighbouring_slots_are_apart() {
         "8 MAVs: {r8} m"
     );
 }
+
+/// (12) A teammate whose plan stops (link or companion lost) keeps its place: the circle keeps
+/// the fleet's size and the neighbours are not spaced into its slot (review s6, M1/m6); a
+/// teammate that left on purpose (`forget_teammate`) is spaced without.
+#[test]
+fn a_lost_plan_does_not_re_space_the_formation() {
+    let p = FormationMpcParams::default();
+    let r8 = p.formation_radius_m(8);
+    let on_circle = |b: f64| [r8 * b.cos(), r8 * b.sin(), 8.0];
+    let plan_of = |mav: u16, stamp: Timestamp| PlannedTrajectory {
+        mav: MavId(mav),
+        stamp,
+        dt_s: p.dt_s,
+        points: vec![TrajectoryPoint {
+            position_enu_m: on_circle((mav - 1) as f64 * TAU / 8.0),
+            velocity_enu_mps: [0.0; 3],
+        }],
+    };
+    let person = Body { p: [0.0; 3], v: [0.0; 3] };
+    let own = Body {
+        p: on_circle(0.0),
+        v: [0.0; 3],
+    };
+    let mut planner = MpcFormationPlanner::new(p, MavId(1)).unwrap();
+    let goal_of = |planner: &mut MpcFormationPlanner, now: Timestamp, mates: &[u16]| {
+        let plans: Vec<PlannedTrajectory> = mates.iter().map(|&m| plan_of(m, now)).collect();
+        planner.set_teammates(&plans, now);
+        let g = planner.plan(&inputs(&own, &person)).unwrap().goal;
+        (g.position_enu_m[0].hypot(g.position_enu_m[1]), g.bearing_rad)
+    };
+    let t0 = Timestamp::from_secs_f64(100.0);
+    let (r, b) = goal_of(&mut planner, t0, &[2, 3, 4, 5, 6, 7, 8]);
+    assert!((r - r8).abs() < 1e-9 && b.abs() < 1e-9, "full fleet: r {r} m, bearing {b} rad");
+    // MAV 2, the neighbour ahead (45°), falls silent: its plan goes stale, then is gone.
+    let t1 = t0.plus_secs(p.teammate_stale_s + 1.0);
+    let (r, b) = goal_of(&mut planner, t1, &[3, 4, 5, 6, 7, 8]);
+    assert_eq!(planner.formation_size(), 8);
+    assert!(
+        (r - r8).abs() < 1e-9 && b.abs() < 1e-6,
+        "MAV 2 silent: the slot moved to r {r} m (8 MAVs: {r8} m), bearing {b} rad (was 0)"
+    );
+    // MAV 2 landed (the daemon saw it disarmed): 7 MAVs re-space.
+    planner.forget_teammate(MavId(2));
+    assert_eq!(planner.formation_size(), 7);
+    let (r, b) = goal_of(&mut planner, t1.plus_secs(0.1), &[3, 4, 5, 6, 7, 8]);
+    assert!(
+        (r - p.formation_radius_m(7)).abs() < 1e-9 && b > 0.01,
+        "MAV 2 gone: r {r} m, bearing {b} rad (toward the free slot)"
+    );
+}

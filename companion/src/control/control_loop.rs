@@ -10,7 +10,8 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
 use aircap_protocol::{
-    AckResult, CommandKind, CommandTarget, FormationSettings, MavId, MissionState, OperatorCommand, PlannedTrajectory,
+    AckResult, Alert, CommandKind, CommandTarget, FormationSettings, MavId, MissionState, OperatorCommand,
+    PlannedTrajectory, Severity,
 };
 
 use crate::formation::MpcFormationPlanner;
@@ -31,6 +32,9 @@ pub struct LoopInput {
     pub team_plans: Vec<PlannedTrajectory>,
     /// This MAV's horizontal position uncertainty (1σ, m).
     pub self_sigma_m: Option<f64>,
+    /// Teammates that left the formation on purpose (landed, disarmed): the formation re-spaces
+    /// without them. A teammate whose plan merely stops keeps its place in the formation.
+    pub left_formation: Vec<MavId>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -58,6 +62,8 @@ pub struct ControlLoop {
     formation: Option<Arc<Mutex<MpcFormationPlanner>>>,
     seen: VecDeque<u64>,
     ticks: u64,
+    /// The safety layer holds for a silent teammate (alerted on the edges).
+    teammate_silent: bool,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -84,6 +90,7 @@ impl ControlLoop {
             formation,
             seen: VecDeque::new(),
             ticks: 0,
+            teammate_silent: false,
         }
     }
 
@@ -105,11 +112,14 @@ impl ControlLoop {
         if let Some(f) = &self.formation {
             let mut f = lock(f);
             f.set_teammates(&input.team_plans, obs.now);
+            for m in &input.left_formation {
+                f.forget_teammate(*m);
+            }
             if let Some(s) = input.self_sigma_m {
                 f.set_self_uncertainty(s);
             }
         }
-        let mission = self.mission.on_tick(obs);
+        let mut mission = self.mission.on_tick(obs);
         let desired = self.mission.desired_setpoint(obs);
         let status = self.mission.companion_status(obs);
         if !self.mission.wants_setpoints() {
@@ -141,6 +151,11 @@ impl ControlLoop {
             Some(o) => (Some(o.setpoint), o.interventions),
             None => (None, vec![]),
         };
+        let silent = interventions.contains(&Intervention::TeammateSilent);
+        if silent != self.teammate_silent {
+            self.teammate_silent = silent;
+            mission.push(MissionOutput::Alert(teammate_silent_alert(silent)));
+        }
         LoopOutput {
             mission,
             setpoint,
@@ -203,6 +218,24 @@ impl ControlLoop {
         obs: &Observation,
     ) -> Vec<MissionOutput> {
         self.mission.on_autopilot_result(req, result, obs)
+    }
+}
+
+/// The operator's alert when the safety layer starts / stops holding for a silent teammate.
+fn teammate_silent_alert(silent: bool) -> Alert {
+    if silent {
+        Alert {
+            severity: Severity::Warning,
+            code: "safety.teammate_silent".into(),
+            text: "holding: a teammate last seen airborne is silent (its last position is avoided with a growing margin)"
+                .into(),
+        }
+    } else {
+        Alert {
+            severity: Severity::Info,
+            code: "safety.teammate_heard".into(),
+            text: "every airborne teammate heard again: steering resumed".into(),
+        }
     }
 }
 

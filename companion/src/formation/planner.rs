@@ -73,6 +73,10 @@ pub struct MpcFormationPlanner {
     params: FormationMpcParams,
     own: MavId,
     teammates: Vec<TeammatePath>,
+    /// Every teammate heard in formation, with its latest planned position: a teammate whose
+    /// plan stops (link or companion lost) keeps its place, so the formation does not re-space
+    /// into its slot; only [`MpcFormationPlanner::forget_teammate`] removes it.
+    members: std::collections::BTreeMap<u16, [f64; 3]>,
     self_uncertainty_m: f64,
     last_plan: Option<FormationPlan>,
     last_error: Option<FormationError>,
@@ -111,6 +115,7 @@ impl MpcFormationPlanner {
             params,
             own,
             teammates: vec![],
+            members: Default::default(),
             self_uncertainty_m: 0.0,
             last_plan: None,
             last_error: None,
@@ -171,6 +176,22 @@ impl MpcFormationPlanner {
                 })
             })
             .collect();
+        for t in &self.teammates {
+            if let Some(p0) = t.positions_enu_m.first() {
+                self.members.insert(t.mav, *p0);
+            }
+        }
+    }
+
+    /// A teammate that left the formation on purpose (landed, disarmed): the formation
+    /// re-spaces without it.
+    pub fn forget_teammate(&mut self, mav: MavId) {
+        self.members.remove(&mav.0);
+    }
+
+    /// The formation's size: this MAV and every teammate heard in formation and not forgotten.
+    pub fn formation_size(&self) -> usize {
+        1 + self.members.len()
     }
 
     /// 1-σ horizontal self-localisation uncertainty (metres), e.g. from the CDT filter's
@@ -265,19 +286,22 @@ impl MpcFormationPlanner {
         let p = &self.params;
         let h = p.horizon_steps;
         let dt = p.dt_s;
-        let n_formation = 1 + self.teammates.len();
+        // Not 1 + the fresh plans: losing a plan must not re-space the circle into the silent
+        // teammate's slot (its neighbours would be steered at it).
+        let n_formation = self.formation_size();
         // Right above the person there is no bearing to keep: spread by id.
         let fallback_bearing = TAU * (self.own.0 as usize % n_formation) as f64 / n_formation as f64;
         let own_bearing = bearing_rad(&inp.person_position_enu_m, &inp.position_enu_m).unwrap_or(fallback_bearing);
+        // Fresh plans, and the last planned position of the teammates not heard any more.
         let teammate_bearings: Vec<(u16, f64)> = self
-            .teammates
+            .members
             .iter()
-            .filter_map(|t| {
-                Some((
-                    t.mav,
-                    bearing_rad(&inp.person_position_enu_m, t.positions_enu_m.first()?)?,
-                ))
+            .map(|(&mav, last)| {
+                let now = self.teammates.iter().find(|t| t.mav == mav).and_then(|t| t.positions_enu_m.first());
+                (mav, *now.unwrap_or(last))
             })
+            .filter(|(mav, _)| *mav != self.own.0)
+            .filter_map(|(mav, p)| Some((mav, bearing_rad(&inp.person_position_enu_m, &p)?)))
             .collect();
         // How far the slot may move round the circle per plan: no further than the horizon
         // can fly, and little enough that the straight line to it stays outside the keep-out
