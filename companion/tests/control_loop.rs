@@ -420,3 +420,65 @@ fn health_budgets_alert_on_their_edges() {
     assert!(a.iter().all(|a| a.code.ends_with("_ok")));
     assert!(!m.any_missed());
 }
+
+/// A teammate last seen airborne falls silent: the safety layer holds (its reference stops),
+/// the operator gets an alert on the edge, and another when it is heard again. A disarmed
+/// (landed) teammate's silence is no reason to hold.
+#[test]
+fn a_silent_teammate_holds_the_stream_and_alerts_the_operator() {
+    use aircap_companion::safety::{Intervention, Teammate};
+    let mut r = Rig::new(false);
+    r.airborne();
+    r.cmd(CommandKind::GoTo {
+        position_enu_m: [40.0, -8.0, 8.0],
+        yaw_deg: None,
+    });
+    let heard = r.obs.now;
+    let mate = Teammate::hovering([-20.0, 10.0, 8.0], heard);
+    let input = LoopInput {
+        teammates: vec![mate],
+        ..Default::default()
+    };
+    let alerts = |out: &aircap_companion::control::LoopOutput| -> Vec<String> {
+        out.mission
+            .iter()
+            .filter_map(|o| match o {
+                MissionOutput::Alert(a) => Some(a.code.clone()),
+                _ => None,
+            })
+            .collect()
+    };
+    let stale_s = settings().limits.teammate_stale_s;
+    let mut raised = 0;
+    let mut last_speed = f64::NAN;
+    for k in 0..120 {
+        let out = r.step(&input);
+        let age = r.obs.now.seconds_since(heard);
+        let silent = out.interventions.contains(&Intervention::TeammateSilent);
+        assert_eq!(silent, age > stale_s, "tick {k}, age {age} s: {:?}", out.interventions);
+        raised += alerts(&out).iter().filter(|c| *c == "safety.teammate_silent").count();
+        let v = out.setpoint.unwrap().velocity_enu_mps;
+        last_speed = v[0].hypot(v[1]);
+    }
+    assert_eq!(raised, 1, "one alert on the edge");
+    assert!(last_speed < 1e-9, "held: still moving at {last_speed} m/s");
+    // Heard again: steering resumes, with an alert saying so.
+    let fresh = LoopInput {
+        teammates: vec![Teammate::hovering(mate.position_enu_m, r.obs.now.plus_secs(0.05))],
+        ..Default::default()
+    };
+    let out = r.step(&fresh);
+    assert!(!out.interventions.contains(&Intervention::TeammateSilent));
+    assert_eq!(alerts(&out), vec!["safety.teammate_heard".to_string()]);
+    // A landed (disarmed) teammate's silence does not hold.
+    let landed = LoopInput {
+        teammates: vec![Teammate {
+            airborne: false,
+            filtered: false,
+            ..Teammate::hovering(mate.position_enu_m, heard)
+        }],
+        ..Default::default()
+    };
+    let out = r.step(&landed);
+    assert!(!out.interventions.contains(&Intervention::TeammateSilent), "{:?}", out.interventions);
+}

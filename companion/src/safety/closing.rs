@@ -3,14 +3,17 @@
 //! The autopilot flies the reference with a lag: it carries its own velocity, and its
 //! position loop turns a reference that leads it into extra speed. A reference kept 3 m from
 //! a teammate therefore does not keep the vehicle 3 m away (measured in closed loop: 0.37 m for
-//! 8 MAVs, head-on MAVs 0.01 m). So, per teammate, each MAV may use half of the gap above the
-//! minimum separation (the teammate, running the same filter, uses the other half): within
-//! that half it must be able to stop, from the larger of the reference's and the vehicle's own
-//! closing speed, after a reaction time, at a braking rate below the acceleration limit. That
-//! bounds the reference's closing velocity and how far the reference may lead the vehicle
-//! toward the teammate (a lead past the budget is pulled back, behind the vehicle if the
-//! vehicle already closes too fast, which makes the autopilot brake). The gap is counted from
-//! the separation plus [`MARGIN_M`].
+//! 8 MAVs, head-on MAVs 0.01 m). So, per teammate, each MAV may use a share of the gap above
+//! the minimum separation: half against a teammate that runs the same filter (it uses the other
+//! half; if it already closes too fast for its half, the excess comes out of ours), the whole
+//! gap against one that does not (taking off, landing, RTL, a failsafe, a pilot, a silent
+//! companion), whose approach speed then adds to ours (it is assumed to keep its velocity).
+//! Within its share the MAV must be able to stop, from the larger of the reference's and the
+//! vehicle's own closing speed, after a reaction time, at a braking rate below the
+//! acceleration limit. That bounds the reference's closing velocity and how far the reference
+//! may lead the vehicle toward the teammate (a lead past the budget is pulled back, behind the
+//! vehicle if the vehicle already closes too fast, which makes the autopilot brake). The gap is
+//! counted from the separation plus [`MARGIN_M`]; inside that, the reference moves away.
 
 use nalgebra::Vector3;
 
@@ -66,11 +69,12 @@ fn share(gap_m: f64, approach_mps: f64, cooperative: bool, brake: f64) -> (f64, 
 /// measured `own_p`/`own_v`. Inputs finite; returns the bounded reference.
 ///
 /// Per teammate the gap is counted from its extrapolated position, less separation,
-/// [`MARGIN_M`], its position uncertainty and how far it may have got since its state (its
-/// `unknown_m`). When only that last part makes the gap negative (a silent teammate's
-/// growing sphere), the reference may not close on it, but is not pushed away: a sphere
-/// growing at the speed limit cannot be outrun, and fleeing it would scatter the fleet. Inside
-/// the known gap, the reference moves away at [`AWAY_GAIN_PER_S`] per metre.
+/// [`MARGIN_M`], its position uncertainty (`sigma_m`) and how far it may have got since its
+/// state (`unknown_m`). When only those last two make the gap negative (a silent teammate's
+/// growing sphere, a poor fix), the reference may not close on it, but is not pushed away: a
+/// sphere growing at the speed limit cannot be outrun, and fleeing it would scatter the
+/// fleet. Inside separation + margin, the reference moves away at [`AWAY_GAIN_PER_S`] per
+/// metre.
 pub fn limit(
     l: &Limits,
     own_p: &Vector3<f64>,
@@ -91,9 +95,9 @@ pub fn limit(
             let away = if dist > 1e-9 { d / dist } else { Vector3::z() };
             // Only an approach counts: a teammate flying away may turn round.
             let approach = m.velocity_enu_mps.dot(&away).max(0.0);
-            let known_gap = dist - l.min_separation_m - MARGIN_M - m.sigma_m;
+            let known_gap = dist - l.min_separation_m - MARGIN_M;
             let (known, rel) = share(known_gap, approach, m.cooperative, brake);
-            let (budget, _) = share(known_gap - m.unknown_m, approach, m.cooperative, brake);
+            let (budget, _) = share(known_gap - m.sigma_m - m.unknown_m, approach, m.cooperative, brake);
             let budget = if budget >= 0.0 { budget } else { known.min(0.0) };
             // Closing speeds relative to the teammate (its approach added when it does not
             // brake for its own share).

@@ -13,15 +13,18 @@ use nalgebra::Vector3;
 
 use super::limits::Limits;
 
-/// The position error counted per σ of the teammate's reported position uncertainty.
-pub const SIGMA_K: f64 = 2.0;
+/// The position error counted per σ of the teammate's reported horizontal position
+/// uncertainty. One σ, not more: two receivers of the same kind see the same satellites and
+/// atmosphere, so their relative error is smaller than either's absolute σ, and the companion
+/// reports a pessimistic 2.5 m when the autopilot gives no accuracy.
+pub const SIGMA_K: f64 = 1.0;
 
 /// A teammate's latest shared state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Teammate {
     pub position_enu_m: [f64; 3],
     pub velocity_enu_mps: [f64; 3],
-    /// 1σ position uncertainty it reported (largest axis), m; 0 when unknown.
+    /// 1σ horizontal position uncertainty it reported (larger axis), m; 0 when unknown.
     pub position_sigma_m: f64,
     /// Time of the state (the teammate's autopilot estimate).
     pub stamp: Timestamp,
@@ -53,7 +56,7 @@ impl Teammate {
     /// and a mission that steers (not taking off or landing).
     pub fn from_shared(s: &VehicleState, mission: Option<MissionState>) -> Self {
         let c = &s.position_cov_m2;
-        let var = c[0][0].max(c[1][1]).max(c[2][2]);
+        let var = c[0][0].max(c[1][1]);
         let steering = matches!(
             mission,
             Some(MissionState::Following | MissionState::Holding | MissionState::Searching)
@@ -119,7 +122,8 @@ pub struct MateView {
     /// Extrapolated to now with its shared velocity.
     pub position_enu_m: Vector3<f64>,
     pub velocity_enu_mps: Vector3<f64>,
-    /// `SIGMA_K`·σ of its reported position, m.
+    /// `SIGMA_K`·σ of its reported position, m: like `unknown_m`, kept clear of but not
+    /// fled from.
     pub sigma_m: f64,
     /// How far it may be from the extrapolated point because of the state's age, m.
     pub unknown_m: f64,
