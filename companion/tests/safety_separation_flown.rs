@@ -133,7 +133,17 @@ struct Flight {
 fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, &[Vehicle]) -> Setpoint) -> Flight {
     let lim = limits();
     let n = mavs.len();
-    let mut vehicles: Vec<Vehicle> = mavs.iter().map(|m| Vehicle { p: m.start, v: [0.0; 3] }).collect();
+    // An unfiltered MAV is already at its speed (its reference is then one it can fly).
+    let mut vehicles: Vec<Vehicle> = mavs
+        .iter()
+        .map(|m| Vehicle {
+            p: m.start,
+            v: match m.pilot {
+                Pilot::Unfiltered { velocity_enu_mps } => velocity_enu_mps,
+                Pilot::Companion => [0.0; 3],
+            },
+        })
+        .collect();
     let mut filters: Vec<SafetyFilter> = (0..n).map(|_| SafetyFilter::new(lim)).collect();
     let mut targets: Vec<Setpoint> = mavs
         .iter()
@@ -376,18 +386,22 @@ fn a_silent_teammate_is_not_flown_into() {
     }
 }
 
-/// A teammate without the filter (Land/RTL, a pilot, a failsafe) flies head-on at 2 m/s
-/// through a hovering MAV's position, straight or 1 m off its line; and through a MAV that is
-/// itself flying toward it. The filtered MAV takes the whole gap and backs away.
+/// A teammate without the filter (Land/RTL, a pilot, a failsafe) flies head-on at 2 m/s (the
+/// review's case) and up to the speed limit through a hovering MAV's position, straight or
+/// 1 m off its line; and through a MAV that is itself flying toward it. The filtered MAV takes
+/// the whole gap and backs away (until the intruder is 20 m past its start).
 #[test]
 fn an_unfiltered_intruder_is_avoided() {
     let here = [0.0, 0.0, 8.0];
+    let cases = [
+        ("straight, hovering", 0.0, false),
+        ("1 m off the line, hovering", 1.0, false),
+        ("straight, flying toward it", 0.0, true),
+    ];
     for link in std::iter::once(&IDEAL).chain(&DEGRADED) {
-        for (name, offset_m, toward) in [
-            ("straight, hovering", 0.0, false),
-            ("1 m off the line, hovering", 1.0, false),
-            ("straight, flying toward it", 0.0, true),
-        ] {
+        for (speed_mps, (name, offset_m, toward)) in
+            [2.0, 3.5, 5.0].into_iter().flat_map(|s| cases.iter().map(move |c| (s, *c)))
+        {
             let mavs = [
                 Mav {
                     start: here,
@@ -397,18 +411,21 @@ fn an_unfiltered_intruder_is_avoided() {
                 Mav {
                     start: [-20.0, offset_m, 8.0],
                     pilot: Pilot::Unfiltered {
-                        velocity_enu_mps: [2.0, 0.0, 0.0],
+                        velocity_enu_mps: [speed_mps, 0.0, 0.0],
                     },
                     silent_after_s: None,
                 },
             ];
-            let f = fly(&mavs, link, 14.0, |_, _, v| {
+            let f = fly(&mavs, link, 40.0 / speed_mps + 2.0, |_, _, v| {
                 if toward { charge(&v[0].p, &[-30.0, 0.0, 8.0]) } else { hold_at(&here) }
             });
-            eprintln!("{} | unfiltered intruder, {name} | {:.3} m", link.name, f.min_distance_m);
+            eprintln!(
+                "{} | unfiltered intruder at {speed_mps} m/s, {name} | {:.3} m",
+                link.name, f.min_distance_m
+            );
             assert!(
                 f.min_distance_m >= SEPARATION_M,
-                "unfiltered intruder, {name}, {}: vehicles {:.3} m apart",
+                "unfiltered intruder at {speed_mps} m/s, {name}, {}: vehicles {:.3} m apart",
                 link.name,
                 f.min_distance_m
             );
