@@ -32,6 +32,9 @@ struct Run {
     person_noise_m: f64,
     params: FormationMpcParams,
     duration_s: f64,
+    /// (MAV index, time s): from then on that MAV's companion is dead: no plan, no state
+    /// shared, its autopilot holding the last reference's position.
+    silent: Option<(usize, f64)>,
 }
 
 #[derive(Debug, Default, Clone)]
@@ -46,6 +49,10 @@ struct Report {
     /// Between the safety layer's outputs (the references) and the teammates, for the data:
     /// the references can keep the separation while the vehicles, lagging them, do not.
     min_reference_separation_m: f64,
+    /// Control ticks at which some MAV's safety layer held for a silent teammate.
+    silent_holds: usize,
+    /// Each planner's formation size at the end.
+    formation_sizes: Vec<usize>,
 }
 
 fn limits() -> Limits {
@@ -125,6 +132,9 @@ fn run(r: &Run) -> Report {
         })
         .collect();
     let mut plans: Vec<Option<PlannedTrajectory>> = vec![None; n];
+    let is_silent = |i: usize, t: f64| r.silent.is_some_and(|(k, at)| k == i && t >= at);
+    // The states as last shared (a silent MAV's stop being refreshed).
+    let mut shared: Vec<Teammate> = vehicles.iter().map(|v| Teammate::hovering(v.p, Timestamp::ZERO)).collect();
     let noise = Normal::new(0.0, r.person_noise_m.max(1e-12)).unwrap();
     let vel_noise = Normal::new(0.0, 0.5 * r.person_noise_m.max(1e-12)).unwrap();
     let mut rep = Report {
@@ -145,7 +155,7 @@ fn run(r: &Run) -> Report {
         let (person_p, person_v) = person_at(t);
         if step % plan_every == 0 {
             let all: Vec<PlannedTrajectory> = plans.iter().flatten().cloned().collect();
-            for i in 0..n {
+            for i in (0..n).filter(|&i| !is_silent(i, t)) {
                 let est_p = [0, 1, 2].map(|a| person_p[a] + if a < 2 { noise.sample(&mut rng) } else { 0.0 });
                 let est_v = [0, 1, 2].map(|a| person_v[a] + if a < 2 { vel_noise.sample(&mut rng) } else { 0.0 });
                 planners[i].set_teammates(&all, now);
@@ -170,18 +180,27 @@ fn run(r: &Run) -> Report {
                 }
             }
             for i in 0..n {
-                plans[i] = planners[i].planned_trajectory(now);
+                plans[i] = if is_silent(i, t) {
+                    None
+                } else {
+                    planners[i].planned_trajectory(now)
+                };
             }
         }
         if step % control_every == 0 {
+            for j in (0..n).filter(|&j| !is_silent(j, t)) {
+                shared[j] = Teammate {
+                    velocity_enu_mps: vehicles[j].v,
+                    ..Teammate::hovering(vehicles[j].p, now)
+                };
+            }
+            let mut held = false;
             for i in 0..n {
-                let mates: Vec<Teammate> = (0..n)
-                    .filter(|&j| j != i)
-                    .map(|j| Teammate {
-                        velocity_enu_mps: vehicles[j].v,
-                        ..Teammate::hovering(vehicles[j].p, now)
-                    })
-                    .collect();
+                if is_silent(i, t) {
+                    targets[i].velocity_enu_mps = [0.0; 3];
+                    continue;
+                }
+                let mates: Vec<Teammate> = (0..n).filter(|&j| j != i).map(|j| shared[j]).collect();
                 let out = safety[i].step(&SafetyInputs {
                     now,
                     desired: setpoints[i].map(|s| (s, now)),
@@ -191,9 +210,11 @@ fn run(r: &Run) -> Report {
                     teammates: &mates,
                 });
                 if let Some(o) = out {
+                    held |= o.has(aircap_companion::safety::Intervention::TeammateSilent);
                     targets[i] = o.setpoint;
                 }
             }
+            rep.silent_holds += held as usize;
         }
         for (v, sp) in vehicles.iter_mut().zip(&targets) {
             v.step(sp, lim.max_acceleration_mps2, sim_dt);
@@ -248,6 +269,7 @@ fn run(r: &Run) -> Report {
     radius_errors.sort_by(f64::total_cmp);
     rep.median_radius_error_m = radius_errors[radius_errors.len() / 2];
     rep.max_radius_error_m = *radius_errors.last().unwrap();
+    rep.formation_sizes = planners.iter().map(|p| p.formation_size()).collect();
     rep
 }
 
@@ -345,6 +367,7 @@ fn base_run(mavs: usize, seed: u64) -> Run {
             ..FormationMpcParams::default()
         },
         duration_s: 60.0,
+        silent: None,
     }
 }
 
@@ -421,4 +444,32 @@ fn six_and_eight_mavs_keep_the_separation() {
         // here (with ±38 m: median 0.45 / 0.67 / 0.62 m for these runs).
         assert!(rep.median_radius_error_m < 3.0, "{mavs} MAVs seed {seed}: {rep:?}");
     }
+}
+
+/// One MAV of six falls silent in formation while the person walks (its companion dead, its
+/// autopilot hovering): the others keep its place in the formation (the circle keeps N = 6,
+/// nobody is spaced into its slot), their safety layers hold (the operator is alerted, see
+/// `control_loop`), and no vehicle comes within the separation.
+#[test]
+fn a_silent_mav_keeps_its_place_and_is_not_flown_into() {
+    let r = Run {
+        silent: Some((0, 15.0)),
+        duration_s: 30.0,
+        ..base_run(6, 1)
+    };
+    let rep = run(&r);
+    print("one silent", &r, &rep);
+    assert!(
+        rep.min_separation_m >= limits().min_separation_m,
+        "vehicles {:.2} m apart: {rep:?}",
+        rep.min_separation_m
+    );
+    assert_eq!(rep.formation_sizes, vec![6; 6], "{rep:?}");
+    // Held from `teammate_stale_s` after the silence to the end, at 20 Hz.
+    let expected = ((30.0 - 15.0 - limits().teammate_stale_s) * 20.0) as usize;
+    assert!(
+        rep.silent_holds + 2 >= expected,
+        "held {} of {expected} ticks: {rep:?}",
+        rep.silent_holds
+    );
 }
