@@ -214,7 +214,9 @@ pub struct LimitsConfig {
     pub max_vertical_speed_mps: f64,
     pub max_acceleration_mps2: f64,
     pub min_separation_m: f64,
-    /// Teammate states older than this are not used for separation.
+    /// A teammate last seen airborne whose state is older than this counts as silent: the
+    /// safety layer holds (its last position is still avoided, with a margin growing with the
+    /// age; a teammate is never dropped).
     #[serde(default = "default_teammate_stale_s")]
     pub teammate_stale_s: f64,
     /// A plan (desired setpoint) older than this is replaced by holding.
@@ -223,7 +225,7 @@ pub struct LimitsConfig {
 }
 
 fn default_teammate_stale_s() -> f64 {
-    2.0
+    0.5
 }
 fn default_plan_stale_s() -> f64 {
     1.0

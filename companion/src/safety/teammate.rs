@@ -132,3 +132,80 @@ pub struct MateView {
     /// Airborne and not heard for longer than `teammate_stale_s`.
     pub silent: bool,
 }
+
+#[cfg(test)]
+mod tests {
+    use aircap_protocol::fixtures::vehicle_state;
+    use aircap_protocol::MavId;
+    use aircap_protocol::frames::Quat;
+
+    use super::*;
+    use crate::safety::Fence;
+
+    fn limits() -> Limits {
+        Limits {
+            fence: Fence::Cylinder { radius_m: 40.0 },
+            min_altitude_m: 2.0,
+            max_altitude_m: 20.0,
+            max_horizontal_speed_mps: 5.0,
+            max_vertical_speed_mps: 1.0,
+            max_acceleration_mps2: 3.0,
+            min_separation_m: 3.0,
+            teammate_stale_s: 0.5,
+            plan_stale_s: 1.0,
+        }
+    }
+
+    #[test]
+    fn filtering_needs_armed_guided_and_a_steering_mission() {
+        let t0 = Timestamp::from_secs_f64(10.0);
+        let mut s = vehicle_state(MavId(2), t0, [1.0, 2.0, 8.0], Quat::IDENTITY);
+        s.velocity_enu_mps = [1.0, 0.0, 0.0];
+        let t = Teammate::from_shared(&s, Some(MissionState::Following));
+        assert!(t.filtered && t.airborne);
+        assert_eq!(t.velocity_enu_mps, [1.0, 0.0, 0.0]);
+        assert!((t.position_sigma_m - 0.5).abs() < 1e-12, "horizontal σ: {}", t.position_sigma_m);
+        for m in [None, Some(MissionState::TakingOff), Some(MissionState::Landing), Some(MissionState::PilotControl)] {
+            assert!(!Teammate::from_shared(&s, m).filtered, "{m:?}");
+        }
+        for mode in [FlightMode::Land, FlightMode::Rtl, FlightMode::Loiter, FlightMode::Auto] {
+            s.autopilot.mode = mode;
+            assert!(!Teammate::from_shared(&s, Some(MissionState::Following)).filtered, "{mode:?}");
+        }
+        s.autopilot.mode = FlightMode::Guided;
+        s.autopilot.armed = false;
+        let t = Teammate::from_shared(&s, Some(MissionState::Following));
+        assert!(!t.filtered && !t.airborne);
+    }
+
+    #[test]
+    fn an_old_state_is_extrapolated_and_grows_never_dropped() {
+        let l = limits();
+        let t0 = Timestamp::from_secs_f64(10.0);
+        let t = Teammate {
+            velocity_enu_mps: [2.0, 0.0, 0.0],
+            ..Teammate::hovering([0.0, 0.0, 8.0], t0)
+        };
+        let v = t.view(t0.plus_secs(0.3), &l).unwrap();
+        assert!((v.position_enu_m - Vector3::new(0.6, 0.0, 8.0)).norm() < 1e-9);
+        // Bounded acceleration since the stamp: ½·3·0.3².
+        assert!((v.unknown_m - 0.135).abs() < 1e-9, "{}", v.unknown_m);
+        assert!(v.cooperative && !v.silent);
+        // Silent for 10 s: still there, not cooperating, its sphere bounded by the speeds.
+        let v = t.view(t0.plus_secs(10.0), &l).unwrap();
+        assert!(v.silent && !v.cooperative);
+        let reach = 5.0f64.hypot(1.0) + 2.0;
+        assert!((v.unknown_m - reach * 10.0).abs() < 1e-9, "{}", v.unknown_m);
+        // Landed: stays put, no growth, no hold.
+        let landed = Teammate {
+            airborne: false,
+            filtered: false,
+            ..t
+        };
+        let v = landed.view(t0.plus_secs(10.0), &l).unwrap();
+        assert!(!v.silent && v.unknown_m == 0.0 && v.position_enu_m == Vector3::new(0.0, 0.0, 8.0));
+        // Not finite: not usable.
+        let bad = Teammate::hovering([f64::NAN, 0.0, 8.0], t0);
+        assert!(bad.view(t0, &l).is_none());
+    }
+}
