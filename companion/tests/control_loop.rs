@@ -480,5 +480,9 @@ fn a_silent_teammate_holds_the_stream_and_alerts_the_operator() {
         ..Default::default()
     };
     let out = r.step(&landed);
-    assert!(!out.interventions.contains(&Intervention::TeammateSilent), "{:?}", out.interventions);
+    assert!(
+        !out.interventions.contains(&Intervention::TeammateSilent),
+        "{:?}",
+        out.interventions
+    );
 }

@@ -134,7 +134,10 @@ fn run(r: &Run) -> Report {
     let mut plans: Vec<Option<PlannedTrajectory>> = vec![None; n];
     let is_silent = |i: usize, t: f64| r.silent.is_some_and(|(k, at)| k == i && t >= at);
     // The states as last shared (a silent MAV's stop being refreshed).
-    let mut shared: Vec<Teammate> = vehicles.iter().map(|v| Teammate::hovering(v.p, Timestamp::ZERO)).collect();
+    let mut shared: Vec<Teammate> = vehicles
+        .iter()
+        .map(|v| Teammate::hovering(v.p, Timestamp::ZERO))
+        .collect();
     let noise = Normal::new(0.0, r.person_noise_m.max(1e-12)).unwrap();
     let vel_noise = Normal::new(0.0, 0.5 * r.person_noise_m.max(1e-12)).unwrap();
     let mut rep = Report {

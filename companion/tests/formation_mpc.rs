@@ -1155,7 +1155,10 @@ fn a_lost_plan_does_not_re_space_the_formation() {
             velocity_enu_mps: [0.0; 3],
         }],
     };
-    let person = Body { p: [0.0; 3], v: [0.0; 3] };
+    let person = Body {
+        p: [0.0; 3],
+        v: [0.0; 3],
+    };
     let own = Body {
         p: on_circle(0.0),
         v: [0.0; 3],
@@ -1169,7 +1172,10 @@ fn a_lost_plan_does_not_re_space_the_formation() {
     };
     let t0 = Timestamp::from_secs_f64(100.0);
     let (r, b) = goal_of(&mut planner, t0, &[2, 3, 4, 5, 6, 7, 8]);
-    assert!((r - r8).abs() < 1e-9 && b.abs() < 1e-9, "full fleet: r {r} m, bearing {b} rad");
+    assert!(
+        (r - r8).abs() < 1e-9 && b.abs() < 1e-9,
+        "full fleet: r {r} m, bearing {b} rad"
+    );
     // MAV 2, the neighbour ahead (45°), falls silent: its plan goes stale, then is gone.
     let t1 = t0.plus_secs(p.teammate_stale_s + 1.0);
     let (r, b) = goal_of(&mut planner, t1, &[3, 4, 5, 6, 7, 8]);

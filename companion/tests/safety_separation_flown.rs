@@ -289,9 +289,13 @@ fn pursuit_fleet(seed: u64) -> Vec<[f64; 3]> {
 /// The cooperative scenarios on one link: (name, minimum distance).
 fn cooperative_scenarios(link: &Link) -> Vec<(String, f64)> {
     let mut out = vec![];
-    let f = fly(&companions(&HEAD_ON), link, 20.0, |i, _, v| charge(&v[i].p, &HEAD_ON[1 - i]));
+    let f = fly(&companions(&HEAD_ON), link, 20.0, |i, _, v| {
+        charge(&v[i].p, &HEAD_ON[1 - i])
+    });
     out.push(("head-on".to_string(), f.min_distance_m));
-    let f = fly(&companions(&ring()), link, 20.0, |i, _, v| charge(&v[i].p, &[0.0, 0.0, 8.0]));
+    let f = fly(&companions(&ring()), link, 20.0, |i, _, v| {
+        charge(&v[i].p, &[0.0, 0.0, 8.0])
+    });
     out.push(("ring of 8 to the centre".to_string(), f.min_distance_m));
     for seed in 0..10 {
         let starts = pursuit_fleet(seed);
@@ -310,7 +314,9 @@ fn cooperative_scenarios(link: &Link) -> Vec<(String, f64)> {
 /// Two MAVs told to swap places through each other at full speed (ideal link).
 #[test]
 fn head_on_mavs_keep_the_separation() {
-    let f = fly(&companions(&HEAD_ON), &IDEAL, 20.0, |i, _, v| charge(&v[i].p, &HEAD_ON[1 - i]));
+    let f = fly(&companions(&HEAD_ON), &IDEAL, 20.0, |i, _, v| {
+        charge(&v[i].p, &HEAD_ON[1 - i])
+    });
     eprintln!("head-on, ideal link: {:.3} m", f.min_distance_m);
     assert!(
         f.min_distance_m >= IDEAL_M,
@@ -324,7 +330,10 @@ fn head_on_mavs_keep_the_separation() {
 #[test]
 fn converging_fleets_keep_the_separation() {
     for (name, d) in cooperative_scenarios(&IDEAL) {
-        assert!(d >= IDEAL_M, "{name}, ideal link: vehicles {d:.3} m apart (design point {IDEAL_M} m)");
+        assert!(
+            d >= IDEAL_M,
+            "{name}, ideal link: vehicles {d:.3} m apart (design point {IDEAL_M} m)"
+        );
     }
 }
 
@@ -399,8 +408,9 @@ fn an_unfiltered_intruder_is_avoided() {
         ("straight, flying toward it", 0.0, true),
     ];
     for link in std::iter::once(&IDEAL).chain(&DEGRADED) {
-        for (speed_mps, (name, offset_m, toward)) in
-            [2.0, 3.5, 5.0].into_iter().flat_map(|s| cases.iter().map(move |c| (s, *c)))
+        for (speed_mps, (name, offset_m, toward)) in [2.0, 3.5, 5.0]
+            .into_iter()
+            .flat_map(|s| cases.iter().map(move |c| (s, *c)))
         {
             let mavs = [
                 Mav {
@@ -417,7 +427,11 @@ fn an_unfiltered_intruder_is_avoided() {
                 },
             ];
             let f = fly(&mavs, link, 40.0 / speed_mps + 2.0, |_, _, v| {
-                if toward { charge(&v[0].p, &[-30.0, 0.0, 8.0]) } else { hold_at(&here) }
+                if toward {
+                    charge(&v[0].p, &[-30.0, 0.0, 8.0])
+                } else {
+                    hold_at(&here)
+                }
             });
             eprintln!(
                 "{} | unfiltered intruder at {speed_mps} m/s, {name} | {:.3} m",

@@ -227,8 +227,9 @@ fn teammate_silent_alert(silent: bool) -> Alert {
         Alert {
             severity: Severity::Warning,
             code: "safety.teammate_silent".into(),
-            text: "holding: a teammate last seen airborne is silent (its last position is avoided with a growing margin)"
-                .into(),
+            text:
+                "holding: a teammate last seen airborne is silent (its last position is avoided with a growing margin)"
+                    .into(),
         }
     } else {
         Alert {

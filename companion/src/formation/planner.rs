@@ -297,7 +297,11 @@ impl MpcFormationPlanner {
             .members
             .iter()
             .map(|(&mav, last)| {
-                let now = self.teammates.iter().find(|t| t.mav == mav).and_then(|t| t.positions_enu_m.first());
+                let now = self
+                    .teammates
+                    .iter()
+                    .find(|t| t.mav == mav)
+                    .and_then(|t| t.positions_enu_m.first());
                 (mav, *now.unwrap_or(last))
             })
             .filter(|(mav, _)| *mav != self.own.0)

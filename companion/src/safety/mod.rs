@@ -9,8 +9,8 @@ mod limits;
 mod teammate;
 
 pub use filter::{Intervention, SafeOutput, SafetyFilter, SafetyInputs};
-pub use teammate::{MateView, SIGMA_K, Teammate};
 pub use limits::{Fence, Limits};
+pub use teammate::{MateView, SIGMA_K, Teammate};
 
 /// A position + velocity + yaw setpoint in the fleet frame.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -78,7 +78,11 @@ impl Teammate {
             return None;
         }
         let u = Vector3::from(self.velocity_enu_mps);
-        let u = if u.iter().all(|x| x.is_finite()) { u } else { Vector3::zeros() };
+        let u = if u.iter().all(|x| x.is_finite()) {
+            u
+        } else {
+            Vector3::zeros()
+        };
         let age_s = now.seconds_since(self.stamp);
         // A state from the future is a clock skew: as uncertain as one that old.
         let age_s = if age_s.is_finite() { age_s.abs() } else { f64::INFINITY };
@@ -135,8 +139,8 @@ pub struct MateView {
 
 #[cfg(test)]
 mod tests {
-    use aircap_protocol::fixtures::vehicle_state;
     use aircap_protocol::MavId;
+    use aircap_protocol::fixtures::vehicle_state;
     use aircap_protocol::frames::Quat;
 
     use super::*;
@@ -164,13 +168,25 @@ mod tests {
         let t = Teammate::from_shared(&s, Some(MissionState::Following));
         assert!(t.filtered && t.airborne);
         assert_eq!(t.velocity_enu_mps, [1.0, 0.0, 0.0]);
-        assert!((t.position_sigma_m - 0.5).abs() < 1e-12, "horizontal σ: {}", t.position_sigma_m);
-        for m in [None, Some(MissionState::TakingOff), Some(MissionState::Landing), Some(MissionState::PilotControl)] {
+        assert!(
+            (t.position_sigma_m - 0.5).abs() < 1e-12,
+            "horizontal σ: {}",
+            t.position_sigma_m
+        );
+        for m in [
+            None,
+            Some(MissionState::TakingOff),
+            Some(MissionState::Landing),
+            Some(MissionState::PilotControl),
+        ] {
             assert!(!Teammate::from_shared(&s, m).filtered, "{m:?}");
         }
         for mode in [FlightMode::Land, FlightMode::Rtl, FlightMode::Loiter, FlightMode::Auto] {
             s.autopilot.mode = mode;
-            assert!(!Teammate::from_shared(&s, Some(MissionState::Following)).filtered, "{mode:?}");
+            assert!(
+                !Teammate::from_shared(&s, Some(MissionState::Following)).filtered,
+                "{mode:?}"
+            );
         }
         s.autopilot.mode = FlightMode::Guided;
         s.autopilot.armed = false;
