@@ -121,6 +121,8 @@ impl Alerts {
 }
 
 type SharedRecorder = Arc<Mutex<Option<Recorder>>>;
+/// Each teammate's mission state from its latest heartbeat.
+type MateMissions = Vec<(MavId, Option<MissionState>)>;
 
 /// Run the daemon until SIGINT/SIGTERM.
 ///
@@ -154,7 +156,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let watch: Arc<Mutex<LinkWatch>> = Arc::new(Mutex::new(LinkWatch::new()));
     let teammates: Arc<Mutex<Vec<(MavId, Teammate)>>> = Arc::new(Mutex::new(Vec::new()));
     // Each teammate's mission state from its heartbeat: whether it steers through its filter.
-    let mate_missions: Arc<Mutex<Vec<(MavId, Option<MissionState>)>>> = Arc::new(Mutex::new(Vec::new()));
+    let mate_missions: Arc<Mutex<MateMissions>> = Arc::new(Mutex::new(Vec::new()));
     let person: Arc<Mutex<Option<PersonEstimate>>> = Arc::new(Mutex::new(None));
     // Commands pass the signature/replay gate (docs/security.md) before reaching the mission;
     // only an accepted command counts as the ground station being heard.
