@@ -124,6 +124,8 @@ fn companions(starts: &[[f64; 3]]) -> Vec<Mav> {
 #[derive(Debug, Default)]
 struct Flight {
     min_distance_m: f64,
+    /// The closest pair at the end.
+    final_distance_m: f64,
     /// Every intervention each MAV's filter reported, once.
     interventions: Vec<Vec<Intervention>>,
 }
@@ -161,6 +163,7 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
     let share_every = (1.0 / (link.rate_hz * SIM_DT_S)).round() as usize;
     let mut flight = Flight {
         min_distance_m: f64::INFINITY,
+        final_distance_m: f64::INFINITY,
         interventions: vec![vec![]; n],
     };
     for step in 0..(duration_s / SIM_DT_S).round() as usize {
@@ -230,9 +233,12 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
         for (v, sp) in vehicles.iter_mut().zip(&targets) {
             v.step(sp, lim.max_acceleration_mps2, SIM_DT_S);
         }
+        flight.final_distance_m = f64::INFINITY;
         for i in 0..n {
             for j in i + 1..n {
-                flight.min_distance_m = flight.min_distance_m.min(dist(&vehicles[i].p, &vehicles[j].p));
+                let d = dist(&vehicles[i].p, &vehicles[j].p);
+                flight.min_distance_m = flight.min_distance_m.min(d);
+                flight.final_distance_m = flight.final_distance_m.min(d);
             }
         }
     }
@@ -444,6 +450,39 @@ fn an_unfiltered_intruder_is_avoided() {
                 f.min_distance_m
             );
         }
+    }
+}
+
+/// MAVs that find themselves inside the separation (a position jump, a teammate appearing
+/// close) are pushed out at a speed, not only by a reference behind them: two cooperating MAVs
+/// 2 m apart, and a MAV 2 m from an unfiltered hovering teammate, are ≥ 3 m apart within 1 s
+/// (4.10 / 3.49 m; without `AWAY_GAIN_PER_S`: 3.01 / 2.80 m) with no planner asking for it
+/// (each planner holds its own start), and stay so.
+#[test]
+fn mavs_inside_the_separation_are_pushed_out() {
+    let starts = [[0.0, 0.0, 8.0], [2.0, 0.0, 8.0]];
+    for (name, unfiltered) in [
+        ("two cooperating MAVs", false),
+        ("an unfiltered hovering teammate", true),
+    ] {
+        let mut mavs = companions(&starts);
+        if unfiltered {
+            mavs[1].pilot = Pilot::Unfiltered {
+                velocity_enu_mps: [0.0; 3],
+            };
+        }
+        let soon = fly(&mavs, &IDEAL, 1.0, |i, _, _| hold_at(&starts[i]));
+        let later = fly(&mavs, &IDEAL, 10.0, |i, _, _| hold_at(&starts[i]));
+        eprintln!(
+            "inside, {name}: {:.3} m after 1 s, {:.3} m after 10 s",
+            soon.final_distance_m, later.final_distance_m
+        );
+        assert!(
+            soon.final_distance_m >= SEPARATION_M && later.final_distance_m >= SEPARATION_M,
+            "{name}: {:.3} m after 1 s, {:.3} m after 10 s",
+            soon.final_distance_m,
+            later.final_distance_m
+        );
     }
 }
 
