@@ -65,8 +65,53 @@ fn share(gap_m: f64, approach_mps: f64, cooperative: bool, brake: f64) -> (f64, 
     }
 }
 
+/// One teammate's bound, from the vehicle's position (not from the reference).
+struct Bound {
+    /// Unit vector from the teammate to the vehicle.
+    away: Vector3<f64>,
+    /// This MAV's budget, m (negative: inside separation + margin).
+    budget_m: f64,
+    /// The largest closing speed allowed, relative to the teammate, m/s (negative: move away).
+    c_max_mps: f64,
+    /// The teammate's approach speed added to this MAV's own closing speed, m/s.
+    rel_mps: f64,
+}
+
+fn bound(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Bound {
+    let brake = BRAKE_FRACTION * l.max_acceleration_mps2;
+    let d = own_p - m.position_enu_m;
+    let dist = d.norm();
+    // Away from the teammate; straight up when on top of it (the push separates).
+    let away = if dist > 1e-9 { d / dist } else { Vector3::z() };
+    // Only an approach counts: a teammate flying away may turn round.
+    let approach = m.velocity_enu_mps.dot(&away).max(0.0);
+    let known_gap = dist - l.min_separation_m - MARGIN_M;
+    let (known, rel_mps) = share(known_gap, approach, m.cooperative, brake);
+    let (budget, _) = share(known_gap - m.sigma_m - m.unknown_m, approach, m.cooperative, brake);
+    let budget_m = if budget >= 0.0 { budget } else { known.min(0.0) };
+    let c_max_mps = if budget_m >= 0.0 {
+        max_closing_mps(budget_m, brake)
+    } else {
+        -(AWAY_GAIN_PER_S * -budget_m).min(l.max_horizontal_speed_mps)
+    };
+    Bound {
+        away,
+        budget_m,
+        c_max_mps,
+        rel_mps,
+    }
+}
+
+/// How far the reference `p` may lead the vehicle toward the teammate, given the reference's
+/// relative closing speed `closing`.
+fn lead_max_m(l: &Limits, b: &Bound, own_v: &Vector3<f64>, closing: f64) -> f64 {
+    let own_closing = -own_v.dot(&b.away) + b.rel_mps;
+    b.budget_m - stopping_m(closing.min(b.c_max_mps).max(own_closing), BRAKE_FRACTION * l.max_acceleration_mps2)
+}
+
 /// The reference (`p`, `v`) bounded against each teammate in `mates`, given the vehicle's
-/// measured `own_p`/`own_v`. Inputs finite; returns the bounded reference.
+/// measured `own_p`/`own_v`. Inputs finite; returns the bounded reference, within the speed
+/// limits.
 ///
 /// Per teammate the gap is counted from its extrapolated position, less separation,
 /// [`MARGIN_M`], its position uncertainty (`sigma_m`) and how far it may have got since its
@@ -74,7 +119,9 @@ fn share(gap_m: f64, approach_mps: f64, cooperative: bool, brake: f64) -> (f64, 
 /// growing sphere, a poor fix), the reference may not close on it, but is not pushed away: a
 /// sphere growing at the speed limit cannot be outrun, and fleeing it would scatter the
 /// fleet. Inside separation + margin, the reference moves away at [`AWAY_GAIN_PER_S`] per
-/// metre.
+/// metre. Each pass re-applies the speed limits (the vertical one is tighter: added away
+/// velocity can be cut there, review s6 m4), and a last scaling toward zero velocity (inside
+/// the convex speed set) meets every closing bound the passes did not.
 pub fn limit(
     l: &Limits,
     own_p: &Vector3<f64>,
@@ -83,39 +130,22 @@ pub fn limit(
     v: &Vector3<f64>,
     mates: &[MateView],
 ) -> (Vector3<f64>, Vector3<f64>) {
-    let brake = BRAKE_FRACTION * l.max_acceleration_mps2;
-    let (mut p, mut v) = (*p, *v);
+    let bounds: Vec<Bound> = mates.iter().map(|m| bound(l, own_p, m)).collect();
+    let (mut p, mut v) = (*p, l.clamp_velocity(v));
     for _ in 0..ROUNDS {
         let mut changed = false;
-        for m in mates {
-            let t = &m.position_enu_m;
-            let d = own_p - t;
-            let dist = d.norm();
-            // Away from the teammate; straight up when on top of it (the push separates).
-            let away = if dist > 1e-9 { d / dist } else { Vector3::z() };
-            // Only an approach counts: a teammate flying away may turn round.
-            let approach = m.velocity_enu_mps.dot(&away).max(0.0);
-            let known_gap = dist - l.min_separation_m - MARGIN_M;
-            let (known, rel) = share(known_gap, approach, m.cooperative, brake);
-            let (budget, _) = share(known_gap - m.sigma_m - m.unknown_m, approach, m.cooperative, brake);
-            let budget = if budget >= 0.0 { budget } else { known.min(0.0) };
+        for b in &bounds {
             // Closing speeds relative to the teammate (its approach added when it does not
             // brake for its own share).
-            let c_max = if budget >= 0.0 {
-                max_closing_mps(budget, brake)
-            } else {
-                -(AWAY_GAIN_PER_S * -budget).min(l.max_horizontal_speed_mps)
-            };
-            let closing = -v.dot(&away) + rel;
-            if closing > c_max + 1e-12 {
-                v += away * (closing - c_max);
+            let closing = -v.dot(&b.away) + b.rel_mps;
+            if closing > b.c_max_mps + 1e-12 {
+                v = l.clamp_velocity(&(v + b.away * (closing - b.c_max_mps)));
                 changed = true;
             }
-            let own_closing = -own_v.dot(&away) + rel;
-            let lead_max = budget - stopping_m(closing.min(c_max).max(own_closing), brake);
-            let lead = -(p - own_p).dot(&away);
+            let lead_max = lead_max_m(l, b, own_v, closing);
+            let lead = -(p - own_p).dot(&b.away);
             if lead > lead_max + 1e-12 {
-                p += away * (lead - lead_max);
+                p += b.away * (lead - lead_max);
                 changed = true;
             }
         }
@@ -123,5 +153,71 @@ pub fn limit(
             break;
         }
     }
-    (p, v)
+    // Whatever closing the speed clamp left: scale it away (no closing beyond the bound, or at
+    // all where the bound asks to move away and the limits do not allow it).
+    let mut scale: f64 = 1.0;
+    for b in &bounds {
+        let own_closing = -v.dot(&b.away);
+        let allowed = b.c_max_mps.max(0.0) - b.rel_mps;
+        if own_closing > 1e-12 && own_closing > allowed && allowed >= 0.0 {
+            scale = scale.min(allowed / own_closing);
+        }
+    }
+    (p, v * scale)
+}
+
+/// The reference pulled back along what the fence and the altitude band leave of each
+/// teammate's away direction (their outward `normals` at `p` removed), where a clamp undid the
+/// lead bound of [`limit`] (review s6 m3: a pull-back out of the fence or below the floor was
+/// clamped straight back toward the teammate).
+pub fn slide_back(
+    l: &Limits,
+    own_p: &Vector3<f64>,
+    own_v: &Vector3<f64>,
+    p: &Vector3<f64>,
+    v: &Vector3<f64>,
+    mates: &[MateView],
+    normals: &[Vector3<f64>],
+) -> Vector3<f64> {
+    let mut p = *p;
+    for m in mates {
+        let b = bound(l, own_p, m);
+        let closing = -v.dot(&b.away) + b.rel_mps;
+        let excess = -(p - own_p).dot(&b.away) - lead_max_m(l, &b, own_v, closing);
+        if excess <= 1e-9 {
+            continue;
+        }
+        let mut dir = b.away;
+        for n in normals {
+            let out = dir.dot(n);
+            if out > 0.0 {
+                dir -= n * out;
+            }
+        }
+        let along = dir.dot(&b.away);
+        if along > 1e-6 {
+            p += dir * (excess / along);
+        }
+    }
+    p
+}
+
+/// Whether the reference (`p`, `v`) keeps every teammate's bound: no closing beyond it
+/// (beyond zero where it asks to move away faster than the limits allow) and no lead past it.
+/// For the caller's check after its own clamps (fence, altitude, speed), which can undo
+/// [`limit`] (review s6 m3/m4).
+pub fn holds(
+    l: &Limits,
+    own_p: &Vector3<f64>,
+    own_v: &Vector3<f64>,
+    p: &Vector3<f64>,
+    v: &Vector3<f64>,
+    mates: &[MateView],
+) -> bool {
+    mates.iter().all(|m| {
+        let b = bound(l, own_p, m);
+        let closing = -v.dot(&b.away) + b.rel_mps;
+        let lead = -(p - own_p).dot(&b.away);
+        closing <= b.c_max_mps.max(0.0) + 1e-6 && lead <= lead_max_m(l, &b, own_v, closing) + 1e-6
+    })
 }

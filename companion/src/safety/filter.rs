@@ -217,6 +217,15 @@ impl SafetyFilter {
             }
             p = l.clamp_position(&q);
             v = l.clamp_velocity(&w);
+            // The fence or the altitude band may have moved the pulled-back reference back
+            // toward a teammate (review s6 m3): pull back along them, else say so.
+            if !closing::holds(&l, &own_p, &own_v, &p, &v, &mates) {
+                let normals = l.outward_normals(&p);
+                p = l.clamp_position(&closing::slide_back(&l, &own_p, &own_v, &p, &v, &mates, &normals));
+                if !closing::holds(&l, &own_p, &own_v, &p, &v, &mates) {
+                    why.push(Intervention::SeparationUnresolved);
+                }
+            }
         }
         if l.min_separation_m > 0.0 && !mate_points.is_empty() && !separated(&p, &mate_points, l.min_separation_m) {
             if !why.contains(&Intervention::Separation) {
