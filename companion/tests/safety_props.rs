@@ -255,3 +255,48 @@ fn a_stale_plan_holds() {
     assert!(out.has(Intervention::StalePlan));
     assert_eq!(out.setpoint.position_enu_m, [0.0, 0.0, 8.0]);
 }
+
+/// Review s6 m4: a teammate 45° below, the vehicle flying at it horizontally at 5 m/s. The
+/// away velocity the closing bound adds is mostly vertical, and the 1 m/s vertical limit used
+/// to cut it afterwards (leaving 1.5 m/s of closing where 0.93 m/s was allowed). Now the
+/// reference's closing speed stays within the bound, and its velocity within the limits.
+#[test]
+fn the_closing_bound_survives_the_speed_limits() {
+    use aircap_companion::safety::closing::{BRAKE_FRACTION, MARGIN_M, max_closing_mps};
+    let l = limits(Fence::Cylinder { radius_m: 40.0 }, 2.0, 18.0, 5.0, 1.0, 3.0, 3.0);
+    let mut f = SafetyFilter::new(l);
+    let now = Timestamp::from_secs_f64(10.0);
+    let own = Vector3::new(0.0, 0.0, 10.0);
+    let d = 5.0;
+    let mate = own + Vector3::new(-1.0, 0.0, -1.0) * (d / 2f64.sqrt());
+    let out = f
+        .step(&SafetyInputs {
+            now,
+            desired: Some((
+                Setpoint {
+                    position_enu_m: [-30.0, 0.0, 10.0],
+                    velocity_enu_mps: [-5.0, 0.0, 0.0],
+                    yaw_ned_rad: 0.0,
+                },
+                now,
+            )),
+            vehicle_position_enu_m: own.into(),
+            vehicle_velocity_enu_mps: [-5.0, 0.0, 0.0],
+            vehicle_yaw_ned_rad: 0.0,
+            teammates: &[Teammate::hovering(mate.into(), now)],
+        })
+        .unwrap();
+    let v = Vector3::from(out.setpoint.velocity_enu_mps);
+    let away = (own - mate).normalize();
+    let closing = -v.dot(&away);
+    let c_max = max_closing_mps(0.5 * (d - 3.0 - MARGIN_M), BRAKE_FRACTION * 3.0);
+    assert!(out.has(Intervention::Separation));
+    assert!(
+        closing <= c_max + 1e-9,
+        "closing {closing} m/s > bound {c_max} m/s (v {v:?})"
+    );
+    assert!(
+        Vector2::new(v.x, v.y).norm() <= 5.0 + 1e-9 && v.z.abs() <= 1.0 + 1e-9,
+        "{v:?}"
+    );
+}

@@ -486,6 +486,50 @@ fn mavs_inside_the_separation_are_pushed_out() {
     }
 }
 
+/// At the geofence (review s6 m3): a MAV hovering 2 m inside the 40 m fence, an unfiltered
+/// teammate flying at it from inside at 2 m/s, 1–3 m off the line: the pull-back slides along
+/// the fence instead of being clamped back toward the teammate. Straight on the line the MAV
+/// is pinned (nowhere to go inside the fence): the filter reports `ClosingUnresolved`.
+#[test]
+fn at_the_fence_the_pull_back_slides_along_it() {
+    let here = [38.0, 0.0, 8.0];
+    for offset_m in [0.0, 1.0, 3.0] {
+        let mavs = [
+            Mav {
+                start: here,
+                pilot: Pilot::Companion,
+                silent_after_s: None,
+            },
+            Mav {
+                start: [20.0, offset_m, 8.0],
+                pilot: Pilot::Unfiltered {
+                    velocity_enu_mps: [2.0, 0.0, 0.0],
+                },
+                silent_after_s: None,
+            },
+        ];
+        let f = fly(&mavs, &IDEAL, 14.0, |_, _, _| hold_at(&here));
+        let unresolved = f.interventions[0].contains(&Intervention::ClosingUnresolved);
+        eprintln!(
+            "fence edge, intruder {offset_m} m off the line | {:.3} m | unresolved reported: {unresolved}",
+            f.min_distance_m
+        );
+        if offset_m == 0.0 {
+            assert!(
+                unresolved,
+                "pinned at the fence and not reported: {:?}",
+                f.interventions[0]
+            );
+        } else {
+            assert!(
+                f.min_distance_m >= SEPARATION_M,
+                "intruder {offset_m} m off the line: vehicles {:.3} m apart",
+                f.min_distance_m
+            );
+        }
+    }
+}
+
 /// The closing-speed bound is the inverse of the stopping distance it is built on.
 #[test]
 fn closing_speed_stops_within_its_budget() {

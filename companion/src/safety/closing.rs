@@ -29,6 +29,9 @@ pub const BRAKE_FRACTION: f64 = 0.5;
 /// Aim this far outside the minimum separation: what the autopilot's overshoot may still eat
 /// (measured with the budget at exactly the separation: 2.96 m for 8 converging MAVs).
 pub const MARGIN_M: f64 = 0.5;
+/// The least share of a teammate's away direction (cos² of the angle) that the fence must
+/// leave for [`slide_back`] to pull back along it.
+const SLIDE_MIN: f64 = 0.5;
 /// Passes over the teammates (each pass bounds one teammate at a time).
 const ROUNDS: usize = 4;
 
@@ -106,7 +109,11 @@ fn bound(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Bound {
 /// relative closing speed `closing`.
 fn lead_max_m(l: &Limits, b: &Bound, own_v: &Vector3<f64>, closing: f64) -> f64 {
     let own_closing = -own_v.dot(&b.away) + b.rel_mps;
-    b.budget_m - stopping_m(closing.min(b.c_max_mps).max(own_closing), BRAKE_FRACTION * l.max_acceleration_mps2)
+    b.budget_m
+        - stopping_m(
+            closing.min(b.c_max_mps).max(own_closing),
+            BRAKE_FRACTION * l.max_acceleration_mps2,
+        )
 }
 
 /// The reference (`p`, `v`) bounded against each teammate in `mates`, given the vehicle's
@@ -194,8 +201,11 @@ pub fn slide_back(
                 dir -= n * out;
             }
         }
+        // Only where the fence leaves a real part of the direction: sliding nearly at right
+        // angles to it would throw the reference far along the fence (measured: a MAV pinned
+        // at the fence then met an intruder at 1.3 m instead of 3.0 m).
         let along = dir.dot(&b.away);
-        if along > 1e-6 {
+        if along >= SLIDE_MIN {
             p += dir * (excess / along);
         }
     }

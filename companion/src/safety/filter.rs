@@ -28,6 +28,10 @@ pub enum Intervention {
     Separation,
     /// No point nearby satisfies both the fence and the separation: the least bad was kept.
     SeparationUnresolved,
+    /// The fence, the altitude band or the speed limits left the reference closing on or
+    /// leading toward a teammate beyond its stopping bound (`closing.rs`): the vehicle is
+    /// pinned there (review s6 m3).
+    ClosingUnresolved,
     /// The plan was older than the stale-plan limit: holding.
     StalePlan,
     /// No plan: holding.
@@ -223,7 +227,7 @@ impl SafetyFilter {
                 let normals = l.outward_normals(&p);
                 p = l.clamp_position(&closing::slide_back(&l, &own_p, &own_v, &p, &v, &mates, &normals));
                 if !closing::holds(&l, &own_p, &own_v, &p, &v, &mates) {
-                    why.push(Intervention::SeparationUnresolved);
+                    why.push(Intervention::ClosingUnresolved);
                 }
             }
         }
