@@ -126,6 +126,8 @@ struct Flight {
     min_distance_m: f64,
     /// The closest pair at the end.
     final_distance_m: f64,
+    /// Where the vehicles are at the end.
+    final_positions_enu_m: Vec<[f64; 3]>,
     /// Every intervention each MAV's filter reported, once.
     interventions: Vec<Vec<Intervention>>,
 }
@@ -164,6 +166,7 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
     let mut flight = Flight {
         min_distance_m: f64::INFINITY,
         final_distance_m: f64::INFINITY,
+        final_positions_enu_m: vec![],
         interventions: vec![vec![]; n],
     };
     for step in 0..(duration_s / SIM_DT_S).round() as usize {
@@ -242,6 +245,7 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
             }
         }
     }
+    flight.final_positions_enu_m = vehicles.iter().map(|v| v.p).collect();
     flight
 }
 
@@ -525,6 +529,49 @@ fn at_the_fence_the_pull_back_slides_along_it() {
                 f.min_distance_m >= SEPARATION_M,
                 "intruder {offset_m} m off the line: vehicles {:.3} m apart",
                 f.min_distance_m
+            );
+        }
+    }
+}
+
+/// Liveness (review s6 m6): MAVs told to swap places through each other do not stop face to
+/// face for good: each turns part of what the closing bound takes off to its right, so they
+/// pass, keep the separation and reach their goals — two head-on, two crossing at right angles
+/// through the same point, on the ideal and the worst link (before: stopped 3.5 m apart, 16.75 m
+/// short of the goal). Four across a square's diagonals still lock up (docs/formation.md).
+#[test]
+fn mavs_with_crossing_goals_pass_each_other() {
+    let cross = [[-15.0, 0.0, 8.0], [0.0, -15.0, 8.0]];
+    for link in [&IDEAL, &DEGRADED[3]] {
+        for (name, starts, goals) in [
+            ("two head-on", HEAD_ON.to_vec(), vec![HEAD_ON[1], HEAD_ON[0]]),
+            (
+                "two at right angles",
+                cross.to_vec(),
+                vec![[15.0, 0.0, 8.0], [0.0, 15.0, 8.0]],
+            ),
+        ] {
+            let f = fly(&companions(&starts), link, 30.0, |i, _, _| hold_at(&goals[i]));
+            let worst = f
+                .final_positions_enu_m
+                .iter()
+                .zip(&goals)
+                .map(|(p, g)| dist(p, g))
+                .fold(0.0, f64::max);
+            eprintln!(
+                "{} | crossing, {name} | {:.3} m | farthest from its goal after 30 s {worst:.2} m",
+                link.name, f.min_distance_m
+            );
+            assert!(
+                f.min_distance_m >= SEPARATION_M,
+                "{name}, {}: {:.3} m",
+                link.name,
+                f.min_distance_m
+            );
+            assert!(
+                worst < 0.5,
+                "{name}, {}: a MAV is {worst:.2} m from its goal after 30 s",
+                link.name
             );
         }
     }

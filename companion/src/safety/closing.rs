@@ -32,6 +32,8 @@ pub const MARGIN_M: f64 = 0.5;
 /// The least share of a teammate's away direction (cos² of the angle) that the fence must
 /// leave for [`slide_back`] to pull back along it.
 const SLIDE_MIN: f64 = 0.5;
+/// The share of the closing speed the bound takes off that is turned to the right instead.
+pub const TIE_BREAK_FRACTION: f64 = 0.5;
 /// Passes over the teammates (each pass bounds one teammate at a time).
 const ROUNDS: usize = 4;
 
@@ -78,6 +80,8 @@ struct Bound {
     c_max_mps: f64,
     /// The teammate's approach speed added to this MAV's own closing speed, m/s.
     rel_mps: f64,
+    /// It runs this filter (and so the same tie-break).
+    cooperative: bool,
 }
 
 fn bound(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Bound {
@@ -102,6 +106,7 @@ fn bound(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Bound {
         budget_m,
         c_max_mps,
         rel_mps,
+        cooperative: m.cooperative,
     }
 }
 
@@ -146,7 +151,19 @@ pub fn limit(
             // brake for its own share).
             let closing = -v.dot(&b.away) + b.rel_mps;
             if closing > b.c_max_mps + 1e-12 {
-                v = l.clamp_velocity(&(v + b.away * (closing - b.c_max_mps)));
+                let cut = closing - b.c_max_mps;
+                // Liveness (review s6 m6): against a teammate running this same rule, part of
+                // what the bound takes off the closing goes to the right of the line to it
+                // (seen from this MAV), so that two MAVs stopped face to face pass each other
+                // instead of waiting for good; tangential, so it does not close on it. Not
+                // against an unfiltered one: which side it passes is its own.
+                let right = Vector3::new(-b.away.y, b.away.x, 0.0);
+                let right = if b.cooperative && right.norm() > 1e-9 {
+                    right.normalize()
+                } else {
+                    Vector3::zeros()
+                };
+                v = l.clamp_velocity(&(v + b.away * cut + right * (TIE_BREAK_FRACTION * cut)));
                 changed = true;
             }
             let lead_max = lead_max_m(l, b, own_v, closing);
