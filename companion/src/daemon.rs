@@ -121,6 +121,8 @@ impl Alerts {
 }
 
 type SharedRecorder = Arc<Mutex<Option<Recorder>>>;
+/// Each teammate's mission state from its latest heartbeat.
+type MateMissions = Vec<(MavId, Option<MissionState>)>;
 
 /// Run the daemon until SIGINT/SIGTERM.
 ///
@@ -153,6 +155,8 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let inbox_ready = Arc::new(Notify::new());
     let watch: Arc<Mutex<LinkWatch>> = Arc::new(Mutex::new(LinkWatch::new()));
     let teammates: Arc<Mutex<Vec<(MavId, Teammate)>>> = Arc::new(Mutex::new(Vec::new()));
+    // Each teammate's mission state from its heartbeat: whether it steers through its filter.
+    let mate_missions: Arc<Mutex<MateMissions>> = Arc::new(Mutex::new(Vec::new()));
     let person: Arc<Mutex<Option<PersonEstimate>>> = Arc::new(Mutex::new(None));
     // Commands pass the signature/replay gate (docs/security.md) before reaching the mission;
     // only an accepted command counts as the ground station being heard.
@@ -175,6 +179,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     {
         let mut sub = TypedSubscriber::<VehicleState>::new(&session, keys.every_node(Topic::State)).await?;
         let (watch, mates, keys2) = (watch.clone(), teammates.clone(), keys.clone());
+        let missions = mate_missions.clone();
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 let Some((Node::Mav(id), _)) = keys2.parse(&r.key) else {
@@ -184,10 +189,9 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     continue;
                 }
                 lock(&watch).on_teammate(wall_now());
-                let t = Teammate {
-                    position_enu_m: r.msg.position_enu_m,
-                    stamp: r.msg.stamp,
-                };
+                // Velocity, uncertainty, armed and mode all count (safety/teammate.rs).
+                let mission = lock(&missions).iter().find(|(m, _)| *m == id).and_then(|(_, s)| *s);
+                let t = Teammate::from_shared(&r.msg, mission);
                 let mut g = lock(&mates);
                 match g.iter_mut().find(|(m, _)| *m == id) {
                     Some(e) => e.1 = t,
@@ -198,12 +202,19 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     }
     {
         let mut sub = TypedSubscriber::<Heartbeat>::new(&session, keys.every_node(Topic::Heartbeat)).await?;
-        let (watch, keys2) = (watch.clone(), keys.clone());
+        let (watch, keys2, missions) = (watch.clone(), keys.clone(), mate_missions.clone());
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 match keys2.parse(&r.key) {
                     Some((Node::GroundStation, _)) => lock(&watch).on_ground(wall_now()),
-                    Some((Node::Mav(id), _)) if id != mav => lock(&watch).on_teammate(wall_now()),
+                    Some((Node::Mav(id), _)) if id != mav => {
+                        lock(&watch).on_teammate(wall_now());
+                        let mut g = lock(&missions);
+                        match g.iter_mut().find(|(m, _)| *m == id) {
+                            Some(e) => e.1 = r.msg.mission,
+                            None => g.push((id, r.msg.mission)),
+                        }
+                    }
                     _ => {}
                 }
             }
@@ -450,8 +461,10 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             _ = control.tick() => {
                 let t0 = Instant::now();
                 let obs = observe(&link);
+                let mates = lock(&teammates).clone();
                 let input = LoopInput {
-                    teammates: lock(&teammates).iter().map(|(_, t)| *t).collect(),
+                    left_formation: mates.iter().filter(|(_, t)| !t.airborne).map(|(m, _)| *m).collect(),
+                    teammates: mates.into_iter().map(|(_, t)| t).collect(),
                     team_plans: lock(&team_plans).values().cloned().collect(),
                     self_sigma_m: state_rx.borrow().as_ref().and_then(horizontal_sigma_m),
                 };

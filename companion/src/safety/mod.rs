@@ -6,9 +6,11 @@
 pub mod closing;
 mod filter;
 mod limits;
+mod teammate;
 
-pub use filter::{Intervention, SafeOutput, SafetyFilter, SafetyInputs, Teammate};
+pub use filter::{Intervention, SafeOutput, SafetyFilter, SafetyInputs};
 pub use limits::{Fence, Limits};
+pub use teammate::{MateView, SIGMA_K, Teammate};
 
 /// A position + velocity + yaw setpoint in the fleet frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
