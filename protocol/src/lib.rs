@@ -7,6 +7,7 @@ pub mod auth;
 pub mod camera;
 pub mod codec;
 pub mod fixtures;
+pub mod foxglove;
 pub mod frames;
 pub mod geodesy;
 pub mod keys;

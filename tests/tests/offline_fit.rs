@@ -140,6 +140,7 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
         "report.md",
         "motion.bvh",
         "motion.glb",
+        "result.mcap",
         "fit.npz",
         "fit.json",
         "summary.json",
@@ -162,9 +163,37 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
     let glb = khronos_validate_gltf(&out.join("motion.glb")).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(glb["info"]["animationCount"], 1, "{glb}");
     assert_eq!(glb["info"]["hasSkins"], true, "{glb}");
+    let fit_json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
+    // The Foxglove result, read by the Python mcap package: a skeleton and a camera transform
+    // message per fitted frame, on the recordings' clock.
+    let o = Command::new("python3")
+        .arg(workspace_root().join("scripts/read_mcap.py"))
+        .arg(out.join("result.mcap"))
+        .arg("--json")
+        .output()
+        .expect("python3 (scripts/setup.sh)");
+    assert!(
+        o.status.success(),
+        "read_mcap.py: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let rm: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    // serde_json writes a non-finite cost as null: those frames are not drawn.
+    let fitted = fit_json["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|fr| fr["cost"].is_number())
+        .count() as f64;
+    assert_eq!(rm["topics"]["/fit/skeleton"]["schema"], "foxglove.SceneUpdate", "{rm}");
+    assert_eq!(f(&rm["topics"]["/fit/skeleton"], &["count"]), fitted, "{rm}");
+    assert_eq!(f(&rm["topics"]["/tf"], &["count"]), fitted, "{rm}");
+    assert!(
+        f(&rm["topics"]["/fit/skeleton"], &["first_ns"]) > 1.0e18,
+        "UNIX nanoseconds: {rm}"
+    );
     // Times are seconds since the session's start (not since 1970: calibrations are latched
     // at log time 0 and must not start the session).
-    let fit_json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
     let t_first = f(&fit_json["frames"][0], &["time_s"]);
     assert!((0.0..120.0).contains(&t_first), "first fitted frame at {t_first} s");
     // Every MAV's images made it into the recordings and the fit.

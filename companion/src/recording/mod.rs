@@ -18,7 +18,8 @@
 pub mod commit_file;
 mod encoder;
 pub mod recover;
-pub mod schemas;
+/// The channel schemas and Foxglove bodies, shared with the readers (`aircap_protocol::foxglove`).
+pub use aircap_protocol::foxglove as schemas;
 pub mod status;
 mod writer;
 

@@ -377,6 +377,9 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         std::fs::write(&glb_path, glb).map_err(|e| OfflineError::output(&glb_path, e))?;
         Some(stats)
     };
+    // Foxglove: the skeleton and the refined cameras in the recordings' frame and clock.
+    let result_mcap =
+        super::result_mcap::write_result_mcap(&job.out.join("result.mcap"), &out_frames, model.parents(), &intrinsics)?;
     write_json(
         &json,
         &serde_json::json!({
@@ -393,6 +396,12 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
             "frames": out_frames,
             // The BVH's own frames as joint positions (body-model frame, metres), to check any
             // BVH reader's forward kinematics against.
+            "result_mcap": {
+                "file": "result.mcap",
+                "skeleton_messages": result_mcap.skeleton_messages,
+                "transform_messages": result_mcap.transform_messages,
+                "calibration_messages": result_mcap.calibration_messages,
+            },
             "glb": glb_stats.as_ref().map(|g| serde_json::json!({
                 "file": "motion.glb",
                 "vertices": g.vertices,

@@ -27,6 +27,7 @@ pub mod progress_lines;
 pub mod range;
 pub mod reference;
 pub mod report;
+pub mod result_mcap;
 pub mod session;
 pub mod step2;
 pub mod step3;

@@ -432,9 +432,10 @@ impl Report {
         let _ = writeln!(s, "  {:.1} s; report {}", self.total_s, out.join("report.md").display());
         let _ = writeln!(
             s,
-            "  BVH {}, glTF {}, data {}",
+            "  BVH {}, glTF {}, Foxglove {}, data {}",
             out.join("motion.bvh").display(),
             out.join("motion.glb").display(),
+            out.join("result.mcap").display(),
             out.join("fit.npz").display()
         );
         s
@@ -541,6 +542,7 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
         "fit.json",
         "motion.bvh",
         "motion.glb",
+        "result.mcap",
         "error-over-time.png",
         "root-error.png",
     ] {

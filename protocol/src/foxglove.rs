@@ -1,4 +1,6 @@
-//! Channel schemas and the Foxglove message bodies (JSON encoding).
+//! The recordings' channel schemas and the Foxglove message bodies (JSON encoding): the
+//! contract between the recorder (companion) and every reader (the offline job, its result
+//! MCAP, Foxglove itself), so it lives here, once.
 //!
 //! Foxglove schemas follow https://github.com/foxglove/schemas (JSON Schema flavour; bytes
 //! as base64 strings). `aircap.<Type>` channels carry the protocol struct of that name
@@ -7,9 +9,9 @@
 
 use std::borrow::Cow;
 
-use aircap_protocol::Timestamp;
-use aircap_protocol::camera::Intrinsics;
-use aircap_protocol::frames::Quat;
+use crate::Timestamp;
+use crate::camera::Intrinsics;
+use crate::frames::Quat;
 use base64::Engine;
 use serde::Serialize;
 
@@ -53,6 +55,46 @@ pub const POSE_IN_FRAME: Schema = fox!(
 );
 
 /// The schema of a protocol struct recorded as JSON.
+// The subsets of foxglove.SceneUpdate / foxglove.FrameTransforms the offline job's result
+// MCAP writes (skeleton lines and joint spheres, camera frames); Foxglove matches schemas by
+// name, the JSON Schema documents the fields.
+const FOX_TIME: &str = r#"{"type":"object","title":"time","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}}"#;
+const FOX_POSE: &str = r#"{"type":"object","title":"foxglove.Pose","properties":{"position":{"type":"object","title":"foxglove.Vector3","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"orientation":{"type":"object","title":"foxglove.Quaternion","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}"#;
+
+pub fn scene_update_schema() -> Schema {
+    let color = r#"{"type":"object","title":"foxglove.Color","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}"#;
+    let point = r#"{"type":"object","title":"foxglove.Point3","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
+    let line = format!(
+        r#"{{"type":"object","title":"foxglove.LinePrimitive","properties":{{"type":{{"type":"integer","description":"0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"}},"pose":{FOX_POSE},"thickness":{{"type":"number"}},"scale_invariant":{{"type":"boolean"}},"points":{{"type":"array","items":{point}}},"color":{color},"colors":{{"type":"array","items":{color}}},"indices":{{"type":"array","items":{{"type":"integer"}}}}}}}}"#
+    );
+    let sphere = format!(
+        r#"{{"type":"object","title":"foxglove.SpherePrimitive","properties":{{"pose":{FOX_POSE},"size":{{"type":"object","title":"foxglove.Vector3","properties":{{"x":{{"type":"number"}},"y":{{"type":"number"}},"z":{{"type":"number"}}}}}},"color":{color}}}}}"#
+    );
+    let any = r#"{"type":"array","items":{"type":"object"}}"#;
+    let entity = format!(
+        r#"{{"type":"object","title":"foxglove.SceneEntity","properties":{{"timestamp":{FOX_TIME},"frame_id":{{"type":"string"}},"id":{{"type":"string"}},"lifetime":{{"type":"object","title":"duration","properties":{{"sec":{{"type":"integer"}},"nsec":{{"type":"integer"}}}}}},"frame_locked":{{"type":"boolean"}},"metadata":{any},"arrows":{any},"cubes":{any},"spheres":{{"type":"array","items":{sphere}}},"cylinders":{any},"lines":{{"type":"array","items":{line}}},"triangles":{any},"texts":{any},"models":{any}}}}}"#
+    );
+    Schema {
+        name: Cow::Borrowed("foxglove.SceneUpdate"),
+        encoding: "jsonschema",
+        data: Cow::Owned(format!(
+            r#"{{"title":"foxglove.SceneUpdate","type":"object","properties":{{"deletions":{any},"entities":{{"type":"array","items":{entity}}}}}}}"#
+        )),
+    }
+}
+
+pub fn frame_transforms_schema() -> Schema {
+    let v3 = r#"{"type":"object","title":"foxglove.Vector3","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
+    let q = r#"{"type":"object","title":"foxglove.Quaternion","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
+    Schema {
+        name: Cow::Borrowed("foxglove.FrameTransforms"),
+        encoding: "jsonschema",
+        data: Cow::Owned(format!(
+            r#"{{"title":"foxglove.FrameTransforms","type":"object","properties":{{"transforms":{{"type":"array","items":{{"type":"object","title":"foxglove.FrameTransform","properties":{{"timestamp":{FOX_TIME},"parent_frame_id":{{"type":"string"}},"child_frame_id":{{"type":"string"}},"translation":{v3},"rotation":{q}}}}}}}}}}}"#
+        )),
+    }
+}
+
 pub fn aircap(type_name: &str) -> Schema {
     Schema {
         name: Cow::Owned(format!("aircap.{type_name}")),
@@ -177,6 +219,29 @@ pub fn pose_in_frame(stamp: Timestamp, frame_id: &str, p: &[f64; 3], q: &Quat) -
     }
 }
 
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct FoxColor {
+    pub r: f64,
+    pub g: f64,
+    pub b: f64,
+    pub a: f64,
+}
+
+/// `foxglove.FrameTransform`: `child` expressed in `parent` (the child's origin and axes).
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameTransform {
+    pub timestamp: FoxTime,
+    pub parent_frame_id: String,
+    pub child_frame_id: String,
+    pub translation: FoxVector3,
+    pub rotation: FoxQuaternion,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameTransforms {
+    pub transforms: Vec<FrameTransform>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,6 +253,8 @@ mod tests {
             CAMERA_CALIBRATION,
             POSE_IN_FRAME,
             aircap("VehicleState"),
+            scene_update_schema(),
+            frame_transforms_schema(),
         ] {
             let v: serde_json::Value = serde_json::from_str(&s.data).unwrap_or_else(|e| panic!("{}: {e}", s.name));
             assert_eq!(v["title"], serde_json::Value::String(s.name.to_string()));
