@@ -215,8 +215,20 @@ fn takeoff_follow_record_land_against_hil() {
         (last - first) as f64 * 1e-9
     );
     assert!(delivered > 0.0);
+    // One-sided: the test's own subscriber can miss frames on a loaded machine (camera frames
+    // are published drop-on-congestion; a run here recorded 108 where it saw 105, the recorder
+    // reporting none dropped), which only lowers `delivered`. Losing frames in the recorder
+    // lowers `images` and is caught; recording more than the camera can make is caught by the
+    // scenario's rate over the span.
     assert!(
-        (images - delivered).abs() <= 0.02 * delivered,
+        images >= 0.98 * delivered,
         "{images} images recorded, {delivered} delivered"
+    );
+    let span_s = (last - first) as f64 * 1e-9;
+    // The hil runs its default scenario here.
+    let camera_hz = aircap_hil::scenario::Scenario::default_scenario().camera.rate_hz;
+    assert!(
+        images <= camera_hz * span_s * 1.02 + 1.0,
+        "{images} images in {span_s:.1} s: more than the {camera_hz} Hz camera makes"
     );
 }
