@@ -66,7 +66,7 @@ pub fn write_glb(model: &BodyModel, shape: &Shape, poses: &[TimedPose]) -> Resul
     let mut b = Builder::default();
 
     // --- mesh
-    let positions: Vec<[f32; 3]> = vertices.iter().map(|v| f32x3(v)).collect();
+    let positions: Vec<[f32; 3]> = vertices.iter().map(f32x3).collect();
     let (min, max) = bounds(&positions);
     let pos = b.accessor(
         bytes_of(&positions),
@@ -312,7 +312,7 @@ impl Builder {
         target: Option<json::buffer::Target>,
         min_max: Option<(Vec<f32>, Vec<f32>)>,
     ) -> json::Index<json::Accessor> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -349,7 +349,7 @@ impl Builder {
     }
 
     fn finish(mut self) -> Result<Vec<u8>, GlbError> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         self.root.push(json::Buffer {
@@ -447,8 +447,8 @@ fn hemisphere_continuous(q: &mut [[f32; 4]]) {
     for i in 1..q.len() {
         let dot: f32 = (0..4).map(|k| q[i][k] * q[i - 1][k]).sum();
         if dot < 0.0 {
-            for k in 0..4 {
-                q[i][k] = -q[i][k];
+            for x in &mut q[i] {
+                *x = -*x;
             }
         }
     }
