@@ -13,7 +13,7 @@ use aircap_protocol::geodesy::{FleetOrigin, Geodetic};
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
 use aircap_protocol::{
     AckResult, Alert, AutopilotFamily, CameraCalibration, CommandAck, Heartbeat, MavId, MissionState, NodeRole,
-    PersonEstimate, PlannedTrajectory, Severity, TrackStatus, VehicleState,
+    PersonEstimate, PlannedTrajectory, Severity, Timestamp, TrackStatus, VehicleState,
 };
 use aircap_transport::{TypedPublisher, TypedSubscriber, open_session};
 use anyhow::Context;
@@ -121,8 +121,8 @@ impl Alerts {
 }
 
 type SharedRecorder = Arc<Mutex<Option<Recorder>>>;
-/// Each teammate's mission state from its latest heartbeat.
-type MateMissions = Vec<(MavId, Option<MissionState>)>;
+/// Each teammate's mission state from its latest heartbeat, and when that arrived.
+type MateMissions = Vec<(MavId, Option<MissionState>, Timestamp)>;
 
 /// Run the daemon until SIGINT/SIGTERM.
 ///
@@ -180,6 +180,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         let mut sub = TypedSubscriber::<VehicleState>::new(&session, keys.every_node(Topic::State)).await?;
         let (watch, mates, keys2) = (watch.clone(), teammates.clone(), keys.clone());
         let missions = mate_missions.clone();
+        let stale_s = cfg.limits.teammate_stale_s;
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 let Some((Node::Mav(id), _)) = keys2.parse(&r.key) else {
@@ -190,9 +191,17 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 }
                 lock(&watch).on_teammate(wall_now());
                 // Velocity, uncertainty, armed and mode all count (safety/teammate.rs).
-                let mission = lock(&missions).iter().find(|(m, _)| *m == id).and_then(|(_, s)| *s);
-                let t = Teammate::from_shared(&r.msg, mission);
+                let received = wall_now();
+                // A heartbeat mission older than two heartbeat periods is unknown (review s7 m5).
+                let mission = lock(&missions)
+                    .iter()
+                    .find(|(m, _, _)| *m == id)
+                    .and_then(|(_, s, at)| crate::safety::fresh_mission(*s, *at, received));
+                // Silence is decided on this companion's clock (the control loop's `now`),
+                // from when each state arrived; the stamp gives only the latency (review s7 N2).
                 let mut g = lock(&mates);
+                let prev = g.iter().find(|(m, _)| *m == id).map(|(_, t)| *t);
+                let t = Teammate::from_shared(&r.msg, mission).heard_at(received, prev.as_ref(), stale_s);
                 match g.iter_mut().find(|(m, _)| *m == id) {
                     Some(e) => e.1 = t,
                     None => g.push((id, t)),
@@ -210,9 +219,10 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     Some((Node::Mav(id), _)) if id != mav => {
                         lock(&watch).on_teammate(wall_now());
                         let mut g = lock(&missions);
-                        match g.iter_mut().find(|(m, _)| *m == id) {
-                            Some(e) => e.1 = r.msg.mission,
-                            None => g.push((id, r.msg.mission)),
+                        let at = wall_now();
+                        match g.iter_mut().find(|(m, _, _)| *m == id) {
+                            Some(e) => (e.1, e.2) = (r.msg.mission, at),
+                            None => g.push((id, r.msg.mission, at)),
                         }
                     }
                     _ => {}

@@ -162,6 +162,12 @@ fn durations_outside_a_sane_range_are_refused() {
             "failsafe.person_lost_s",
         ),
         ("plan_stale_s = 1.0", "plan_stale_s = 1e20", "limits.plan_stale_s"),
+        // Below 3 state periods every late state would hold the fleet (review s7 N2).
+        (
+            "teammate_stale_s = 1.0",
+            "teammate_stale_s = 0.2",
+            "limits.teammate_stale_s",
+        ),
         (
             "network_land_s = 20.0",
             "network_land_s = 1e20",

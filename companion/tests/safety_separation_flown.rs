@@ -37,7 +37,7 @@ fn limits() -> Limits {
         max_acceleration_mps2: 3.0,
         min_separation_m: SEPARATION_M,
         // The config's default.
-        teammate_stale_s: 0.5,
+        teammate_stale_s: 1.0,
         plan_stale_s: 1.0,
     }
 }
@@ -55,6 +55,8 @@ struct Link {
     /// Seeded loss bursts: per link and sample, a burst starts with probability 2 %, lasting
     /// 0.1–0.6 s.
     bursts: Option<u64>,
+    /// MAV i's clock (its states' stamps) runs i × this ahead of MAV 0's, s.
+    clock_offset_s: f64,
 }
 
 const IDEAL: Link = Link {
@@ -62,6 +64,7 @@ const IDEAL: Link = Link {
     rate_hz: 20.0,
     latency_s: 0.0,
     bursts: None,
+    clock_offset_s: 0.0,
 };
 
 const DEGRADED: [Link; 4] = [
@@ -70,24 +73,28 @@ const DEGRADED: [Link; 4] = [
         rate_hz: 10.0,
         latency_s: 0.0,
         bursts: None,
+        clock_offset_s: 0.0,
     },
     Link {
         name: "10 Hz, 100 ms",
         rate_hz: 10.0,
         latency_s: 0.1,
         bursts: None,
+        clock_offset_s: 0.0,
     },
     Link {
         name: "10 Hz, 300 ms",
         rate_hz: 10.0,
         latency_s: 0.3,
         bursts: None,
+        clock_offset_s: 0.0,
     },
     Link {
         name: "10 Hz, 300 ms, loss bursts",
         rate_hz: 10.0,
         latency_s: 0.3,
         bursts: Some(7),
+        clock_offset_s: 0.0,
     },
 ];
 
@@ -121,6 +128,20 @@ fn companions(starts: &[[f64; 3]]) -> Vec<Mav> {
         .collect()
 }
 
+/// What goes wrong besides the link, and what to measure.
+#[derive(Debug, Clone, Copy, Default)]
+struct Faults {
+    /// A silent MAV's autopilot keeps flying its last reference's velocity this long, then
+    /// brakes to a stop (ArduPilot Guided `GUID_TIMEOUT` 3 s, PX4 `COM_OF_LOSS_T` 1 s); 0: it
+    /// holds the last reference's position at once.
+    keeps_velocity_s: f64,
+    /// From this time no state crosses between any two MAVs (a network partition); every
+    /// companion stays alive.
+    partition_after_s: Option<f64>,
+    /// Each vehicle's drift is measured from where it is at this time.
+    drift_from_s: f64,
+}
+
 #[derive(Debug, Default)]
 struct Flight {
     min_distance_m: f64,
@@ -130,11 +151,27 @@ struct Flight {
     final_positions_enu_m: Vec<[f64; 3]>,
     /// Every intervention each MAV's filter reported, once.
     interventions: Vec<Vec<Intervention>>,
+    /// Per MAV, the share of its filter's ticks that held for a silent teammate.
+    held_fraction: Vec<f64>,
+    /// Per MAV, the farthest it got from where it was at `Faults::drift_from_s`, m.
+    drift_m: Vec<f64>,
 }
 
 /// Flies `mavs` for `duration_s`, the planner `desired(i, t, vehicles)` behind each companion's
 /// safety filter (20 Hz), the states shared over `link`.
 fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, &[Vehicle]) -> Setpoint) -> Flight {
+    fly_with(mavs, link, &Faults::default(), duration_s, desired)
+}
+
+/// [`fly`] with `faults`. Each receiver records a state on its own clock when it arrives
+/// (`Teammate::heard_at`, as the daemon does); the sender stamps it on its own clock.
+fn fly_with(
+    mavs: &[Mav],
+    link: &Link,
+    faults: &Faults,
+    duration_s: f64,
+    desired: impl Fn(usize, f64, &[Vehicle]) -> Setpoint,
+) -> Flight {
     let lim = limits();
     let n = mavs.len();
     // An unfiltered MAV is already at its speed (its reference is then one it can fly).
@@ -168,17 +205,24 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
         final_distance_m: f64::INFINITY,
         final_positions_enu_m: vec![],
         interventions: vec![vec![]; n],
+        held_fraction: vec![0.0; n],
+        drift_m: vec![0.0; n],
     };
+    let (mut held, mut ticks) = (vec![0usize; n], vec![0usize; n]);
+    let mut drift_from: Option<Vec<[f64; 3]>> = None;
+    // Where and how fast each silent MAV was when its companion died, and when.
+    let mut went_silent: Vec<Option<(f64, [f64; 3], [f64; 3])>> = vec![None; n];
     for step in 0..(duration_s / SIM_DT_S).round() as usize {
         let t = step as f64 * SIM_DT_S;
         let now = Timestamp::from_secs_f64(100.0 + t);
         let silent = |i: usize| mavs[i].silent_after_s.is_some_and(|s| t >= s);
-        if step % share_every == 0 {
+        let partitioned = faults.partition_after_s.is_some_and(|s| t >= s);
+        if step % share_every == 0 && !partitioned {
             for from in (0..n).filter(|&i| !silent(i)) {
                 let mate = Teammate {
                     velocity_enu_mps: vehicles[from].v,
                     filtered: mavs[from].pilot == Pilot::Companion,
-                    ..Teammate::hovering(vehicles[from].p, now)
+                    ..Teammate::hovering(vehicles[from].p, now.plus_secs(from as f64 * link.clock_offset_s))
                 };
                 for to in (0..n).filter(|&j| j != from) {
                     if let Some(_seed) = link.bursts
@@ -197,7 +241,7 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
         for to in 0..n {
             while in_flight[to].front().is_some_and(|(at, _, _)| *at <= t + 1e-9) {
                 let (_, from, mate) = in_flight[to].pop_front().unwrap();
-                latest[to][from] = Some(mate);
+                latest[to][from] = Some(mate.heard_at(now, latest[to][from].as_ref(), lim.teammate_stale_s));
             }
         }
         if step % 5 == 0 {
@@ -207,6 +251,23 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
                         targets[i] = Setpoint {
                             position_enu_m: [0, 1, 2].map(|a| mavs[i].start[a] + u[a] * t),
                             velocity_enu_mps: u,
+                            yaw_ned_rad: 0.0,
+                        };
+                    }
+                    Pilot::Companion if silent(i) && faults.keeps_velocity_s > 0.0 => {
+                        let (t0, p0, u) =
+                            *went_silent[i].get_or_insert((t, targets[i].position_enu_m, targets[i].velocity_enu_mps));
+                        let flown_s = (t - t0).min(faults.keeps_velocity_s);
+                        let speed = dist(&u, &[0.0; 3]);
+                        // Then a stop at the acceleration limit.
+                        let stop_s = if t - t0 < faults.keeps_velocity_s {
+                            0.0
+                        } else {
+                            speed / (2.0 * lim.max_acceleration_mps2)
+                        };
+                        targets[i] = Setpoint {
+                            position_enu_m: [0, 1, 2].map(|a| p0[a] + u[a] * (flown_s + stop_s)),
+                            velocity_enu_mps: if t - t0 < faults.keeps_velocity_s { u } else { [0.0; 3] },
                             yaw_ned_rad: 0.0,
                         };
                     }
@@ -223,6 +284,10 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
                         });
                         if let Some(o) = out {
                             targets[i] = o.setpoint;
+                            ticks[i] += 1;
+                            if o.interventions.contains(&Intervention::TeammateSilent) {
+                                held[i] += 1;
+                            }
                             for w in o.interventions {
                                 if !flight.interventions[i].contains(&w) {
                                     flight.interventions[i].push(w);
@@ -236,6 +301,12 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
         for (v, sp) in vehicles.iter_mut().zip(&targets) {
             v.step(sp, lim.max_acceleration_mps2, SIM_DT_S);
         }
+        if t >= faults.drift_from_s {
+            let from = drift_from.get_or_insert_with(|| vehicles.iter().map(|v| v.p).collect());
+            for i in 0..n {
+                flight.drift_m[i] = flight.drift_m[i].max(dist(&vehicles[i].p, &from[i]));
+            }
+        }
         flight.final_distance_m = f64::INFINITY;
         for i in 0..n {
             for j in i + 1..n {
@@ -246,6 +317,7 @@ fn fly(mavs: &[Mav], link: &Link, duration_s: f64, desired: impl Fn(usize, f64, 
         }
     }
     flight.final_positions_enu_m = vehicles.iter().map(|v| v.p).collect();
+    flight.held_fraction = (0..n).map(|i| held[i] as f64 / ticks[i].max(1) as f64).collect();
     flight
 }
 
@@ -586,4 +658,179 @@ fn closing_speed_stops_within_its_budget() {
         assert!((stopping_m(c, 1.5) - b).abs() < 1e-9, "{b} m → {c} m/s");
     }
     assert_eq!(max_closing_mps(-2.0, 1.5), 0.0);
+}
+
+/// A column flying at 1.5 m/s, 8 m apart: the position at `t` of MAV `i` starting at `starts[i]`.
+fn column_at(starts: &[[f64; 3]], i: usize, t: f64) -> Setpoint {
+    let u = [1.5, 0.0, 0.0];
+    Setpoint {
+        position_enu_m: [0, 1, 2].map(|a| starts[i][a] + u[a] * t),
+        velocity_enu_mps: u,
+        yaw_ned_rad: 0.0,
+    }
+}
+
+const COLUMN: [[f64; 3]; 2] = [[-14.0, 0.0, 8.0], [-6.0, 0.0, 8.0]];
+const COLUMN_SILENT_AT_S: f64 = 5.0;
+/// The most a holding MAV may be moved by a silent teammate's phantom (review s7 N1: 29 m
+/// before the fix, to the fence).
+const HOLD_DRIFT_M: f64 = 5.0;
+
+/// Review s7 N1: the rear MAV of a column at 1.5 m/s goes silent (its companion dies) while its
+/// autopilot flies on at its last velocity for 3 s (ArduPilot Guided's `GUID_TIMEOUT`) or 1 s
+/// (PX4's `COM_OF_LOSS_T`) and then brakes to a stop. The front MAV holds: it keeps the
+/// separation, and the silent teammate's last velocity does not drive it away for good (its
+/// extrapolation stops after the autopilot's timeout and braking time, and so does its
+/// approach speed).
+#[test]
+fn a_teammate_silent_while_moving_does_not_drive_its_neighbour_away() {
+    for link in [&IDEAL, &DEGRADED[3]] {
+        for (name, keeps_velocity_s) in [("AP-like 3 s", 3.0), ("PX4-like 1 s", 1.0)] {
+            let mut mavs = companions(&COLUMN);
+            mavs[0].silent_after_s = Some(COLUMN_SILENT_AT_S);
+            let faults = Faults {
+                keeps_velocity_s,
+                drift_from_s: COLUMN_SILENT_AT_S,
+                ..Faults::default()
+            };
+            let f = fly_with(&mavs, link, &faults, 40.0, |i, t, _| column_at(&COLUMN, i, t));
+            eprintln!(
+                "{} | silent while moving, {name} | {:.3} m | front MAV drift {:.2} m",
+                link.name, f.min_distance_m, f.drift_m[1]
+            );
+            assert!(
+                f.min_distance_m >= SEPARATION_M,
+                "{name}, {}: vehicles {:.3} m apart",
+                link.name,
+                f.min_distance_m
+            );
+            assert!(
+                f.drift_m[1] < HOLD_DRIFT_M,
+                "{name}, {}: the holding MAV was driven {:.2} m (limit {HOLD_DRIFT_M} m)",
+                link.name,
+                f.drift_m[1]
+            );
+            assert!(f.interventions[1].contains(&Intervention::TeammateSilent));
+        }
+    }
+}
+
+/// Review s7 N1: a network partition, every companion alive but no state crossing, with the
+/// column at 1.5 m/s: both MAVs hold, keep the separation and stay near where they were
+/// (before the fix: driven to the fence).
+#[test]
+fn a_network_partition_holds_without_scattering() {
+    for link in [&IDEAL, &DEGRADED[3]] {
+        let faults = Faults {
+            partition_after_s: Some(COLUMN_SILENT_AT_S),
+            drift_from_s: COLUMN_SILENT_AT_S,
+            ..Faults::default()
+        };
+        let f = fly_with(&companions(&COLUMN), link, &faults, 40.0, |i, t, _| {
+            column_at(&COLUMN, i, t)
+        });
+        eprintln!(
+            "{} | partition, column | {:.3} m | drift {:.2} / {:.2} m",
+            link.name, f.min_distance_m, f.drift_m[0], f.drift_m[1]
+        );
+        assert!(
+            f.min_distance_m >= SEPARATION_M,
+            "partition, {}: vehicles {:.3} m apart",
+            link.name,
+            f.min_distance_m
+        );
+        for (i, d) in f.drift_m.iter().enumerate() {
+            assert!(
+                *d < HOLD_DRIFT_M,
+                "partition, {}: MAV {i} was driven {d:.2} m (limit {HOLD_DRIFT_M} m)",
+                link.name
+            );
+            assert!(f.interventions[i].contains(&Intervention::TeammateSilent));
+        }
+    }
+}
+
+/// Review s7 N2: silence is decided on each companion's own receipt clock, so a 2 s offset
+/// between the companions' clocks (one MAV's states stamped 2 s in the other's future, the
+/// other's 2 s in its past) does not hold the fleet: two MAVs swapping places pass each other
+/// and reach their goals, never holding (before: a permanent fleet-wide hold).
+#[test]
+fn a_clock_offset_between_companions_does_not_hold_the_fleet() {
+    for base in [&IDEAL, &DEGRADED[3]] {
+        let link = Link {
+            clock_offset_s: 2.0,
+            ..*base
+        };
+        let goals = [HEAD_ON[1], HEAD_ON[0]];
+        let f = fly(&companions(&HEAD_ON), &link, 30.0, |i, _, _| hold_at(&goals[i]));
+        let worst = f
+            .final_positions_enu_m
+            .iter()
+            .zip(&goals)
+            .map(|(p, g)| dist(p, g))
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{}, clocks 2 s apart | {:.3} m | held {:?} | farthest from its goal {worst:.2} m",
+            base.name, f.min_distance_m, f.held_fraction
+        );
+        assert!(
+            f.min_distance_m >= SEPARATION_M,
+            "{}: {:.3} m",
+            base.name,
+            f.min_distance_m
+        );
+        assert!(
+            f.held_fraction.iter().all(|h| *h == 0.0),
+            "{}: held for a 2 s clock offset: {:?}",
+            base.name,
+            f.held_fraction
+        );
+        assert!(worst < 0.5, "{}: a MAV is {worst:.2} m from its goal", base.name);
+    }
+}
+
+/// Review s7 N2: on the tests' worst link (10 Hz, 300 ms, loss bursts of 0.1–0.6 s) cooperating
+/// MAVs hold for a silent teammate in under 2 % of their ticks (the review's port of the
+/// 0.5 s stamp rule: 26–35 % for the ring of 8), and MAVs swapping places still reach their
+/// goals.
+#[test]
+fn a_degraded_link_rarely_holds_a_cooperating_fleet() {
+    const MAX_HELD: f64 = 0.02;
+    let link = &DEGRADED[3];
+    let cross = [[-15.0, 0.0, 8.0], [0.0, -15.0, 8.0]];
+    for (name, starts, goals) in [
+        ("two head-on", HEAD_ON.to_vec(), vec![HEAD_ON[1], HEAD_ON[0]]),
+        (
+            "two at right angles",
+            cross.to_vec(),
+            vec![[15.0, 0.0, 8.0], [0.0, 15.0, 8.0]],
+        ),
+    ] {
+        let f = fly(&companions(&starts), link, 30.0, |i, _, _| hold_at(&goals[i]));
+        let worst = f
+            .final_positions_enu_m
+            .iter()
+            .zip(&goals)
+            .map(|(p, g)| dist(p, g))
+            .fold(0.0, f64::max);
+        let held = f.held_fraction.iter().copied().fold(0.0, f64::max);
+        eprintln!(
+            "{} | {name} | held {:.2} % | farthest from its goal {worst:.2} m",
+            link.name,
+            held * 100.0
+        );
+        assert!(held < MAX_HELD, "{name}: held {:.2} % of the ticks", held * 100.0);
+        assert!(worst < 0.5, "{name}: a MAV is {worst:.2} m from its goal after 30 s");
+    }
+    let f = fly(&companions(&ring()), link, 20.0, |i, _, v| {
+        charge(&v[i].p, &[0.0, 0.0, 8.0])
+    });
+    let held = f.held_fraction.iter().copied().fold(0.0, f64::max);
+    eprintln!("{} | ring of 8 | held {:.2} % (worst MAV)", link.name, held * 100.0);
+    assert!(
+        held < MAX_HELD,
+        "ring of 8: a MAV held {:.2} % of the ticks",
+        held * 100.0
+    );
+    assert!(f.min_distance_m >= SEPARATION_M, "ring of 8: {:.3} m", f.min_distance_m);
 }

@@ -214,7 +214,8 @@ pub struct LimitsConfig {
     pub max_vertical_speed_mps: f64,
     pub max_acceleration_mps2: f64,
     pub min_separation_m: f64,
-    /// A teammate last seen airborne whose state is older than this counts as silent: the
+    /// A teammate last seen airborne from which no state has arrived for this long (on this
+    /// companion's clock) counts as silent, until two states in a row arrive again: the
     /// safety layer holds (its last position is still avoided, with a margin growing with the
     /// age; a teammate is never dropped).
     #[serde(default = "default_teammate_stale_s")]
@@ -225,7 +226,8 @@ pub struct LimitsConfig {
 }
 
 fn default_teammate_stale_s() -> f64 {
-    0.5
+    // 10 states at 10 Hz: ordinary loss bursts do not hold the fleet (review s7 N2).
+    1.0
 }
 fn default_plan_stale_s() -> f64 {
     1.0

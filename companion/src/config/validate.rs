@@ -299,7 +299,8 @@ impl CompanionConfig {
         positive("limits.max_acceleration_mps2", l.max_acceleration_mps2)?;
         at_least("limits.min_separation_m", l.min_separation_m, 0.0)?;
         // Silent longer than this → hold: more than a few seconds of flying on a guess is no limit.
-        duration_s("limits.teammate_stale_s", l.teammate_stale_s, 0.05, 5.0)?;
+        // At least 3 state periods (10 Hz): less holds on every late state (review s7 N2).
+        duration_s("limits.teammate_stale_s", l.teammate_stale_s, 0.3, 5.0)?;
         duration_s("limits.plan_stale_s", l.plan_stale_s, 0.05, 60.0)?;
         Ok(())
     }

@@ -124,6 +124,9 @@ impl ControlLoop {
         let status = self.mission.companion_status(obs);
         if !self.mission.wants_setpoints() {
             self.safety.reset();
+            // Not steering: no hold to report; the next steering tick alerts afresh if a
+            // teammate is still silent (review s7 m8).
+            self.teammate_silent = false;
             return LoopOutput {
                 mission,
                 setpoint: None,

@@ -71,6 +71,7 @@ fn share(gap_m: f64, approach_mps: f64, cooperative: bool, brake: f64) -> (f64, 
 }
 
 /// One teammate's bound, from the vehicle's position (not from the reference).
+#[derive(Debug, Clone, Copy)]
 struct Bound {
     /// Unit vector from the teammate to the vehicle.
     away: Vector3<f64>,
@@ -82,6 +83,26 @@ struct Bound {
     rel_mps: f64,
     /// It runs this filter (and so the same tie-break).
     cooperative: bool,
+    /// This MAV's budget from the known gap alone (no σ, no `unknown_m`), m.
+    known_m: f64,
+}
+
+/// One teammate's bounds. Where only its uncertainty (σ, `unknown_m`) makes the budget
+/// negative, two (review s7 N1): this MAV may not close on it itself (its own velocity, no
+/// approach speed added: a silent teammate's last velocity must not drive it away for good),
+/// and the approach speed counts only against the known gap to the extrapolated point.
+fn bounds(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Vec<Bound> {
+    let b = bound(l, own_p, m);
+    if b.budget_m != 0.0 || b.known_m < 0.0 {
+        return vec![b];
+    }
+    let brake = BRAKE_FRACTION * l.max_acceleration_mps2;
+    let known = Bound {
+        budget_m: b.known_m,
+        c_max_mps: max_closing_mps(b.known_m, brake),
+        ..b
+    };
+    vec![Bound { rel_mps: 0.0, ..b }, known]
 }
 
 fn bound(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Bound {
@@ -107,6 +128,7 @@ fn bound(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Bound {
         c_max_mps,
         rel_mps,
         cooperative: m.cooperative,
+        known_m: known,
     }
 }
 
@@ -142,7 +164,7 @@ pub fn limit(
     v: &Vector3<f64>,
     mates: &[MateView],
 ) -> (Vector3<f64>, Vector3<f64>) {
-    let bounds: Vec<Bound> = mates.iter().map(|m| bound(l, own_p, m)).collect();
+    let bounds: Vec<Bound> = mates.iter().flat_map(|m| bounds(l, own_p, m)).collect();
     let (mut p, mut v) = (*p, l.clamp_velocity(v));
     for _ in 0..ROUNDS {
         let mut changed = false;
@@ -204,8 +226,7 @@ pub fn slide_back(
     normals: &[Vector3<f64>],
 ) -> Vector3<f64> {
     let mut p = *p;
-    for m in mates {
-        let b = bound(l, own_p, m);
+    for b in mates.iter().flat_map(|m| bounds(l, own_p, m)) {
         let closing = -v.dot(&b.away) + b.rel_mps;
         let excess = -(p - own_p).dot(&b.away) - lead_max_m(l, &b, own_v, closing);
         if excess <= 1e-9 {
@@ -241,8 +262,7 @@ pub fn holds(
     v: &Vector3<f64>,
     mates: &[MateView],
 ) -> bool {
-    mates.iter().all(|m| {
-        let b = bound(l, own_p, m);
+    mates.iter().flat_map(|m| bounds(l, own_p, m)).all(|b| {
         let closing = -v.dot(&b.away) + b.rel_mps;
         let lead = -(p - own_p).dot(&b.away);
         closing <= b.c_max_mps.max(0.0) + 1e-6 && lead <= lead_max_m(l, &b, own_v, closing) + 1e-6

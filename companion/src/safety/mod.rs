@@ -10,7 +10,10 @@ mod teammate;
 
 pub use filter::{Intervention, SafeOutput, SafetyFilter, SafetyInputs};
 pub use limits::{Fence, Limits};
-pub use teammate::{MateView, SIGMA_K, Teammate};
+pub use teammate::{
+    FRESH_STATES_TO_RESUME, MAX_STATE_LATENCY_S, MISSION_FRESH_S, MateView, SIGMA_K, TEAMMATE_KEEPS_REFERENCE_S,
+    Teammate, fresh_mission,
+};
 
 /// A position + velocity + yaw setpoint in the fleet frame.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -19,6 +19,31 @@ use super::limits::Limits;
 /// reports a pessimistic 2.5 m when the autopilot gives no accuracy.
 pub const SIGMA_K: f64 = 1.0;
 
+/// How long a teammate's autopilot keeps flying its last reference once its companion stops
+/// (review s7 N1): ArduPilot Guided holds the last target for `GUID_TIMEOUT` (3 s), PX4
+/// Offboard for `COM_OF_LOSS_T` (1 s default) before its loss action. The silent teammate is
+/// extrapolated for this long plus its braking time, then kept at that point.
+pub const TEAMMATE_KEEPS_REFERENCE_S: f64 = 3.0;
+/// The most the sender's stamp may put a state's age at receipt (its sample age and the
+/// link's latency), s: more is a clock offset between the companions, not an old state (review
+/// s7 N2). Silence is decided on the receipt time, never on the stamp.
+pub const MAX_STATE_LATENCY_S: f64 = 0.5;
+/// States that must arrive in a row (each within `teammate_stale_s` of the one before) before
+/// a teammate that was silent counts as heard again: one state after a gap does not end a hold.
+pub const FRESH_STATES_TO_RESUME: u32 = 2;
+
+/// A teammate's heartbeat mission state counts this long after its receipt (two periods of
+/// the 2 Hz heartbeat), s; then it is unknown, i.e. not filtering (review s7 m5: heartbeats
+/// that stop while states continue must not leave it "filtered" for good).
+pub const MISSION_FRESH_S: f64 = 1.0;
+
+/// The mission state of a teammate's last heartbeat, received at `heard` (this companion's
+/// clock), as it counts at `now`: `None` (not filtering) once older than [`MISSION_FRESH_S`].
+pub fn fresh_mission(mission: Option<MissionState>, heard: Timestamp, now: Timestamp) -> Option<MissionState> {
+    let age_s = now.seconds_since(heard);
+    mission.filter(|_| age_s.is_finite() && age_s <= MISSION_FRESH_S)
+}
+
 /// A teammate's latest shared state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Teammate {
@@ -26,10 +51,16 @@ pub struct Teammate {
     pub velocity_enu_mps: [f64; 3],
     /// 1σ horizontal position uncertainty it reported (larger axis), m; 0 when unknown.
     pub position_sigma_m: f64,
-    /// Time of the state (the teammate's autopilot estimate).
+    /// Time of the state (the teammate's autopilot estimate, on the sender's clock).
     pub stamp: Timestamp,
+    /// When this companion received the state, on the clock of the filter's `now`.
+    pub received: Timestamp,
+    /// The state's age at receipt from its stamp, within `0..=MAX_STATE_LATENCY_S`, s.
+    pub latency_s: f64,
+    /// States received in a row, each within `teammate_stale_s` of the one before (saturating).
+    pub fresh_states: u32,
     /// Armed when last heard: it may be flying. Such a teammate is never dropped; while it is
-    /// silent (state older than `teammate_stale_s`) the filter holds.
+    /// silent (nothing received for longer than `teammate_stale_s`) the filter holds.
     pub airborne: bool,
     /// Its companion streams setpoints through this same filter (guided mode, a mission state
     /// that steers): it keeps its half of every gap. Otherwise this MAV takes the whole gap.
@@ -45,8 +76,35 @@ impl Teammate {
             velocity_enu_mps: [0.0; 3],
             position_sigma_m: 0.0,
             stamp,
+            received: stamp,
+            latency_s: 0.0,
+            fresh_states: FRESH_STATES_TO_RESUME,
             airborne: true,
             filtered: true,
+        }
+    }
+
+    /// This state as received at `received` (this companion's clock, the one the filter's
+    /// `now` is on), after `prev` (the teammate's previous record, if any): the latency comes
+    /// from the stamp, bounded; the count of fresh states restarts after a gap longer than
+    /// `stale_s`. A first contact counts as heard.
+    pub fn heard_at(self, received: Timestamp, prev: Option<&Teammate>, stale_s: f64) -> Self {
+        let lat = received.seconds_since(self.stamp);
+        let latency_s = if lat.is_finite() {
+            lat.clamp(0.0, MAX_STATE_LATENCY_S)
+        } else {
+            MAX_STATE_LATENCY_S
+        };
+        let fresh_states = match prev {
+            None => FRESH_STATES_TO_RESUME,
+            Some(p) if received.seconds_since(p.received) <= stale_s => p.fresh_states.saturating_add(1),
+            Some(_) => 1,
+        };
+        Teammate {
+            received,
+            latency_s,
+            fresh_states,
+            ..self
         }
     }
 
@@ -66,6 +124,9 @@ impl Teammate {
             velocity_enu_mps: s.velocity_enu_mps,
             position_sigma_m: if var.is_finite() && var > 0.0 { var.sqrt() } else { 0.0 },
             stamp: s.stamp,
+            received: s.stamp,
+            latency_s: 0.0,
+            fresh_states: FRESH_STATES_TO_RESUME,
             airborne: s.autopilot.armed,
             filtered: s.autopilot.armed && s.autopilot.mode == FlightMode::Guided && steering,
         }
@@ -83,10 +144,20 @@ impl Teammate {
         } else {
             Vector3::zeros()
         };
-        let age_s = now.seconds_since(self.stamp);
-        // A state from the future is a clock skew: as uncertain as one that old.
-        let age_s = if age_s.is_finite() { age_s.abs() } else { f64::INFINITY };
-        let silent = age_s > l.teammate_stale_s;
+        // Silence on this companion's own clock (review s7 N2): time since the last receipt.
+        let since_s = now.seconds_since(self.received);
+        let since_s = if since_s.is_finite() {
+            since_s.max(0.0)
+        } else {
+            f64::INFINITY
+        };
+        let silent = since_s > l.teammate_stale_s || self.fresh_states < FRESH_STATES_TO_RESUME;
+        let latency_s = if self.latency_s.is_finite() {
+            self.latency_s.clamp(0.0, MAX_STATE_LATENCY_S)
+        } else {
+            MAX_STATE_LATENCY_S
+        };
+        let age_s = latency_s + since_s;
         let sigma = if self.position_sigma_m.is_finite() {
             self.position_sigma_m.max(0.0)
         } else {
@@ -104,14 +175,20 @@ impl Teammate {
             });
         }
         let age = age_s.min(1e6);
-        // Constant velocity since the stamp; what it may have done besides: accelerate at up
-        // to the fleet's limit, and never faster than the speed limit either way.
+        // Constant velocity since the stamp, for as long as its autopilot keeps flying its last
+        // reference and then brakes (review s7 N1): past that, a fixed point with no approach
+        // speed, so only the growing sphere bounds the closing and nothing pushes away from a
+        // phantom. What it may have done besides: accelerate at up to the fleet's limit, and
+        // never faster than the speed limit either way.
         let a = l.max_acceleration_mps2;
+        let extrapolate_s = TEAMMATE_KEEPS_REFERENCE_S + if a > 0.0 { u.norm() / a } else { 0.0 };
+        let flown_s = age.min(extrapolate_s);
+        let stopped = silent && age >= extrapolate_s;
         let reach_v = l.max_horizontal_speed_mps.hypot(l.max_vertical_speed_mps) + u.norm();
         let unknown_m = (0.5 * a * age * age).min(reach_v * age);
         Some(MateView {
-            position_enu_m: p + u * age,
-            velocity_enu_mps: u,
+            position_enu_m: p + u * flown_s,
+            velocity_enu_mps: if stopped { Vector3::zeros() } else { u },
             sigma_m: SIGMA_K * sigma,
             unknown_m,
             cooperative: self.filtered && !silent,
@@ -133,7 +210,8 @@ pub struct MateView {
     pub unknown_m: f64,
     /// It keeps its half of the gap (filtered and not silent).
     pub cooperative: bool,
-    /// Airborne and not heard for longer than `teammate_stale_s`.
+    /// Airborne and nothing received for longer than `teammate_stale_s` (or not yet
+    /// [`FRESH_STATES_TO_RESUME`] states since).
     pub silent: bool,
 }
 
@@ -207,9 +285,21 @@ mod tests {
         // Bounded acceleration since the stamp: ½·3·0.3².
         assert!((v.unknown_m - 0.135).abs() < 1e-9, "{}", v.unknown_m);
         assert!(v.cooperative && !v.silent);
-        // Silent for 10 s: still there, not cooperating, its sphere bounded by the speeds.
+        // Silent for 10 s: still there, not cooperating, its sphere bounded by the speeds; its
+        // point flown on for the autopilot's own timeout and braking time only, then fixed,
+        // with no approach speed (review s7 N1).
         let v = t.view(t0.plus_secs(10.0), &l).unwrap();
         assert!(v.silent && !v.cooperative);
+        let flown = 2.0 * (TEAMMATE_KEEPS_REFERENCE_S + 2.0 / 3.0);
+        assert!(
+            (v.position_enu_m - Vector3::new(flown, 0.0, 8.0)).norm() < 1e-9,
+            "{:?}",
+            v.position_enu_m
+        );
+        assert_eq!(v.velocity_enu_mps, Vector3::zeros());
+        // Within that time it still flies on at its velocity.
+        let v = t.view(t0.plus_secs(2.0), &l).unwrap();
+        assert!(v.silent && v.velocity_enu_mps == Vector3::new(2.0, 0.0, 0.0));
         let reach = 5.0f64.hypot(1.0) + 2.0;
         assert!((v.unknown_m - reach * 10.0).abs() < 1e-9, "{}", v.unknown_m);
         // Landed: stays put, no growth, no hold.
@@ -223,5 +313,49 @@ mod tests {
         // Not finite: not usable.
         let bad = Teammate::hovering([f64::NAN, 0.0, 8.0], t0);
         assert!(bad.view(t0, &l).is_none());
+    }
+
+    #[test]
+    fn silence_is_on_the_receipt_clock_with_hysteresis() {
+        let l = limits();
+        let t0 = Timestamp::from_secs_f64(10.0);
+        // The sender's clock is 2 s ahead (or behind): received now, so not silent, and the
+        // stamp's age is bounded to the latency allowed.
+        for offset_s in [2.0, -2.0] {
+            let t = Teammate {
+                velocity_enu_mps: [1.0, 0.0, 0.0],
+                ..Teammate::hovering([0.0, 0.0, 8.0], t0.plus_secs(offset_s))
+            }
+            .heard_at(t0, None, l.teammate_stale_s);
+            let v = t.view(t0.plus_secs(0.1), &l).unwrap();
+            assert!(!v.silent && v.cooperative, "offset {offset_s} s");
+            let lat = if offset_s > 0.0 { 0.0 } else { MAX_STATE_LATENCY_S };
+            assert!(
+                (v.position_enu_m.x - (lat + 0.1)).abs() < 1e-9,
+                "offset {offset_s}: {:?}",
+                v.position_enu_m
+            );
+        }
+        // Silent after `teammate_stale_s` without a state; one state after the gap does not
+        // end it, the second in a row does.
+        let first = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t0, None, l.teammate_stale_s);
+        assert!(!first.view(t0.plus_secs(0.5), &l).unwrap().silent);
+        assert!(first.view(t0.plus_secs(0.51), &l).unwrap().silent);
+        let t1 = t0.plus_secs(2.0);
+        let again = Teammate::hovering([0.0, 0.0, 8.0], t1).heard_at(t1, Some(&first), l.teammate_stale_s);
+        assert_eq!(again.fresh_states, 1);
+        assert!(again.view(t1, &l).unwrap().silent);
+        let t2 = t1.plus_secs(0.1);
+        let twice = Teammate::hovering([0.0, 0.0, 8.0], t2).heard_at(t2, Some(&again), l.teammate_stale_s);
+        assert!(!twice.view(t2, &l).unwrap().silent);
+    }
+
+    #[test]
+    fn a_heartbeat_mission_expires_after_two_periods() {
+        let t0 = Timestamp::from_secs_f64(10.0);
+        let m = Some(MissionState::Following);
+        assert_eq!(fresh_mission(m, t0, t0.plus_secs(MISSION_FRESH_S)), m);
+        assert_eq!(fresh_mission(m, t0, t0.plus_secs(MISSION_FRESH_S + 0.01)), None);
+        assert_eq!(fresh_mission(None, t0, t0), None);
     }
 }
