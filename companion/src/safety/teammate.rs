@@ -297,11 +297,11 @@ mod tests {
             v.position_enu_m
         );
         assert_eq!(v.velocity_enu_mps, Vector3::zeros());
+        let reach = 5.0f64.hypot(1.0) + 2.0;
+        assert!((v.unknown_m - reach * 10.0).abs() < 1e-9, "{}", v.unknown_m);
         // Within that time it still flies on at its velocity.
         let v = t.view(t0.plus_secs(2.0), &l).unwrap();
         assert!(v.silent && v.velocity_enu_mps == Vector3::new(2.0, 0.0, 0.0));
-        let reach = 5.0f64.hypot(1.0) + 2.0;
-        assert!((v.unknown_m - reach * 10.0).abs() < 1e-9, "{}", v.unknown_m);
         // Landed: stays put, no growth, no hold.
         let landed = Teammate {
             airborne: false,
