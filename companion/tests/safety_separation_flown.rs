@@ -128,6 +128,9 @@ fn companions(starts: &[[f64; 3]]) -> Vec<Mav> {
         .collect()
 }
 
+/// When a MAV went silent, and where its reference was and how fast: (s, position, velocity).
+type SilentAt = (f64, [f64; 3], [f64; 3]);
+
 /// What goes wrong besides the link, and what to measure.
 #[derive(Debug, Clone, Copy, Default)]
 struct Faults {
@@ -211,7 +214,7 @@ fn fly_with(
     let (mut held, mut ticks) = (vec![0usize; n], vec![0usize; n]);
     let mut drift_from: Option<Vec<[f64; 3]>> = None;
     // Where and how fast each silent MAV was when its companion died, and when.
-    let mut went_silent: Vec<Option<(f64, [f64; 3], [f64; 3])>> = vec![None; n];
+    let mut went_silent: Vec<Option<SilentAt>> = vec![None; n];
     for step in 0..(duration_s / SIM_DT_S).round() as usize {
         let t = step as f64 * SIM_DT_S;
         let now = Timestamp::from_secs_f64(100.0 + t);
