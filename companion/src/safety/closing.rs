@@ -83,23 +83,30 @@ struct Bound {
     rel_mps: f64,
     /// It runs this filter (and so the same tie-break).
     cooperative: bool,
-    /// This MAV's budget from the known gap alone (no σ, no `unknown_m`), m.
-    known_m: f64,
+    /// This MAV's budget from the known gap less σ (no `unknown_m`), m: what a silent
+    /// teammate's approach is counted against.
+    known_sigma_m: f64,
+    /// The teammate is silent (its velocity is a last report, not a measurement).
+    silent: bool,
 }
 
 /// One teammate's bounds. Where only its uncertainty (σ, `unknown_m`) makes the budget
 /// negative, two (review s7 N1): this MAV may not close on it itself (its own velocity, no
 /// approach speed added: a silent teammate's last velocity must not drive it away for good),
 /// and the approach speed counts only against the known gap to the extrapolated point.
+///
+/// Only for a silent teammate (review s8 P2): a live one's approach is measured, so the whole
+/// bound holds; and the approach still counts against the known gap less σ, so a poor fix
+/// keeps its margin.
 fn bounds(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Vec<Bound> {
     let b = bound(l, own_p, m);
-    if b.budget_m != 0.0 || b.known_m < 0.0 {
+    if !b.silent || b.budget_m != 0.0 || b.known_sigma_m < 0.0 {
         return vec![b];
     }
     let brake = BRAKE_FRACTION * l.max_acceleration_mps2;
     let known = Bound {
-        budget_m: b.known_m,
-        c_max_mps: max_closing_mps(b.known_m, brake),
+        budget_m: b.known_sigma_m,
+        c_max_mps: max_closing_mps(b.known_sigma_m, brake),
         ..b
     };
     vec![Bound { rel_mps: 0.0, ..b }, known]
@@ -115,6 +122,7 @@ fn bound(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Bound {
     let approach = m.velocity_enu_mps.dot(&away).max(0.0);
     let known_gap = dist - l.min_separation_m - MARGIN_M;
     let (known, rel_mps) = share(known_gap, approach, m.cooperative, brake);
+    let (known_sigma, _) = share(known_gap - m.sigma_m, approach, m.cooperative, brake);
     let (budget, _) = share(known_gap - m.sigma_m - m.unknown_m, approach, m.cooperative, brake);
     let budget_m = if budget >= 0.0 { budget } else { known.min(0.0) };
     let c_max_mps = if budget_m >= 0.0 {
@@ -128,7 +136,8 @@ fn bound(l: &Limits, own_p: &Vector3<f64>, m: &MateView) -> Bound {
         c_max_mps,
         rel_mps,
         cooperative: m.cooperative,
-        known_m: known,
+        known_sigma_m: known_sigma,
+        silent: m.silent,
     }
 }
 
@@ -267,4 +276,65 @@ pub fn holds(
         let lead = -(p - own_p).dot(&b.away);
         closing <= b.c_max_mps.max(0.0) + 1e-6 && lead <= lead_max_m(l, &b, own_v, closing) + 1e-6
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::safety::Fence;
+
+    fn limits() -> Limits {
+        Limits {
+            fence: Fence::Cylinder { radius_m: 40.0 },
+            min_altitude_m: 2.0,
+            max_altitude_m: 20.0,
+            max_horizontal_speed_mps: 5.0,
+            max_vertical_speed_mps: 1.0,
+            max_acceleration_mps2: 3.0,
+            min_separation_m: 3.0,
+            teammate_stale_s: 1.0,
+            plan_stale_s: 1.0,
+        }
+    }
+
+    /// Review s8 P2: a live unfiltered teammate 5 m away (known gap 1.5 m) with a poor fix
+    /// (σ 2.5 m: the gap less σ is negative), flying at this hovering MAV at 2 m/s. Its
+    /// approach is measured: the whole bound holds and the reference must move away at least
+    /// at that speed. (With the split applied to live teammates, the approach was counted only
+    /// against the known gap, dropping σ: the reference stayed put.)
+    #[test]
+    fn a_live_intruder_with_a_poor_fix_keeps_its_sigma_margin() {
+        let l = limits();
+        let own = Vector3::new(0.0, 0.0, 8.0);
+        let mate = MateView {
+            position_enu_m: Vector3::new(-5.0, 0.0, 8.0),
+            velocity_enu_mps: Vector3::new(2.0, 0.0, 0.0),
+            sigma_m: 2.5,
+            unknown_m: 0.0,
+            cooperative: false,
+            silent: false,
+        };
+        let (_, v) = limit(&l, &own, &Vector3::zeros(), &own, &Vector3::zeros(), &[mate]);
+        assert!(v.x >= 2.0 - 1e-6, "must move away at the intruder's speed, got {v:?}");
+        // The same teammate silent: its velocity is a stale report; the reference may not close
+        // on it but its approach counts against the known gap less σ — here negative, so the
+        // whole bound again: away at the reported approach.
+        let silent = MateView { silent: true, ..mate };
+        let (_, v) = limit(&l, &own, &Vector3::zeros(), &own, &Vector3::zeros(), &[silent]);
+        assert!(v.x >= 2.0 - 1e-6, "silent, σ inside the gap: {v:?}");
+        // Silent with a good fix and a phantom sphere (unknown_m) over the gap: the split
+        // applies, and the stale approach (2 m/s) is counted against the 1.5 m known gap only,
+        // which allows standing still.
+        let phantom = MateView {
+            sigma_m: 0.0,
+            unknown_m: 4.0,
+            ..silent
+        };
+        let (_, v) = limit(&l, &own, &Vector3::zeros(), &own, &Vector3::zeros(), &[phantom]);
+        assert!(
+            v.x < 2.0 - 1e-6,
+            "a phantom sphere must not drive the MAV away at the stale speed: {v:?}"
+        );
+        assert!(v.x >= -1e-9, "nor may it close on it: {v:?}");
+    }
 }

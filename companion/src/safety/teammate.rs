@@ -88,7 +88,17 @@ impl Teammate {
     /// `now` is on), after `prev` (the teammate's previous record, if any): the latency comes
     /// from the stamp, bounded; the count of fresh states restarts after a gap longer than
     /// `stale_s`. A first contact counts as heard.
+    ///
+    /// A state not newer than the previous one (a re-sent frozen state — the sender's
+    /// autopilot link died and it keeps publishing the last sample —, a duplicate or an
+    /// out-of-order delivery) leaves the record as it was: it is not news of the vehicle, so
+    /// it must not keep the teammate from going silent (review s8 P1).
     pub fn heard_at(self, received: Timestamp, prev: Option<&Teammate>, stale_s: f64) -> Self {
+        if let Some(p) = prev
+            && self.stamp.as_nanos() <= p.stamp.as_nanos()
+        {
+            return *p;
+        }
         let lat = received.seconds_since(self.stamp);
         let latency_s = if lat.is_finite() {
             lat.clamp(0.0, MAX_STATE_LATENCY_S)
@@ -348,6 +358,32 @@ mod tests {
         let t2 = t1.plus_secs(0.1);
         let twice = Teammate::hovering([0.0, 0.0, 8.0], t2).heard_at(t2, Some(&again), l.teammate_stale_s);
         assert!(!twice.view(t2, &l).unwrap().silent);
+    }
+
+    /// Review s8 P1: a companion whose autopilot link died keeps re-publishing its last state.
+    /// Those copies (same stamp) are not news: the teammate goes silent as if nothing arrived.
+    #[test]
+    fn a_re_sent_frozen_state_does_not_keep_a_teammate_heard() {
+        let l = limits();
+        let t0 = Timestamp::from_secs_f64(10.0);
+        let mut mate = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t0, None, l.teammate_stale_s);
+        // The same sample re-sent every 100 ms for 3 s.
+        for k in 1..=30 {
+            let t = t0.plus_secs(0.1 * k as f64);
+            mate = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t, Some(&mate), l.teammate_stale_s);
+        }
+        assert_eq!(mate.received, t0, "copies must not refresh the receipt time");
+        assert!(mate.view(t0.plus_secs(3.0), &l).unwrap().silent);
+        // An older state (out of order) does not either; a newer one does.
+        let older = Teammate::hovering([0.0, 0.0, 8.0], t0.plus_secs(-1.0)).heard_at(
+            t0.plus_secs(3.0),
+            Some(&mate),
+            l.teammate_stale_s,
+        );
+        assert_eq!(older, mate);
+        let t4 = t0.plus_secs(4.0);
+        let newer = Teammate::hovering([0.0, 0.0, 8.0], t4).heard_at(t4, Some(&mate), l.teammate_stale_s);
+        assert_eq!(newer.received, t4);
     }
 
     #[test]
