@@ -281,21 +281,6 @@ pub fn holds(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::safety::Fence;
-
-    fn limits() -> Limits {
-        Limits {
-            fence: Fence::Cylinder { radius_m: 40.0 },
-            min_altitude_m: 2.0,
-            max_altitude_m: 20.0,
-            max_horizontal_speed_mps: 5.0,
-            max_vertical_speed_mps: 1.0,
-            max_acceleration_mps2: 3.0,
-            min_separation_m: 3.0,
-            teammate_stale_s: 1.0,
-            plan_stale_s: 1.0,
-        }
-    }
 
     /// Review s8 P2: a live unfiltered teammate 5 m away (known gap 1.5 m) with a poor fix
     /// (σ 2.5 m: the gap less σ is negative), flying at this hovering MAV at 2 m/s. Its
@@ -304,7 +289,7 @@ mod tests {
     /// against the known gap, dropping σ: the reference stayed put.)
     #[test]
     fn a_live_intruder_with_a_poor_fix_keeps_its_sigma_margin() {
-        let l = limits();
+        let l = Limits::for_unit_tests();
         let own = Vector3::new(0.0, 0.0, 8.0);
         let mate = MateView {
             position_enu_m: Vector3::new(-5.0, 0.0, 8.0),

@@ -32,6 +32,22 @@ pub struct Limits {
 }
 
 impl Limits {
+    /// The unit tests' limits: a 40 m cylinder, 2–20 m, 5 / 1 m/s, 3 m/s², 3 m apart, 0.5 s.
+    #[cfg(test)]
+    pub(crate) fn for_unit_tests() -> Self {
+        Limits {
+            fence: Fence::Cylinder { radius_m: 40.0 },
+            min_altitude_m: 2.0,
+            max_altitude_m: 20.0,
+            max_horizontal_speed_mps: 5.0,
+            max_vertical_speed_mps: 1.0,
+            max_acceleration_mps2: 3.0,
+            min_separation_m: 3.0,
+            teammate_stale_s: 0.5,
+            plan_stale_s: 1.0,
+        }
+    }
+
     pub fn from_config(c: &LimitsConfig) -> Self {
         let fence = match c.geofence {
             GeofenceConfig::Box {

@@ -232,21 +232,6 @@ mod tests {
     use aircap_protocol::frames::Quat;
 
     use super::*;
-    use crate::safety::Fence;
-
-    fn limits() -> Limits {
-        Limits {
-            fence: Fence::Cylinder { radius_m: 40.0 },
-            min_altitude_m: 2.0,
-            max_altitude_m: 20.0,
-            max_horizontal_speed_mps: 5.0,
-            max_vertical_speed_mps: 1.0,
-            max_acceleration_mps2: 3.0,
-            min_separation_m: 3.0,
-            teammate_stale_s: 0.5,
-            plan_stale_s: 1.0,
-        }
-    }
 
     #[test]
     fn filtering_needs_armed_guided_and_a_steering_mission() {
@@ -284,7 +269,7 @@ mod tests {
 
     #[test]
     fn an_old_state_is_extrapolated_and_grows_never_dropped() {
-        let l = limits();
+        let l = Limits::for_unit_tests();
         let t0 = Timestamp::from_secs_f64(10.0);
         let t = Teammate {
             velocity_enu_mps: [2.0, 0.0, 0.0],
@@ -327,7 +312,7 @@ mod tests {
 
     #[test]
     fn silence_is_on_the_receipt_clock_with_hysteresis() {
-        let l = limits();
+        let l = Limits::for_unit_tests();
         let t0 = Timestamp::from_secs_f64(10.0);
         // The sender's clock is 2 s ahead (or behind): received now, so not silent, and the
         // stamp's age is bounded to the latency allowed.
@@ -364,7 +349,7 @@ mod tests {
     /// Those copies (same stamp) are not news: the teammate goes silent as if nothing arrived.
     #[test]
     fn a_re_sent_frozen_state_does_not_keep_a_teammate_heard() {
-        let l = limits();
+        let l = Limits::for_unit_tests();
         let t0 = Timestamp::from_secs_f64(10.0);
         let mut mate = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t0, None, l.teammate_stale_s);
         // The same sample re-sent every 100 ms for 3 s.

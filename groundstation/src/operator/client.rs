@@ -130,17 +130,7 @@ impl Operator {
 
     /// Companions heard within `window`.
     pub async fn discover(&self, window: Duration) -> anyhow::Result<BTreeSet<MavId>> {
-        let mut sub = TypedSubscriber::<Heartbeat>::new(&self.session, self.keys.every_node(Topic::Heartbeat)).await?;
-        let deadline = tokio::time::Instant::now() + window;
-        let mut found = BTreeSet::new();
-        while let Ok(Some(r)) = tokio::time::timeout_at(deadline, sub.recv()).await {
-            if let Some((Node::Mav(m), _)) = self.keys.parse(&r.key)
-                && r.msg.role == NodeRole::Companion
-            {
-                found.insert(m);
-            }
-        }
-        Ok(found)
+        self.heartbeats(window, None).await
     }
 
     /// Companions heard, waiting up to `first_within` for the first heartbeat and then until
@@ -148,14 +138,22 @@ impl Operator {
     /// ground station's session is slow to get its subscription routed (a loaded laptop, a
     /// busy hub); a long fixed window makes every command slow.
     pub async fn discover_settled(&self, first_within: Duration, settle: Duration) -> anyhow::Result<BTreeSet<MavId>> {
+        self.heartbeats(first_within, Some(settle)).await
+    }
+
+    /// Companions heard until `first_within`, or, with `settle`, until `settle` after the last
+    /// new one (at most `first_within + settle` in all).
+    async fn heartbeats(&self, first_within: Duration, settle: Option<Duration>) -> anyhow::Result<BTreeSet<MavId>> {
         let mut sub = TypedSubscriber::<Heartbeat>::new(&self.session, self.keys.every_node(Topic::Heartbeat)).await?;
-        let hard_deadline = tokio::time::Instant::now() + first_within + settle;
-        let mut deadline = tokio::time::Instant::now() + first_within;
+        let start = tokio::time::Instant::now();
+        let hard_deadline = start + first_within + settle.unwrap_or_default();
+        let mut deadline = start + first_within;
         let mut found = BTreeSet::new();
         while let Ok(Some(r)) = tokio::time::timeout_at(deadline, sub.recv()).await {
             if let Some((Node::Mav(m), _)) = self.keys.parse(&r.key)
                 && r.msg.role == NodeRole::Companion
                 && found.insert(m)
+                && let Some(settle) = settle
             {
                 deadline = (tokio::time::Instant::now() + settle).min(hard_deadline);
             }
