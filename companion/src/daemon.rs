@@ -273,6 +273,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let camera_dropped = Arc::new(AtomicU64::new(0));
     let frames_captured = Arc::new(AtomicU64::new(0));
     let frames_detector_skipped = Arc::new(AtomicU64::new(0));
+    let detector_runs = Arc::new(AtomicU64::new(0));
     // Perception: detector, CDT and team sharing run in their own task, fed with camera frames
     // and own states; it publishes detections and the person estimate (never VehicleState).
     let (perception_tx, perception_rx) = mpsc::channel::<CapturedFrame>(2);
@@ -297,6 +298,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             frames: perception_rx,
             states: link.states(),
             record: Some(sink),
+            detector_runs: detector_runs.clone(),
         };
         let err = internal_error.clone();
         tokio::spawn(async move {
@@ -317,7 +319,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             }
         });
         let rec = recorder.clone();
-        let frame_id = cfg.camera.name.clone();
+        let frame_id = crate::recording::schemas::camera_frame_id(mav, &cfg.camera.name);
         let (captured, skipped) = (frames_captured.clone(), frames_detector_skipped.clone());
         // Operator thumbnails (≈ 2 Hz, small JPEG): off the control path, see crate::thumbnail.
         let mut thumbs = crate::thumbnail::spawn(&session, &keys, mav, Default::default()).await?;
@@ -391,7 +393,8 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         ..HealthBudgets::default()
     };
     let mut loop_overruns: u64 = 0;
-    let mut health_prev = (0u64, 0u64, 0u64, 0u64);
+    let mut health_prev = (0u64, 0u64, 0u64, 0u64, 0u64);
+    let mut health_window_start = Instant::now();
 
     let period = Duration::from_secs_f64(1.0 / cfg.mission.control_rate_hz);
     let mut control = tokio::time::interval(period);
@@ -541,9 +544,13 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     camera_dropped.load(Ordering::Relaxed),
                     frames_detector_skipped.load(Ordering::Relaxed),
                     loop_overruns,
+                    detector_runs.load(Ordering::Relaxed),
                 );
+                let window_s = health_window_start.elapsed().as_secs_f64().max(1e-3);
+                health_window_start = Instant::now();
+                let perceiving = cfg.perception.is_some();
                 let sample = HealthSample {
-                    detector_hz: None,
+                    detector_hz: perceiving.then(|| (counters.4 - health_prev.4) as f64 / window_s),
                     data_age_s: lock(&person).as_ref().map(|p| now.seconds_since(p.last_update)),
                     frames_captured: counters.0 - health_prev.0,
                     frames_recorded: (counters.0 - health_prev.0).saturating_sub(counters.1 - health_prev.1),
@@ -553,7 +560,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 };
                 health_prev = counters;
                 let following = control_loop.state() == MissionState::Following;
-                for a in health.check(&budgets, &sample, following && cfg.perception.is_some()) {
+                for a in health.check(&budgets, &sample, following && perceiving) {
                     alerts.push(a);
                 }
                 let recording = lock(&recorder).as_ref().is_some_and(|r| !r.is_failed());
@@ -571,6 +578,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     recording,
                     alerts: alerts.current(),
                     recorder: Some(recorder_status),
+                    health: Some(sample.report(window_s)),
                 };
                 if let Err(e) = hb_pub.put(&hb).await { tracing::debug!(%e, "heartbeat not published"); }
                 slow_ticks += 1;

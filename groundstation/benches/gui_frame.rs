@@ -231,6 +231,14 @@ async fn publish_fleet(session: zenoh::Session, keys: FleetKeys) {
                                 frames_dropped: 0,
                                 free_disk_bytes: Some(50_000_000_000),
                             }),
+                            health: Some(aircap_protocol::HealthReport {
+                                window_s: 0.5,
+                                detector_hz: Some(8.0),
+                                data_age_s: Some(0.3),
+                                frames_captured: 15,
+                                frames_recorded: 15,
+                                ..Default::default()
+                            }),
                         })
                         .await;
                     let _ = cal

@@ -32,6 +32,7 @@ fn main() {
             ground: offline::Ground::None,
             keypoints: offline::DEFAULT_FAMILIES.to_vec(),
             overlays: 8,
+            video_s: 10.0,
             progress: false,
             progress_lines: false,
             bvh_fps: 25.0,

@@ -7,6 +7,7 @@
 pub mod external_files;
 pub mod fit;
 pub mod gui;
+pub mod health_eval;
 pub mod keypoints2d;
 pub mod offline;
 pub mod operator;

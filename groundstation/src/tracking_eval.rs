@@ -21,6 +21,9 @@ pub struct TrackingStats {
     pub error_3d_median_m: f64,
     /// Fraction of estimates that were `Tracking` (not coasting or searching).
     pub tracking_fraction: f64,
+    /// The worst horizontal error of an estimate reported as `Tracking` (what the MAVs
+    /// follow): a stale estimate called Tracking shows here. `None` when none was.
+    pub tracking_horizontal_max_m: Option<f64>,
     /// Median age of the newest data in the estimate (stamp − last update): the pipeline's
     /// latency as the filter sees it.
     pub data_age_median_s: f64,
@@ -216,10 +219,15 @@ impl TrackingEvaluator {
             let mut d3 = vec![];
             let mut age = vec![];
             let mut tracking = 0usize;
+            let mut tracking_max: Option<f64> = None;
             for r in &mine {
                 let (p, truth) = (r.estimate_enu_m, r.truth_enu_m);
                 let (dx, dy, dz) = (p[0] - truth[0], p[1] - truth[1], p[2] - truth[2]);
-                h.push((dx * dx + dy * dy).sqrt());
+                let e_h = (dx * dx + dy * dy).sqrt();
+                if r.status == TrackStatus::Tracking {
+                    tracking_max = Some(tracking_max.map_or(e_h, |m: f64| m.max(e_h)));
+                }
+                h.push(e_h);
                 d3.push((dx * dx + dy * dy + dz * dz).sqrt());
                 age.push(r.data_age_s);
                 tracking += usize::from(r.status == TrackStatus::Tracking);
@@ -233,6 +241,7 @@ impl TrackingEvaluator {
                 horizontal_max_m: quantile(&mut h, 1.0),
                 error_3d_median_m: quantile(&mut d3, 0.5),
                 tracking_fraction: tracking as f64 / n as f64,
+                tracking_horizontal_max_m: tracking_max,
                 data_age_median_s: quantile(&mut age, 0.5),
             });
         }
@@ -284,10 +293,15 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 
 /// A plain-text table of the statistics.
 pub fn format_table(stats: &[TrackingStats]) -> String {
-    let mut s = String::from("MAV    samples  tracking  horiz median  horiz p95  horiz max  3D median  data age\n");
+    let mut s = String::from(
+        "MAV    samples  tracking  horiz median  horiz p95  horiz max  3D median  data age  max while Tracking\n",
+    );
     for t in stats {
+        let tracking_max = t
+            .tracking_horizontal_max_m
+            .map_or_else(|| "–".to_string(), |m| format!("{m:.2} m"));
         s += &format!(
-            "{:<6} {:>7}  {:>7.0}%  {:>10.2} m  {:>7.2} m  {:>7.2} m  {:>7.2} m  {:>6.2} s\n",
+            "{:<6} {:>7}  {:>7.0}%  {:>10.2} m  {:>7.2} m  {:>7.2} m  {:>7.2} m  {:>6.2} s  {:>18}\n",
             t.mav.to_string(),
             t.samples,
             100.0 * t.tracking_fraction,
@@ -295,7 +309,8 @@ pub fn format_table(stats: &[TrackingStats]) -> String {
             t.horizontal_p95_m,
             t.horizontal_max_m,
             t.error_3d_median_m,
-            t.data_age_median_s
+            t.data_age_median_s,
+            tracking_max
         );
     }
     s
@@ -351,6 +366,8 @@ mod tests {
         assert!((s[0].tracking_fraction - 1.0).abs() < 1e-12);
         assert!((s[1].horizontal_max_m - 1.0).abs() < 1e-9);
         assert_eq!(s[1].tracking_fraction, 0.0);
+        assert!((s[0].tracking_horizontal_max_m.unwrap() - 0.3).abs() < 1e-9);
+        assert_eq!(s[1].tracking_horizontal_max_m, None, "MAV 2 only coasted");
         // Estimates before 1 s are ignored.
         assert_eq!(s[0].samples, 45);
         assert!(format_table(&s).contains("mav2"));

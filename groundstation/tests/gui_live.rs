@@ -142,6 +142,7 @@ impl Fleet {
                                 frames_dropped: 2,
                                 free_disk_bytes: Some(12_300_000_000),
                             }),
+                            health: None,
                         };
                         let _ = hb_pub.put(&hb).await;
                     }

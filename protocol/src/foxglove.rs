@@ -116,6 +116,12 @@ pub struct FoxTime {
     pub nsec: u32,
 }
 
+/// The frame id of a MAV's camera in its recording (images and calibration): unique across
+/// the fleet, so a session's recordings opened together in Foxglove keep the cameras apart.
+pub fn camera_frame_id(mav: crate::MavId, camera: &str) -> String {
+    format!("{mav}_{camera}")
+}
+
 pub fn fox_time(t: Timestamp) -> FoxTime {
     let ns = t.as_nanos().max(0);
     FoxTime {

@@ -372,6 +372,28 @@ pub struct Heartbeat {
     #[serde(default)]
     pub recorder: Option<RecorderStatus>,
     // --- end of the recorder status block ---
+    /// The companion's health over its last window (issue 14: degrade visibly); `None` from
+    /// nodes that do not measure it.
+    #[serde(default)]
+    pub health: Option<HealthReport>,
+}
+
+/// A companion's pipeline health over one window (≈ 0.5 s), as its budgets judge it
+/// (`companion/src/control/health.rs`). Counters are for the window, not totals.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct HealthReport {
+    pub window_s: f64,
+    /// Detector runs per second; `None` without perception.
+    pub detector_hz: Option<f64>,
+    /// Age of the newest person measurement at the control loop; `None` when none.
+    pub data_age_s: Option<f64>,
+    pub frames_captured: u64,
+    pub frames_recorded: u64,
+    /// Frames the recorder could not take (its queue was full).
+    pub frames_recorder_dropped: u64,
+    /// Frames the detector skipped by policy (it was busy).
+    pub frames_detector_skipped: u64,
+    pub loop_overruns: u64,
 }
 
 /// A companion's recording state as the operator sees it (in its heartbeat).

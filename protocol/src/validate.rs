@@ -313,6 +313,15 @@ impl Validate for Heartbeat {
                 ));
             }
         }
+        if let Some(h) = &self.health {
+            positive("health.window_s", h.window_s)?;
+            if let Some(hz) = h.detector_hz {
+                non_negative("health.detector_hz", hz)?;
+            }
+            if let Some(age) = h.data_age_s {
+                finite("health.data_age_s", age)?;
+            }
+        }
         Ok(())
     }
 }

@@ -316,6 +316,17 @@ fn heartbeat() -> impl Strategy<Value = Heartbeat> {
                 frames_dropped: d,
                 free_disk_bytes: f,
             }),
+            // Reuses the recorder's draws: the codec only needs every field exercised.
+            health: recorder.map(|(r, d, f)| HealthReport {
+                window_s: 0.5,
+                detector_hz: Some(up),
+                data_age_s: f.map(|f| f as f64 * 1e-9),
+                frames_captured: r,
+                frames_recorded: r.saturating_sub(d),
+                frames_recorder_dropped: d,
+                frames_detector_skipped: d / 2,
+                loop_overruns: d % 3,
+            }),
         })
 }
 

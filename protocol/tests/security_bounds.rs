@@ -132,6 +132,7 @@ fn heartbeat_alerts_and_their_text_are_capped() {
         recording: false,
         alerts: vec![alert.clone(); caps::ALERTS + 1],
         recorder: None,
+        health: None,
     };
     assert_eq!(
         invalid_field(decode::<Heartbeat>(&raw(MessageKind::Heartbeat, &hb))).0,

@@ -192,6 +192,38 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
         f(&rm["topics"]["/fit/skeleton"], &["first_ns"]) > 1.0e18,
         "UNIX nanoseconds: {rm}"
     );
+    // The recorded images of the fitted views, copied into the result in the refined frames.
+    let images: f64 = rm["topics"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(t, _)| t.starts_with("/fit/camera") && t.ends_with("/image"))
+        .map(|(t, v)| {
+            assert_eq!(v["schema"], "foxglove.CompressedImage", "{t}: {v}");
+            f(v, &["count"])
+        })
+        .sum();
+    let views: f64 = s["mavs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| f(m, &["in_fitted_frames"]))
+        .sum();
+    assert!(
+        images >= fitted && images <= views,
+        "{images} images for {fitted} fitted frames with {views} views: {rm}"
+    );
+    // One overlay video per MAV: animated GIFs that decode, with every frame of the window.
+    for m in s["mavs"].as_array().unwrap() {
+        let p = out.join(format!("overlay_mav{}.gif", f(m, &["mav"])));
+        let file = std::fs::File::open(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(file)).unwrap();
+        let n = image::AnimationDecoder::into_frames(decoder)
+            .collect_frames()
+            .unwrap()
+            .len();
+        assert!(n >= 5, "{}: {n} frames", p.display());
+    }
     // Times are seconds since the session's start (not since 1970: calibrations are latched
     // at log time 0 and must not start the session).
     let t_first = f(&fit_json["frames"][0], &["time_s"]);

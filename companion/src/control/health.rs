@@ -2,7 +2,7 @@
 //! control-loop overruns. A missed budget raises one alert when it starts and one when it
 //! ends, never one per tick.
 
-use aircap_protocol::{Alert, Severity};
+use aircap_protocol::{Alert, HealthReport, Severity};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HealthBudgets {
@@ -40,6 +40,22 @@ pub struct HealthSample {
     pub frames_recorder_dropped: u64,
     pub frames_detector_skipped: u64,
     pub loop_overruns: u64,
+}
+
+impl HealthSample {
+    /// The sample as the heartbeat carries it.
+    pub fn report(&self, window_s: f64) -> HealthReport {
+        HealthReport {
+            window_s,
+            detector_hz: self.detector_hz,
+            data_age_s: self.data_age_s,
+            frames_captured: self.frames_captured,
+            frames_recorded: self.frames_recorded,
+            frames_recorder_dropped: self.frames_recorder_dropped,
+            frames_detector_skipped: self.frames_detector_skipped,
+            loop_overruns: self.loop_overruns,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

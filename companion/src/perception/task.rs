@@ -4,6 +4,9 @@
 //! estimate is published (≥ 30 Hz at the autopilot's rate) and the ROI fed back. The logic is
 //! in [`PerceptionCore`]; this file only moves messages.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use aircap_protocol::keys::FleetKeys;
 use aircap_protocol::{CameraCalibration, MavId, Timestamp, VehicleState};
 use aircap_transport::TransportError;
@@ -45,6 +48,8 @@ pub struct PerceptionInputs {
     /// Own vehicle states (`AutopilotLink::states()`).
     pub states: broadcast::Receiver<VehicleState>,
     pub record: Option<RecordSink>,
+    /// Detector runs finished (the daemon's health: detector rate).
+    pub detector_runs: Arc<AtomicU64>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -114,6 +119,7 @@ pub async fn run_perception(inputs: PerceptionInputs) -> Result<(), PerceptionEr
         mut frames,
         mut states,
         record: sink,
+        detector_runs,
     } = inputs;
     let detector = build_detector(&config)?;
     tracing::info!(detector = detector.name(), "perception starts");
@@ -160,6 +166,7 @@ pub async fn run_perception(inputs: PerceptionInputs) -> Result<(), PerceptionEr
             },
             d = results.recv() => {
                 let Some(d) = d else { return Err(PerceptionError::WorkerStopped) };
+                detector_runs.fetch_add(1, Ordering::Relaxed);
                 let age_s = core.filter().now().seconds_since(d.image_stamp);
                 let (msg, outcome) = core.on_own_detections(d);
                 tracing::debug!(?outcome, age_s, boxes = msg.detections.len(), "own detections");

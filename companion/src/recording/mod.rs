@@ -295,7 +295,7 @@ impl Recorder {
     }
 
     pub fn record_calibration(&self, stamp: Timestamp, c: &CameraCalibration) {
-        let fox = schemas::camera_calibration(stamp, &c.camera, &c.intrinsics);
+        let fox = schemas::camera_calibration(stamp, &schemas::camera_frame_id(c.mav, &c.camera), &c.intrinsics);
         self.record_json(topics::CALIBRATION, schemas::CAMERA_CALIBRATION, stamp, &fox);
         self.record_json(topics::CAMERA_MOUNT, schemas::aircap("CameraCalibration"), stamp, c);
     }

@@ -3,9 +3,10 @@
 
 use std::time::Duration;
 
+use aircap_groundstation::health_eval::{HealthEvaluator, format_health_table};
 use aircap_groundstation::tracking_eval::{TrackingEvaluator, format_csv, format_formation, format_table};
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
-use aircap_protocol::{PersonEstimate, PersonTruth, Timestamp, VehicleTruth};
+use aircap_protocol::{Heartbeat, PersonEstimate, PersonTruth, Timestamp, VehicleTruth};
 use aircap_transport::{TypedSubscriber, ZenohEndpoints, open_session};
 use anyhow::Context;
 use clap::Parser;
@@ -51,6 +52,8 @@ async fn main() -> anyhow::Result<()> {
         TypedSubscriber::<PersonTruth>::new(&session, keys.key(Node::Simulator, Topic::PersonTruth)).await?;
     let mut estimates = TypedSubscriber::<PersonEstimate>::new(&session, keys.every_node(Topic::Estimate)).await?;
     let mut vehicles = TypedSubscriber::<VehicleTruth>::new(&session, keys.every_node(Topic::VehicleTruth)).await?;
+    let mut heartbeats = TypedSubscriber::<Heartbeat>::new(&session, keys.every_node(Topic::Heartbeat)).await?;
+    let mut health: Option<HealthEvaluator> = None;
 
     let mut eval: Option<TrackingEvaluator> = None;
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(args.duration_s);
@@ -62,6 +65,10 @@ async fn main() -> anyhow::Result<()> {
                 // Simulation time, not wall time: warm-up counts from the first truth seen.
                 let start = *first_truth.get_or_insert(t.msg.stamp);
                 eval.get_or_insert_with(|| TrackingEvaluator::new(Some(start.plus_secs(args.warmup_s)))).add_truth(&t.msg);
+                health.get_or_insert_with(|| HealthEvaluator::new(Some(start.plus_secs(args.warmup_s))));
+            }
+            Some(h) = heartbeats.recv() => {
+                if let Some(ev) = health.as_mut() { ev.add(&h.msg); }
             }
             Some(e) = estimates.recv() => {
                 if let Some(ev) = eval.as_mut() { ev.add_estimate(&e.msg); }
@@ -88,6 +95,11 @@ async fn main() -> anyhow::Result<()> {
     print!("{}", format_table(&stats));
     if let Some(f) = &formation {
         print!("{}", format_formation(f));
+    }
+    // The companions' own account of the same window (issue 14: degrade visibly).
+    match health.map(|h| h.stats()) {
+        Some(h) if !h.is_empty() => print!("{}", format_health_table(&h)),
+        _ => println!("no companion heartbeats after the warm-up"),
     }
     if let Some(limit) = args.min_separation_m
         && let Some(f) = &formation

@@ -59,6 +59,10 @@ struct FitArgs {
     /// spaced fitted frames; 0 for none.
     #[arg(long, default_value_t = 8)]
     overlays: usize,
+    /// Overlay videos (`overlay_mav<N>.gif`: every fitted frame with the skeleton drawn, one
+    /// per camera) of this many seconds around the middle of the fitted span; 0 for none.
+    #[arg(long, default_value_t = 10.0)]
+    video_s: f64,
     /// BVH frame rate.
     #[arg(long, default_value_t = 25.0)]
     bvh_fps: f64,
@@ -95,6 +99,7 @@ fn main() -> ExitCode {
                 ground: a.ground,
                 keypoints: a.keypoints,
                 overlays: a.overlays,
+                video_s: a.video_s,
                 progress: !a.quiet,
                 progress_lines: a.progress_lines,
                 bvh_fps: a.bvh_fps,

@@ -234,6 +234,7 @@ async fn run(
                     recording: false,
                     alerts: vec![],
                     recorder: None,
+                    health: None,
                 };
                 if let Err(e) = hb.put(&msg).await {
                     tracing::debug!(%e, "gcs heartbeat not sent");

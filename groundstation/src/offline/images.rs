@@ -24,8 +24,36 @@ pub struct DecodedImage {
 pub fn for_each_image(
     path: &Path,
     range: &TimeRange,
-    mut wanted: impl FnMut(Timestamp) -> bool,
+    wanted: impl FnMut(Timestamp) -> bool,
     mut visit: impl FnMut(DecodedImage),
+) -> Result<Vec<Skipped>, OfflineError> {
+    for_each_jpeg(
+        path,
+        range,
+        wanted,
+        |stamp, jpeg| match image::load_from_memory_with_format(jpeg, image::ImageFormat::Jpeg) {
+            Ok(img) => {
+                let rgb = img.to_rgb8();
+                visit(DecodedImage {
+                    stamp,
+                    width_px: rgb.width(),
+                    height_px: rgb.height(),
+                    rgb: rgb.into_raw(),
+                });
+                Ok(())
+            }
+            Err(e) => Err(format!("JPEG does not decode: {e}")),
+        },
+    )
+}
+
+/// The undecoded pass: `visit` gets every wanted image's log time and JPEG bytes and may
+/// refuse one (its reason goes to the returned list).
+pub fn for_each_jpeg(
+    path: &Path,
+    range: &TimeRange,
+    mut wanted: impl FnMut(Timestamp) -> bool,
+    mut visit: impl FnMut(Timestamp, &[u8]) -> Result<(), String>,
 ) -> Result<Vec<Skipped>, OfflineError> {
     let mut skipped = Vec::new();
     let end = for_each_message(path, |m| {
@@ -39,19 +67,10 @@ pub fn for_each_image(
             reason,
         };
         match decode(&m) {
+            // The log time: the index pass keyed everything on it.
             Ok(Record::Image { jpeg, .. }) => {
-                match image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg) {
-                    Ok(img) => {
-                        let rgb = img.to_rgb8();
-                        visit(DecodedImage {
-                            // The log time: the index pass keyed everything on it.
-                            stamp: m.log_time,
-                            width_px: rgb.width(),
-                            height_px: rgb.height(),
-                            rgb: rgb.into_raw(),
-                        });
-                    }
-                    Err(e) => skipped.push(skip(format!("JPEG does not decode: {e}"))),
+                if let Err(reason) = visit(m.log_time, &jpeg) {
+                    skipped.push(skip(reason));
                 }
             }
             Ok(_) => {}

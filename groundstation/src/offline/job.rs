@@ -2,6 +2,7 @@
 //! the time of each (throughput in the report). The stages are the pure cores in the sibling
 //! modules; this file only moves data between them, the files and the models.
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -13,7 +14,7 @@ use aircap_protocol::{CameraCalibration, Timestamp};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::fit::prior::GaussianPosePrior;
-use crate::fit::{FitConfig, FrameObservation};
+use crate::fit::{FitConfig, FrameFit, FrameObservation};
 use crate::keypoints2d::ModelFiles;
 
 use super::bvh::{TimedPose, resample, write_bvh};
@@ -25,12 +26,13 @@ use super::keypoints_stage::{self, KeypointFamily};
 use super::mcap_stream::for_each_message;
 use super::outputs::{frames_out, write_json, write_npz};
 use super::overlay_images::write_overlays;
+use super::overlay_video::write_overlay_videos;
 use super::poses::camera_pose_at;
 use super::progress_lines;
 use super::range::{RelativeRange, TimeRange};
 use super::reference::Reference;
 use super::report::{Report, StageTime, write_report};
-use super::session::{index_session, session_files};
+use super::session::{MavRecording, index_session, session_files};
 use super::step2::{DetectedImage, refine};
 use super::step3::{Extrinsics, camera_streams, fit_variants, frames};
 
@@ -92,6 +94,9 @@ pub struct FitJob {
     pub keypoints: Vec<KeypointFamily>,
     /// How many evenly spaced fitted frames get overlay images (every camera of the frame).
     pub overlays: usize,
+    /// Length of the overlay videos (`overlay_mav<N>.gif`, one per camera, centred on the
+    /// fitted span); 0 for none.
+    pub video_s: f64,
     pub progress: bool,
     /// Progress as `progress <stage> <pos>/<len>` lines on stderr (for a parent process such
     /// as the GUI; see `progress_lines.rs`) instead of terminal bars.
@@ -378,8 +383,16 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         Some(stats)
     };
     // Foxglove: the skeleton and the refined cameras in the recordings' frame and clock.
-    let result_mcap =
-        super::result_mcap::write_result_mcap(&job.out.join("result.mcap"), &out_frames, model.parents(), &intrinsics)?;
+    let image_sources = result_image_sources(&mavs, main_frames, main_fits);
+    let result_mcap = super::result_mcap::write_result_mcap(
+        &job.out.join("result.mcap"),
+        &out_frames,
+        model.parents(),
+        &intrinsics,
+        &image_sources,
+        &range,
+    )?;
+    skipped.extend(result_mcap.skipped.iter().cloned());
     write_json(
         &json,
         &serde_json::json!({
@@ -401,6 +414,7 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
                 "skeleton_messages": result_mcap.skeleton_messages,
                 "transform_messages": result_mcap.transform_messages,
                 "calibration_messages": result_mcap.calibration_messages,
+                "image_messages": result_mcap.image_messages,
             },
             "glb": glb_stats.as_ref().map(|g| serde_json::json!({
                 "file": "motion.glb",
@@ -447,6 +461,16 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         "images",
         t.elapsed().as_secs_f64(),
     ));
+    let t = Instant::now();
+    progress_lines::announce(job.progress_lines, "video");
+    let (videos, s) = write_overlay_videos(&job.out, &model, &mavs, main_frames, main_fits, job.video_s, &range)?;
+    skipped.extend(s);
+    stages.push(StageTime::new(
+        "video",
+        videos.iter().map(|v| v.frames).sum(),
+        "frames",
+        t.elapsed().as_secs_f64(),
+    ));
 
     // --- Step 4: evaluation and the report
     let t = Instant::now();
@@ -491,6 +515,34 @@ pub fn run(job: &FitJob) -> Result<JobSummary, OfflineError> {
         text,
         report_data: report,
     })
+}
+
+/// The images `result.mcap` carries: per camera, the views of the fitted frames.
+fn result_image_sources(
+    mavs: &[MavRecording],
+    frames: &[FrameObservation],
+    fits: &[FrameFit],
+) -> Vec<super::result_mcap::ImageSource> {
+    let mut stamps: BTreeMap<usize, BTreeSet<Timestamp>> = BTreeMap::new();
+    for (f, fit) in frames.iter().zip(fits) {
+        if fit.cost.is_finite() {
+            for v in &f.views {
+                stamps.entry(v.camera).or_default().insert(v.timestamp);
+            }
+        }
+    }
+    stamps
+        .into_iter()
+        .filter_map(|(camera, stamps)| {
+            let m = mavs.get(camera)?;
+            Some(super::result_mcap::ImageSource {
+                camera,
+                mav: m.mav.0,
+                file: m.file.clone(),
+                stamps,
+            })
+        })
+        .collect()
 }
 
 /// The models directory the binaries use by default.

@@ -22,6 +22,7 @@ pub mod mcap_stream;
 pub mod outputs;
 pub mod overlay;
 pub mod overlay_images;
+pub mod overlay_video;
 pub mod poses;
 pub mod progress_lines;
 pub mod range;

@@ -11,10 +11,10 @@ use aircap_body::frames::enu_from_body_model;
 use aircap_protocol::Timestamp;
 use nalgebra::Vector3;
 
-use crate::fit::{FrameFit, FrameObservation};
+use crate::fit::{FrameFit, FrameObservation, View};
 
 use super::error::OfflineError;
-use super::images::for_each_image;
+use super::images::{DecodedImage, for_each_image};
 use super::mcap_stream::Skipped;
 use super::overlay::{Canvas, draw_view, skeleton_segments};
 use super::range::TimeRange;
@@ -50,7 +50,6 @@ pub fn write_overlays(
         return Ok((Vec::new(), Vec::new()));
     }
     std::fs::create_dir_all(dir).map_err(|e| OfflineError::output(dir, e))?;
-    let e = enu_from_body_model();
     // Per camera: image time → (frame index, view index).
     let mut wanted: BTreeMap<usize, BTreeMap<Timestamp, (usize, usize)>> = BTreeMap::new();
     for &fi in &picked {
@@ -72,27 +71,8 @@ pub fn write_overlays(
                     return;
                 }
                 let Some(&(fi, vi)) = times.get(&img.stamp) else { return };
-                let (view, fit) = (&frames[fi].views[vi], &fits[fi]);
-                let pose = fit
-                    .state
-                    .cameras
-                    .get(view.camera)
-                    .copied()
-                    .unwrap_or_default()
-                    .apply(&view.logged_pose);
-                let joints: Vec<Vector3<f64>> = model
-                    .joints(&fit.state.pose, &fit.state.shape)
-                    .iter()
-                    .map(|j| e * j)
-                    .collect();
-                let segments = skeleton_segments(model.parents(), &joints, &view.intrinsics, &pose);
+                draw_fit(&mut img, model, &frames[fi].views[vi], &fits[fi]);
                 let (w, h) = (img.width_px, img.height_px);
-                let mut canvas = Canvas {
-                    width_px: w,
-                    height_px: h,
-                    rgb: &mut img.rgb,
-                };
-                draw_view(&mut canvas, &segments, &view.detections, 0.3);
                 let path = dir.join(format!(
                     "mav{}_{:08.3}s.png",
                     m.mav.0,
@@ -119,6 +99,31 @@ pub fn write_overlays(
     }
     written.sort();
     Ok((written, skipped))
+}
+
+/// Draws the fitted skeleton (through the view's refined camera) and the view's keypoints
+/// over its image.
+pub fn draw_fit(img: &mut DecodedImage, model: &BodyModel, view: &View, fit: &FrameFit) {
+    let pose = fit
+        .state
+        .cameras
+        .get(view.camera)
+        .copied()
+        .unwrap_or_default()
+        .apply(&view.logged_pose);
+    let e = enu_from_body_model();
+    let joints: Vec<Vector3<f64>> = model
+        .joints(&fit.state.pose, &fit.state.shape)
+        .iter()
+        .map(|j| e * j)
+        .collect();
+    let segments = skeleton_segments(model.parents(), &joints, &view.intrinsics, &pose);
+    let mut canvas = Canvas {
+        width_px: img.width_px,
+        height_px: img.height_px,
+        rgb: &mut img.rgb,
+    };
+    draw_view(&mut canvas, &segments, &view.detections, 0.3);
 }
 
 #[cfg(test)]

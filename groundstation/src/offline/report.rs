@@ -566,6 +566,24 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
             overlays.len()
         );
     }
+    let mut videos: Vec<(String, u64)> = std::fs::read_dir(out)
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter_map(|e| {
+                    let n = e.file_name().to_string_lossy().into_owned();
+                    let bytes = e.metadata().ok()?.len();
+                    (n.starts_with("overlay_mav") && n.ends_with(".gif")).then_some((n, bytes))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    videos.sort();
+    for (n, bytes) in &videos {
+        let _ = writeln!(s, "- `{n}`: {bytes} bytes (overlay video, animated GIF)");
+    }
+    if let Some((first, _)) = videos.first() {
+        let _ = writeln!(s, "\n![overlay video]({first})");
+    }
     let _ = writeln!(s, "\n## Skipped input\n");
     if r.skipped.is_empty() {
         let _ = writeln!(s, "Nothing.");

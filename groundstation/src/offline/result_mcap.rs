@@ -8,22 +8,27 @@
 //! * `/tf` — `foxglove.FrameTransforms` per fitted frame: each camera's refined optical frame
 //!   `mav<N>_camera<C>_refined` in `fleet_enu` (x right, y down, z forward, as the recorder's);
 //! * `/fit/camera<C>/calibration` — `foxglove.CameraCalibration` of each camera, once, in that
-//!   frame (Foxglove draws the frustums from it).
+//!   frame (Foxglove draws the frustums from it);
+//! * `/fit/camera<C>/image` — `foxglove.CompressedImage`: the recorded JPEG of every fitted
+//!   view, unchanged, in the refined frame — Foxglove's image panel draws the skeleton over it.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufWriter, Seek, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use aircap_protocol::Timestamp;
 use aircap_protocol::camera::Intrinsics;
 use aircap_protocol::foxglove::{
-    CAMERA_CALIBRATION, FoxQuaternion, FoxVector3, FrameTransform, FrameTransforms, Schema, camera_calibration,
-    fox_time, frame_transforms_schema, scene_update_schema,
+    CAMERA_CALIBRATION, COMPRESSED_IMAGE, FoxQuaternion, FoxVector3, FrameTransform, FrameTransforms, Schema,
+    camera_calibration, compressed_image, fox_time, frame_transforms_schema, scene_update_schema,
 };
 use serde::Serialize;
 
 use super::error::OfflineError;
+use super::images::for_each_jpeg;
+use super::mcap_stream::Skipped;
 use super::outputs::FrameOut;
+use super::range::TimeRange;
 
 /// The frame of the recordings' vehicle poses (the recorder's `fleet_enu`).
 pub const WORLD_FRAME: &str = "fleet_enu";
@@ -40,33 +45,77 @@ pub struct ResultMcapStats {
     pub skeleton_messages: usize,
     pub transform_messages: usize,
     pub calibration_messages: usize,
+    pub image_messages: usize,
+    /// Images that could not be copied (their reason).
+    pub skipped: Vec<Skipped>,
+}
+
+/// Where camera `camera`'s images come from: its MAV's recording, and the capture times of
+/// the views the fit used.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageSource {
+    pub camera: usize,
+    pub mav: u16,
+    pub file: PathBuf,
+    pub stamps: BTreeSet<Timestamp>,
 }
 
 /// Writes `path` from the fitted frames (non-finite frames are left out: a viewer cannot
-/// draw them), the model's joint parents and each camera's intrinsics (index = camera).
+/// draw them), the model's joint parents, each camera's intrinsics (index = camera) and the
+/// images of `images` (copied from the recordings, not re-encoded).
 pub fn write_result_mcap(
     path: &Path,
     frames: &[FrameOut],
     parents: &[Option<usize>],
     intrinsics: &[Intrinsics],
+    images: &[ImageSource],
+    range: &TimeRange,
 ) -> Result<ResultMcapStats, OfflineError> {
     let file = std::fs::File::create(path).map_err(|e| OfflineError::output(path, e))?;
-    let stats =
-        write_to(BufWriter::new(file), frames, parents, intrinsics).map_err(|e| OfflineError::output(path, e))?;
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .library(format!("aircap-gs fit {}", env!("CARGO_PKG_VERSION")))
+        .create(BufWriter::new(file))
+        .map_err(|e| OfflineError::output(path, e))?;
+    let mut channels = Channels::default();
+    let mut stats =
+        write_fit(&mut w, &mut channels, frames, parents, intrinsics).map_err(|e| OfflineError::output(path, e))?;
+    for src in images {
+        let topic = format!("/fit/camera{}/image", src.camera);
+        let frame_id = camera_frame_id(src.mav, src.camera);
+        let mut failure: Option<mcap::McapError> = None;
+        let skipped = for_each_jpeg(
+            &src.file,
+            range,
+            |t| src.stamps.contains(&t),
+            |stamp, jpeg| {
+                if failure.is_some() {
+                    return Ok(());
+                }
+                let msg = compressed_image(stamp, &frame_id, jpeg);
+                match channels.write(&mut w, &topic, &COMPRESSED_IMAGE, stamp.as_nanos(), &msg) {
+                    Ok(()) => stats.image_messages += 1,
+                    Err(e) => failure = Some(e),
+                }
+                Ok(())
+            },
+        )?;
+        if let Some(e) = failure {
+            return Err(OfflineError::output(path, e));
+        }
+        stats.skipped.extend(skipped);
+    }
+    w.finish().map_err(|e| OfflineError::output(path, e))?;
     Ok(stats)
 }
 
-fn write_to<W: Write + Seek>(
-    out: W,
+fn write_fit<W: Write + Seek>(
+    w: &mut mcap::Writer<W>,
+    channels: &mut Channels,
     frames: &[FrameOut],
     parents: &[Option<usize>],
     intrinsics: &[Intrinsics],
 ) -> Result<ResultMcapStats, mcap::McapError> {
-    let mut w = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .library(format!("aircap-gs fit {}", env!("CARGO_PKG_VERSION")))
-        .create(out)?;
-    let mut channels = Channels::default();
     let mut stats = ResultMcapStats::default();
     let drawable: Vec<&FrameOut> = frames
         .iter()
@@ -83,20 +132,14 @@ fn write_to<W: Write + Seek>(
             let Some(k) = intrinsics.get(camera) else { continue };
             let msg = camera_calibration(stamp, &camera_frame_id(mav, camera), k);
             let topic = format!("/fit/camera{camera}/calibration");
-            channels.write(&mut w, &topic, &CAMERA_CALIBRATION, first.stamp_ns, &msg)?;
+            channels.write(w, &topic, &CAMERA_CALIBRATION, first.stamp_ns, &msg)?;
             stats.calibration_messages += 1;
         }
     }
     let skeleton = scene_update_schema();
     let tf = frame_transforms_schema();
     for f in drawable {
-        channels.write(
-            &mut w,
-            SKELETON_TOPIC,
-            &skeleton,
-            f.stamp_ns,
-            &skeleton_update(f, parents),
-        )?;
+        channels.write(w, SKELETON_TOPIC, &skeleton, f.stamp_ns, &skeleton_update(f, parents))?;
         stats.skeleton_messages += 1;
         let transforms = FrameTransforms {
             transforms: f
@@ -121,11 +164,10 @@ fn write_to<W: Write + Seek>(
                 .collect(),
         };
         if !transforms.transforms.is_empty() {
-            channels.write(&mut w, TF_TOPIC, &tf, f.stamp_ns, &transforms)?;
+            channels.write(w, TF_TOPIC, &tf, f.stamp_ns, &transforms)?;
             stats.transform_messages += 1;
         }
     }
-    w.finish()?;
     Ok(stats)
 }
 
@@ -261,13 +303,47 @@ mod tests {
         let k = Intrinsics::from_hfov(640, 480, 1.2);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("result.mcap");
-        let stats = write_result_mcap(&path, &frames, &parents, &[k, k]).unwrap();
+        // A recording with three images, two of them views of the fit.
+        let rec = dir.path().join("s_mav2.mcap");
+        let jpeg_at = |i: i64| format!("jpeg bytes {i}").into_bytes();
+        {
+            let mut w = mcap::Writer::new(BufWriter::new(std::fs::File::create(&rec).unwrap())).unwrap();
+            let s = w.add_schema("foxglove.CompressedImage", "jsonschema", b"{}").unwrap();
+            let c = w
+                .add_channel(s, super::super::channels::topics::IMAGE, "json", &BTreeMap::new())
+                .unwrap();
+            for i in 0..3i64 {
+                let t = 1_000_000_000 + i * 100_000_000;
+                let body = compressed_image(Timestamp::from_nanos(t), "mav2_cam0", &jpeg_at(i));
+                let header = mcap::records::MessageHeader {
+                    channel_id: c,
+                    sequence: i as u32,
+                    log_time: t as u64,
+                    publish_time: t as u64,
+                };
+                w.write_to_known_channel(&header, &serde_json::to_vec(&body).unwrap())
+                    .unwrap();
+            }
+            w.finish().unwrap();
+        }
+        let images = [ImageSource {
+            camera: 1,
+            mav: 2,
+            file: rec,
+            stamps: [0i64, 2]
+                .iter()
+                .map(|i| Timestamp::from_nanos(1_000_000_000 + i * 100_000_000))
+                .collect(),
+        }];
+        let stats = write_result_mcap(&path, &frames, &parents, &[k, k], &images, &TimeRange::ALL).unwrap();
         assert_eq!(
             stats,
             ResultMcapStats {
                 skeleton_messages: 2,
                 transform_messages: 2,
                 calibration_messages: 1,
+                image_messages: 2,
+                skipped: vec![],
             }
         );
         let bytes = std::fs::read(&path).unwrap();
@@ -297,5 +373,12 @@ mod tests {
         let cal = &by_topic["/fit/camera1/calibration"][0];
         assert_eq!(cal["frame_id"], "mav2_camera1_refined");
         assert_eq!(cal["width"], 640);
+        let imgs = &by_topic["/fit/camera1/image"];
+        assert_eq!(imgs.len(), 2, "only the fit's views");
+        assert_eq!(imgs[1]["frame_id"], "mav2_camera1_refined", "in the refined frame");
+        let want =
+            serde_json::to_value(compressed_image(Timestamp::from_nanos(1_200_000_000), "x", &jpeg_at(2))).unwrap();
+        assert_eq!(imgs[1]["data"], want["data"], "the JPEG copied unchanged");
+        assert_eq!(imgs[1]["timestamp"], want["timestamp"]);
     }
 }

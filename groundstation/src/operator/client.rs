@@ -122,6 +122,7 @@ impl Operator {
             recording: false,
             alerts: vec![],
             recorder: None,
+            health: None,
         };
         if let Err(e) = self.hb.put(&hb).await {
             tracing::debug!(%e, "gcs heartbeat not sent");
@@ -313,6 +314,7 @@ mod tests {
             recording: false,
             alerts: vec![],
             recorder: None,
+            health: None,
         }
     }
 

@@ -344,6 +344,7 @@ fn observe(
                             recording: false,
                             alerts: vec![],
                             recorder: None,
+                            health: None,
                         };
                         let _ = hb_pub.put(&hb).await;
                     }

@@ -372,6 +372,7 @@ mod tests {
             recording: true,
             alerts,
             recorder: None,
+            health: None,
         }
     }
 
