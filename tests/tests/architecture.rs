@@ -26,6 +26,7 @@ const PURE_CORES: &[&str] = &[
     "companion/src/camera/v4l2/negotiate.rs",
     "groundstation/src/fit",
     "groundstation/src/tracking_eval.rs",
+    "groundstation/src/health_eval.rs",
     // The offline job's pure cores (its shells: mcap_stream, session, images, keypoint_cache,
     // outputs, report, job).
     "groundstation/src/offline/fleet_smoother.rs",
