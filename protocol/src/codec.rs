@@ -40,10 +40,11 @@ pub enum MessageKind {
     SignedCommand = 13,
     SignedAck = 14,
     Thumbnail = 15,
+    SimClock = 16,
 }
 
 impl MessageKind {
-    pub const ALL: [MessageKind; 15] = [
+    pub const ALL: [MessageKind; 16] = [
         MessageKind::VehicleState,
         MessageKind::PersonDetections,
         MessageKind::PersonEstimate,
@@ -59,6 +60,7 @@ impl MessageKind {
         MessageKind::SignedCommand,
         MessageKind::SignedAck,
         MessageKind::Thumbnail,
+        MessageKind::SimClock,
     ];
 
     pub fn from_code(code: u8) -> Option<Self> {
@@ -110,6 +112,7 @@ wire!(
     SignedCommand,
     SignedAck,
     Thumbnail,
+    SimClock,
 );
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

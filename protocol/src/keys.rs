@@ -34,10 +34,12 @@ pub enum Topic {
     VehicleTruth,
     /// [`PersonTruth`](crate::messages::PersonTruth) (hil only, node `hil`).
     PersonTruth,
+    /// [`SimClock`](crate::messages::SimClock) (hil only, node `hil`: `aircap/<fleet>/hil/sim_clock`).
+    SimClock,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 12] = [
+    pub const ALL: [Topic; 13] = [
         Topic::State,
         Topic::Detections,
         Topic::Estimate,
@@ -50,6 +52,7 @@ impl Topic {
         Topic::Camera,
         Topic::VehicleTruth,
         Topic::PersonTruth,
+        Topic::SimClock,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -66,6 +69,7 @@ impl Topic {
             Topic::Camera => "camera",
             Topic::VehicleTruth => "vehicle_truth",
             Topic::PersonTruth => "person_truth",
+            Topic::SimClock => "sim_clock",
         }
     }
 

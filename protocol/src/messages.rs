@@ -458,6 +458,19 @@ pub struct PersonTruth {
     pub shape: Vec<f64>,
 }
 
+/// The simulation clock (hil only, ~100 Hz of wall time and while paused): nodes configured
+/// for sim time (`[clock] source = "sim"`) take every timestamp, timeout and rate from it,
+/// like ROS `use_sim_time`, so a slow machine runs the whole loop slower than real time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SimClock {
+    /// Simulated time, UNIX ns (the epoch the hil stamps frames and truth with).
+    pub sim_time: Timestamp,
+    /// Simulated seconds per wall second over the last second (0 while paused).
+    pub real_time_factor: f64,
+    /// The world waits for the render workers (lockstep: no capture is dropped).
+    pub paused: bool,
+}
+
 /// A MAV's true state (hil only), for evaluating self-pose and tracking.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VehicleTruth {

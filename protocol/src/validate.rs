@@ -389,6 +389,12 @@ impl Validate for PersonTruth {
     }
 }
 
+impl Validate for SimClock {
+    fn validate(&self) -> Checked {
+        non_negative("real_time_factor", self.real_time_factor)
+    }
+}
+
 impl Validate for VehicleTruth {
     fn validate(&self) -> Checked {
         finite_all("position_enu_m", &self.position_enu_m)?;

@@ -348,6 +348,14 @@ fn vehicle_truth() -> impl Strategy<Value = VehicleTruth> {
     })
 }
 
+fn sim_clock() -> impl Strategy<Value = SimClock> {
+    (stamp(), 0.0..100.0f64, any::<bool>()).prop_map(|(s, r, p)| SimClock {
+        sim_time: s,
+        real_time_factor: r,
+        paused: p,
+    })
+}
+
 fn round_trip<M: WireMessage + PartialEq + std::fmt::Debug>(m: &M) {
     let bytes = encode(m).expect("valid message encodes");
     assert_eq!(peek_kind(&bytes).unwrap(), M::KIND);
@@ -365,6 +373,7 @@ fn round_trip<M: WireMessage + PartialEq + std::fmt::Debug>(m: &M) {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(128))]
     #[test] fn vehicle_state_round_trips(m in vehicle_state()) { round_trip(&m) }
+    #[test] fn sim_clock_round_trips(m in sim_clock()) { round_trip(&m) }
     #[test] fn detections_round_trip(m in detections()) { round_trip(&m) }
     #[test] fn estimate_round_trips(m in estimate()) { round_trip(&m) }
     #[test] fn command_round_trips(m in command()) { round_trip(&m) }
@@ -456,6 +465,19 @@ fn typed_errors_for_each_corruption() {
             extra: 1
         })
     );
+}
+
+#[test]
+fn a_sim_clock_with_a_negative_or_nan_rate_is_refused() {
+    for rtf in [-1.0, f64::NAN] {
+        let c = SimClock {
+            sim_time: Timestamp::from_nanos(1),
+            real_time_factor: rtf,
+            paused: false,
+        };
+        let err = encode(&c).unwrap_err().to_string();
+        assert!(err.contains("real_time_factor"), "{err}");
+    }
 }
 
 #[test]

@@ -31,7 +31,9 @@ pub fn publisher(node: Node, topic: Topic) -> Option<Member> {
     match (node, topic) {
         (Node::Mav(_) | Node::AllMavs, Topic::Cmd) => Some(Member::GroundStation),
         (Node::AllMavs, _) => None,
-        (Node::Mav(_), Topic::Camera | Topic::VehicleTruth | Topic::PersonTruth) => Some(Member::Simulator),
+        (Node::Mav(_), Topic::Camera | Topic::VehicleTruth | Topic::PersonTruth | Topic::SimClock) => {
+            Some(Member::Simulator)
+        }
         (
             Node::Mav(m),
             Topic::State
