@@ -26,6 +26,12 @@ pub struct Args {
     /// when nothing external is attached).
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
+    /// Where the world's time comes from: `wall` paces it to the wall clock and drops captures
+    /// the renderer cannot take; `sim` runs in lockstep (no capture dropped: the world waits
+    /// for rendering, at most `--speed` × real time) and publishes the simulation clock on
+    /// `aircap/<fleet>/hil/sim_clock` for companions with `[clock] source = "sim"`.
+    #[arg(long, value_enum, default_value_t = crate::shell::lockstep::ClockMode::Wall)]
+    pub clock: crate::shell::lockstep::ClockMode,
     /// Stop after this many simulated seconds (default: run until interrupted).
     #[arg(long)]
     pub duration: Option<f64>,

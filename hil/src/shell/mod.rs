@@ -3,10 +3,13 @@
 
 pub mod args;
 mod links;
+pub mod lockstep;
 mod publish;
 mod samples;
 mod truth_record;
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use aircap_body::BodyModel;
@@ -24,6 +27,7 @@ use tokio::sync::mpsc;
 
 use args::Args;
 use links::{Inbound, open_link};
+use lockstep::{Backlog, ClockMode, Pacer, RateMeter};
 use publish::{Outgoing, Publishers};
 use truth_record::{CaptureRecord, TruthRecorder};
 
@@ -70,7 +74,7 @@ fn load_scenario(args: &Args) -> anyhow::Result<Scenario> {
             m.mavlink = Some(default_mavlink_endpoint_from(args.mavlink_base_port, i));
         }
     }
-    if args.speed > 0.0 && !args.keep_scenario_clock {
+    if (args.speed > 0.0 || args.clock == ClockMode::Sim) && !args.keep_scenario_clock {
         // Frame and state stamps must compare with the companion's wall clock.
         let now = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -105,11 +109,12 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     }
     let endpoints: Vec<String> = (0..world.num_mavs()).map(|i| scenario.mavlink_endpoint(i)).collect();
     println!(
-        "aircap-hil: scenario {:?}, seed {}, {} MAVs, speed {}",
+        "aircap-hil: scenario {:?}, seed {}, {} MAVs, speed {}, clock {:?}",
         scenario.name,
         scenario.seed,
         world.num_mavs(),
-        args.speed
+        args.speed,
+        args.clock
     );
     for (i, ep) in endpoints.iter().enumerate() {
         let companion = ep.replacen("udpin:", "udpout:", 1);
@@ -160,16 +165,25 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
 
     // Zenoh publishing and render workers.
     let (out_tx, out_rx) = mpsc::channel::<Outgoing>(256);
+    let lockstep = args.clock == ClockMode::Sim;
+    if lockstep && zenoh_eps.is_none() {
+        bail!("--clock sim publishes the simulation clock over Zenoh: drop --no-zenoh");
+    }
+    let mut sim_clock_tx = None;
     let _session = match &zenoh_eps {
         Some(z) => {
             let session = open_session(z).await.context("opening the Zenoh session")?;
             let mavs: Vec<_> = (0..world.num_mavs()).map(|i| world.mav_id(i)).collect();
             let pubs = Publishers::declare(&session, &keys, &mavs).await?;
             tokio::spawn(pubs.run(out_rx));
+            if lockstep {
+                sim_clock_tx = Some(lockstep::spawn_clock_publisher(&session, &keys, world.now()).await?);
+            }
             Some(session)
         }
         None => None,
     };
+    let rendered_per_mav: Arc<Vec<AtomicU64>> = Arc::new((0..world.num_mavs()).map(|_| AtomicU64::new(0)).collect());
     let render_on = zenoh_eps.is_some() && !args.no_render;
     // One queue per worker and each MAV always on the same worker, so a MAV's frames are
     // published in capture order.
@@ -186,7 +200,8 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             let terrain = *world.terrain();
             let k = *world.intrinsics();
             let threads = args.render_threads;
-            workers.push(std::thread::spawn(move || render_worker(rx, out, terrain, k, threads)));
+            let counts = rendered_per_mav.clone();
+            workers.push(std::thread::spawn(move || render_worker(rx, out, terrain, k, threads, counts)));
         }
     }
 
@@ -204,6 +219,10 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     let mut next_truth_s = 0.0;
     let mut next_calibration_s = 0.0;
     let (mut frames_queued, mut frames_dropped) = (0u64, 0u64);
+    let mut pacer = Pacer::new(args.speed, sim0);
+    let mut backlog = Backlog::new(job_txs.len());
+    let mut rate = RateMeter::new(sim0);
+    let mut last_clock_sent: Option<(Instant, i64)> = None;
     let mut ticker = tokio::time::interval(Duration::from_millis(2));
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let ctrl_c = tokio::signal::ctrl_c();
@@ -217,8 +236,12 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             let replies = handle_inbound(&mut world, &mut states[index], &msg);
             send_all(&mut world, &links, index, replies);
         }
-        // Advance the simulation to where the wall clock says it should be.
-        let target_s = if wall_anchored {
+        // Advance the simulation to where the wall clock says it should be (lockstep: at
+        // most that far, and not while a capture waits for its render worker).
+        backlog.flush(&job_txs);
+        let target_s = if lockstep {
+            pacer.target_s(world.elapsed_s())
+        } else if wall_anchored {
             // Paced from the scenario's start stamp (set to the wall clock at start-up), not
             // from `wall0`: the set-up time (loading, sockets, Zenoh) would otherwise become
             // a constant lag of every frame and truth stamp behind the companions' clocks.
@@ -229,7 +252,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             world.elapsed_s() + 0.05
         };
         let mut steps = 0;
-        while world.elapsed_s() < target_s && steps < 2000 {
+        while world.elapsed_s() < target_s && steps < 2000 && backlog.is_empty() {
             steps += 1;
             let ev = world.step();
             for (i, t) in &ev.texts {
@@ -244,7 +267,14 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
                 for c in ev.captures {
                     frames_queued += 1;
                     let (mav, seq, stamp) = (c.mav, c.seq, c.stamp);
-                    let rendered = job_txs[c.mav_index % n_workers].try_send(c).is_ok();
+                    let worker = c.mav_index % n_workers;
+                    let rendered = if lockstep {
+                        // Never dropped: the world waits until the worker takes it.
+                        backlog.push(worker, c, &job_txs);
+                        true
+                    } else {
+                        job_txs[worker].try_send(c).is_ok()
+                    };
                     if !rendered {
                         // Rendering cannot keep up: drop rather than slow the physics.
                         frames_dropped += 1;
@@ -289,10 +319,24 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
                 next_calibration_s = t + 1.0;
             }
         }
+        if let Some(tx) = &sim_clock_tx {
+            let now_ns = world.now().as_nanos();
+            let due = last_clock_sent
+                .is_none_or(|(at, ns)| ns != now_ns || at.elapsed() >= lockstep::CLOCK_PERIOD);
+            if due {
+                tx.send_replace(aircap_protocol::messages::SimClock {
+                    sim_time: world.now(),
+                    real_time_factor: rate.sample(world.elapsed_s()),
+                    paused: !backlog.is_empty(),
+                });
+                last_clock_sent = Some((Instant::now(), now_ns));
+            }
+        }
         if args.duration.is_some_and(|d| world.elapsed_s() >= d) {
             break;
         }
-        if args.speed > 0.0 {
+        // A lockstep world waiting for its renderers sleeps too (no spinning on their cores).
+        if args.speed > 0.0 || !backlog.is_empty() {
             tokio::select! {
                 _ = ticker.tick() => {}
                 _ = &mut ctrl_c => break,
@@ -301,6 +345,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             tokio::task::yield_now().await;
         }
     }
+    backlog.drain_blocking(&job_txs);
     drop(job_txs);
     for w in workers {
         let _ = w.join();
@@ -318,6 +363,14 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         wall,
         world.elapsed_s() / wall.max(1e-9)
     );
+    // One line per MAV, for scripts (scripts/demo.sh compares them with the recordings).
+    for (i, n) in rendered_per_mav.iter().enumerate() {
+        println!(
+            "aircap-hil: mav{} frames rendered {}",
+            world.mav_id(i).0,
+            n.load(Ordering::Relaxed)
+        );
+    }
     Ok(())
 }
 
@@ -356,6 +409,7 @@ fn render_worker(
     terrain: aircap_hil::world::terrain::Terrain,
     k: Intrinsics,
     threads: usize,
+    rendered_per_mav: Arc<Vec<AtomicU64>>,
 ) {
     loop {
         let Ok(c) = jobs.recv() else { return };
@@ -370,6 +424,9 @@ fn render_worker(
             data: r.rgb,
             truth: Some(r.truth),
         };
+        if let Some(n) = rendered_per_mav.get(c.mav_index) {
+            n.fetch_add(1, Ordering::Relaxed);
+        }
         if out
             .blocking_send(Outgoing::Frame(c.mav_index, Box::new(frame)))
             .is_err()
