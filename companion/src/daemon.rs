@@ -19,7 +19,7 @@ use aircap_transport::{TypedPublisher, TypedSubscriber, open_session};
 use anyhow::Context;
 use tokio::sync::{Notify, mpsc};
 
-use crate::autopilot::link::{AutopilotLink, wall_now};
+use crate::autopilot::link::AutopilotLink;
 use crate::autopilot::mav::MavState;
 use crate::camera::CapturedFrame;
 use crate::config::{CompanionConfig, FollowMode};
@@ -136,7 +136,10 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let keys = FleetKeys::new(&cfg.fleet).context("fleet name")?;
     let origin = FleetOrigin::new(Geodetic::new(cfg.origin.lat_deg, cfg.origin.lon_deg, cfg.origin.alt_m));
     let session = open_session(&cfg.zenoh).await.context("opening the Zenoh session")?;
-    let (link, _link_tasks) = AutopilotLink::start(cfg.autopilot.clone(), mav, origin).map_err(anyhow::Error::msg)?;
+    // Every stamp, timeout and rate below is on this clock (wall, or the hil's sim clock).
+    let (clock, clock_alerts) = crate::clock::sim_source::clock_from_config(&cfg.clock, &session, &keys).await?;
+    let (link, _link_tasks) = AutopilotLink::start_with_clock(cfg.autopilot.clone(), mav, origin, clock.clone())
+        .map_err(anyhow::Error::msg)?;
     let started = Instant::now();
 
     // (1) Publishers.
@@ -161,7 +164,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     // Commands pass the signature/replay gate (docs/security.md) before reaching the mission;
     // only an accepted command counts as the ground station being heard.
     {
-        let (inbox, ready, watch) = (inbox.clone(), inbox_ready.clone(), watch.clone());
+        let (inbox, ready, watch, clock) = (inbox.clone(), inbox_ready.clone(), watch.clone(), clock.clone());
         crate::command_gate::spawn(
             &session,
             &keys,
@@ -169,7 +172,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             cfg.command_auth.as_ref(),
             ack_pub.clone(),
             move |cmd| {
-                lock(&watch).on_ground(wall_now());
+                lock(&watch).on_ground(clock.now());
                 lock(&inbox).push(cmd);
                 ready.notify_one();
             },
@@ -181,6 +184,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         let (watch, mates, keys2) = (watch.clone(), teammates.clone(), keys.clone());
         let missions = mate_missions.clone();
         let stale_s = cfg.limits.teammate_stale_s;
+        let clock = clock.clone();
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 let Some((Node::Mav(id), _)) = keys2.parse(&r.key) else {
@@ -189,9 +193,9 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 if id == mav || r.msg.mav != id {
                     continue;
                 }
-                lock(&watch).on_teammate(wall_now());
+                lock(&watch).on_teammate(clock.now());
                 // Velocity, uncertainty, armed and mode all count (safety/teammate.rs).
-                let received = wall_now();
+                let received = clock.now();
                 // A heartbeat mission older than two heartbeat periods is unknown (review s7 m5).
                 let mission = lock(&missions)
                     .iter()
@@ -212,14 +216,15 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     {
         let mut sub = TypedSubscriber::<Heartbeat>::new(&session, keys.every_node(Topic::Heartbeat)).await?;
         let (watch, keys2, missions) = (watch.clone(), keys.clone(), mate_missions.clone());
+        let clock = clock.clone();
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 match keys2.parse(&r.key) {
-                    Some((Node::GroundStation, _)) => lock(&watch).on_ground(wall_now()),
+                    Some((Node::GroundStation, _)) => lock(&watch).on_ground(clock.now()),
                     Some((Node::Mav(id), _)) if id != mav => {
-                        lock(&watch).on_teammate(wall_now());
+                        lock(&watch).on_teammate(clock.now());
                         let mut g = lock(&missions);
-                        let at = wall_now();
+                        let at = clock.now();
                         match g.iter_mut().find(|(m, _, _)| *m == id) {
                             Some(e) => (e.1, e.2) = (r.msg.mission, at),
                             None => g.push((id, r.msg.mission, at)),
@@ -394,16 +399,16 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let mut health_prev = (0u64, 0u64, 0u64, 0u64);
 
     let period = Duration::from_secs_f64(1.0 / cfg.mission.control_rate_hz);
-    let mut control = tokio::time::interval(period);
+    let mut control = clock.interval(period);
     control.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut slow = tokio::time::interval(Duration::from_millis(500));
+    let mut slow = clock.interval(Duration::from_millis(500));
     let mut slow_ticks: u64 = 0;
-    let mut state_share = tokio::time::interval(Duration::from_millis(100));
+    let mut state_share = clock.interval(Duration::from_millis(100));
     let mut shutdown = std::pin::pin!(shutdown_signal());
     tracing::info!(%mav, fleet = %cfg.fleet, "companion running");
 
     let observe = |link: &AutopilotLink| -> Observation {
-        let now = wall_now();
+        let now = link.clock().now();
         let vehicle = vehicle_snapshot(link);
         let person = lock(&person)
             .as_ref()
@@ -448,13 +453,13 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     let Some(cmd) = lock(&inbox).pop() else { break };
                     tracing::info!(request_id = cmd.request_id, kind = ?cmd.kind, "operator command");
                     if let Some(r) = lock(&recorder).as_ref() {
-                        r.record_json(topics::COMMANDS, schemas::aircap("OperatorCommand"), wall_now(), &cmd);
+                        r.record_json(topics::COMMANDS, schemas::aircap("OperatorCommand"), clock.now(), &cmd);
                     }
                     let (out, action) = control_loop.command(&cmd, &obs);
                     outputs.extend(out);
                     match action {
                         Some(DaemonAction::RecordStart { request_id, session }) => {
-                            let result = start_recording(&recorder, &cfg, &session, mav, &calibration);
+                            let result = start_recording(&recorder, &cfg, &session, mav, &calibration, clock.now());
                             outputs.push(MissionOutput::Ack { request_id, result });
                         }
                         Some(DaemonAction::RecordStop { request_id }) => {
@@ -534,8 +539,12 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 if let Some(a) = rec_alert {
                     alerts.push(a);
                 }
+                let stalls: Vec<Alert> = lock(&clock_alerts).drain(..).collect();
+                for a in stalls {
+                    alerts.push(a);
+                }
                 // Health over the last 0.5 s window.
-                let now = wall_now();
+                let now = clock.now();
                 let counters = (
                     frames_captured.load(Ordering::Relaxed),
                     camera_dropped.load(Ordering::Relaxed),
@@ -565,7 +574,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     node: format!("{mav}"),
                     role: NodeRole::Companion,
                     mav: Some(mav),
-                    stamp: wall_now(),
+                    stamp: clock.now(),
                     uptime_s: started.elapsed().as_secs_f64(),
                     mission: Some(control_loop.state()),
                     recording,
@@ -611,7 +620,7 @@ async fn handle_output(
     alerts: &mut Alerts,
     state: MissionState,
 ) {
-    let now = wall_now();
+    let now = link.clock().now();
     match o {
         MissionOutput::Ack { request_id, result } => {
             tracing::info!(request_id, ?result, "ack");
@@ -661,6 +670,7 @@ fn start_recording(
     session: &str,
     mav: MavId,
     calib: &CameraCalibration,
+    now: Timestamp,
 ) -> AckResult {
     let mut g = lock(rec);
     if g.as_ref().is_some_and(|r| !r.is_failed()) {
@@ -675,7 +685,7 @@ fn start_recording(
     let path = session_path(&cfg.recording.dir, session, mav);
     match Recorder::start(&path, &RecorderOptions::from_config(&cfg.recording), Some(calib)) {
         Ok(r) => {
-            r.record_calibration(wall_now(), calib);
+            r.record_calibration(now, calib);
             *g = Some(r);
             AckResult::Completed
         }

@@ -7,6 +7,7 @@
 
 pub mod autopilot;
 pub mod camera;
+pub mod clock;
 pub mod command_auth;
 pub mod command_gate;
 pub mod command_intake;

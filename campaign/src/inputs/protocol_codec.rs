@@ -33,7 +33,8 @@ fn reencode(msg: &AnyMessage) -> Vec<u8> {
         FormationSettings,
         SignedCommand,
         SignedAck,
-        Thumbnail
+        Thumbnail,
+        SimClock
     )
     .unwrap_or_else(|e| panic!("a decoded (validated) message is refused by encode: {e}"))
 }

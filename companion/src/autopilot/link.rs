@@ -24,12 +24,14 @@ use super::family::{PX4_PRESTREAM_S, needs_setpoints_before_guided};
 use super::mav::{self, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType};
 use super::setpoint::local_ned_target;
 use super::state::{EstimatorHealth, StateBuilder};
+use crate::clock::{Clock, Mark};
 use crate::config::AutopilotConfig;
 use crate::safety::Setpoint;
 
 type Conn = mavlink::AsyncConnection<MavMessage>;
 
-/// Wall clock → protocol time (shell only).
+/// Wall clock → protocol time (shell only). The link itself and the daemon read their
+/// [`Clock`] instead (wall or sim); this stays for the wall-only uses (security stamps, tools).
 pub fn wall_now() -> Timestamp {
     let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap_or_default();
     Timestamp::from_nanos(d.as_nanos() as i64)
@@ -77,7 +79,9 @@ struct Shared {
     cfg: AutopilotConfig,
     mav_id: MavId,
     origin: FleetOrigin,
-    boot: Instant,
+    /// The companion's clock (wall or sim): every silence, ACK wait and rate of the link.
+    time: Clock,
+    boot: Mark,
     conn: Mutex<Option<Arc<Conn>>>,
     /// (system, component) of the autopilot, from its HEARTBEAT; only ever the configured
     /// `(system_id, autopilot_component_id)`.
@@ -98,14 +102,14 @@ struct Shared {
     /// (re)send or confirmation.
     arm_epoch: watch::Sender<u64>,
     builder: Mutex<StateBuilder>,
-    last_heartbeat: Mutex<Option<Instant>>,
+    last_heartbeat: Mutex<Option<Mark>>,
     errors: AtomicU64,
     state_tx: watch::Sender<Option<VehicleState>>,
     states: broadcast::Sender<VehicleState>,
     acks: broadcast::Sender<mav::COMMAND_ACK_DATA>,
     link_up: watch::Sender<bool>,
-    setpoint: Mutex<Option<(Setpoint, Instant)>>,
-    streaming_since: Mutex<Option<Instant>>,
+    setpoint: Mutex<Option<(Setpoint, Mark)>>,
+    streaming_since: Mutex<Option<Mark>>,
     stats: Mutex<SetpointStats>,
     /// Why the link could not be set up (MAVLink signing: clock behind the persisted
     /// timestamp, timestamp file unwritable, key unreadable); retried with back-off.
@@ -134,12 +138,23 @@ impl AutopilotLink {
         mav_id: MavId,
         origin: FleetOrigin,
     ) -> Result<(AutopilotLink, Vec<JoinHandle<()>>), String> {
+        Self::start_with_clock(cfg, mav_id, origin, Clock::wall())
+    }
+
+    /// [`AutopilotLink::start`] on `time` (the sim clock under `[clock] source = "sim"`).
+    pub fn start_with_clock(
+        cfg: AutopilotConfig,
+        mav_id: MavId,
+        origin: FleetOrigin,
+        time: Clock,
+    ) -> Result<(AutopilotLink, Vec<JoinHandle<()>>), String> {
         parse_endpoint(&cfg.endpoint)?;
         let sh = Arc::new(Shared {
             cfg,
             mav_id,
             origin,
-            boot: Instant::now(),
+            boot: time.mark(),
+            time,
             conn: Mutex::new(None),
             target: Mutex::new(None),
             foreign: Mutex::new(BTreeSet::new()),
@@ -192,12 +207,12 @@ impl AutopilotLink {
 
     /// The estimator's verdict on the position; `None` when the autopilot does not report it.
     pub fn estimator(&self) -> Option<EstimatorHealth> {
-        lock(&self.sh.builder).estimator_at(wall_now())
+        lock(&self.sh.builder).estimator_at(self.sh.time.now())
     }
 
     /// The autopilot's landed state (EXTENDED_SYS_STATE); `None` when unknown or stale.
     pub fn landed_state(&self) -> Option<crate::mission::LandedState> {
-        lock(&self.sh.builder).landed_at(wall_now())
+        lock(&self.sh.builder).landed_at(self.sh.time.now())
     }
 
     /// Autopilots heard with a system/component id other than the configured one.
@@ -225,12 +240,17 @@ impl AutopilotLink {
 
     /// Seconds since the autopilot's last HEARTBEAT; `None` when none was ever heard.
     pub fn heartbeat_age_s(&self) -> Option<f64> {
-        lock(&self.sh.last_heartbeat).map(|t| t.elapsed().as_secs_f64())
+        lock(&self.sh.last_heartbeat).map(|t| self.sh.time.since(t).as_secs_f64())
+    }
+
+    /// The clock this link runs on.
+    pub fn clock(&self) -> &Clock {
+        &self.sh.time
     }
 
     pub fn health(&self) -> LinkHealth {
         let silence = lock(&self.sh.last_heartbeat)
-            .map(|t| t.elapsed().as_secs_f64())
+            .map(|t| self.sh.time.since(t).as_secs_f64())
             .unwrap_or(f64::INFINITY);
         LinkHealth {
             autopilot_link_ok: self.is_up(),
@@ -243,13 +263,13 @@ impl AutopilotLink {
     pub fn set_setpoint(&self, sp: Option<Setpoint>) {
         let mut g = lock(&self.sh.setpoint);
         match sp {
-            Some(s) => *g = Some((s, Instant::now())),
+            Some(s) => *g = Some((s, self.sh.time.mark())),
             None => *g = None,
         }
     }
 
     fn time_boot_ms(&self) -> u32 {
-        self.sh.boot.elapsed().as_millis() as u32
+        self.sh.time.since(self.sh.boot).as_millis() as u32
     }
 
     fn our_header(&self) -> MavHeader {
@@ -337,47 +357,47 @@ impl AutopilotLink {
     /// transport fails.
     async fn read_until_lost(&self, conn: &Arc<Conn>) {
         let timeout = Duration::from_secs_f64(self.sh.cfg.heartbeat_timeout_s);
-        let connected_at = Instant::now();
-        let mut last_global: Option<Instant> = None;
-        let mut last_stream_request: Option<Instant> = None;
+        let time = &self.sh.time;
+        let connected_at = time.mark();
+        let mut last_global: Option<Mark> = None;
+        let mut last_stream_request: Option<Mark> = None;
         // EXTENDED_SYS_STATE ("known landed") may be ignored while the position streams flow
         // (review N3): asked again on its own after 5 s without one.
-        let mut last_landed_msg: Option<Instant> = None;
-        let mut last_landed_request: Option<Instant> = None;
+        let mut last_landed_msg: Option<Mark> = None;
+        let mut last_landed_request: Option<Mark> = None;
         loop {
-            let silent_for = lock(&self.sh.last_heartbeat)
-                .map(|t| t.elapsed())
-                .unwrap_or(connected_at.elapsed());
+            let silent_for = time.since(lock(&self.sh.last_heartbeat).unwrap_or(connected_at));
             let had_link = *self.sh.link_up.borrow();
             if had_link && silent_for > timeout {
                 return;
             }
             // Never heard anything on this connection for long: reopen (e.g. serial replugged).
-            if !had_link && connected_at.elapsed() > timeout * 4 && lock(&self.sh.last_heartbeat).is_none() {
+            if !had_link && time.since(connected_at) > timeout * 4 && lock(&self.sh.last_heartbeat).is_none() {
                 return;
             }
             // Streams stopped (autopilot rebooted, or it ignored the first request): ask again.
             if had_link
-                && last_global.is_none_or(|t| t.elapsed() > Duration::from_secs(2))
-                && last_stream_request.is_none_or(|t| t.elapsed() > Duration::from_secs(3))
+                && last_global.is_none_or(|t| time.since(t) > Duration::from_secs(2))
+                && last_stream_request.is_none_or(|t| time.since(t) > Duration::from_secs(3))
             {
-                last_stream_request = Some(Instant::now());
+                last_stream_request = Some(time.mark());
                 tokio::spawn(self.clone().request_streams());
             }
             let landed_quiet = Duration::from_secs(5);
             if had_link
-                && last_stream_request.is_some_and(|t| t.elapsed() > landed_quiet)
-                && last_landed_msg.is_none_or(|t| t.elapsed() > landed_quiet)
-                && last_landed_request.is_none_or(|t| t.elapsed() > landed_quiet)
+                && last_stream_request.is_some_and(|t| time.since(t) > landed_quiet)
+                && last_landed_msg.is_none_or(|t| time.since(t) > landed_quiet)
+                && last_landed_request.is_none_or(|t| time.since(t) > landed_quiet)
             {
                 if last_landed_request.is_none() {
                     tracing::warn!(
                         "no EXTENDED_SYS_STATE 5 s after asking: asking again (the landed state is unknown meanwhile)"
                     );
                 }
-                last_landed_request = Some(Instant::now());
+                last_landed_request = Some(time.mark());
                 tokio::spawn(self.clone().request_landed_state());
             }
+            // A wall-clock poll: only wakes the loop to re-check the silences above.
             let recv = tokio::time::timeout(Duration::from_millis(250), conn.try_recv()).await;
             let (hdr, msg) = match recv {
                 Err(_) => continue,
@@ -401,8 +421,8 @@ impl AutopilotLink {
             };
             if self.accept(&hdr, &msg) {
                 match msg {
-                    MavMessage::GLOBAL_POSITION_INT(_) => last_global = Some(Instant::now()),
-                    MavMessage::EXTENDED_SYS_STATE(_) => last_landed_msg = Some(Instant::now()),
+                    MavMessage::GLOBAL_POSITION_INT(_) => last_global = Some(time.mark()),
+                    MavMessage::EXTENDED_SYS_STATE(_) => last_landed_msg = Some(time.mark()),
                     _ => {}
                 }
             }
@@ -439,7 +459,7 @@ impl AutopilotLink {
                 tracing::info!(system = sys, component = hdr.component_id, autopilot = ?h.autopilot, "autopilot found");
             }
             drop(target);
-            *lock(&self.sh.last_heartbeat) = Some(Instant::now());
+            *lock(&self.sh.last_heartbeat) = Some(self.sh.time.mark());
             if !*self.sh.link_up.borrow() {
                 self.sh.link_up.send_replace(true);
                 tokio::spawn(self.clone().request_streams());
@@ -450,7 +470,7 @@ impl AutopilotLink {
         if let MavMessage::COMMAND_ACK(a) = msg {
             let _ = self.sh.acks.send(a.clone());
         }
-        let now = wall_now();
+        let now = self.sh.time.now();
         let remote_ms = match msg {
             MavMessage::GLOBAL_POSITION_INT(p) => Some(p.time_boot_ms),
             MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
@@ -555,7 +575,7 @@ impl AutopilotLink {
     }
 
     async fn heartbeat_loop(self) {
-        let mut tick = tokio::time::interval(Duration::from_secs(1));
+        let mut tick = self.sh.time.interval(Duration::from_secs(1));
         loop {
             tick.tick().await;
             let hb = MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
@@ -570,7 +590,7 @@ impl AutopilotLink {
                 tracing::trace!(%e, "heartbeat not sent");
             }
             // TIMESYNC request (tc1 = 0, ts1 = ours); the answer refines the clock offset.
-            let now = wall_now();
+            let now = self.sh.time.now();
             *lock(&self.sh.timesync_sent) = Some((now.0, now));
             let ts = MavMessage::TIMESYNC(mav::TIMESYNC_DATA { tc1: 0, ts1: now.0 });
             let _ = self.send(&ts).await;
@@ -579,12 +599,12 @@ impl AutopilotLink {
 
     async fn setpoint_loop(self) {
         let period = Duration::from_secs_f64(1.0 / self.sh.cfg.setpoint_rate_hz);
-        let mut tick = tokio::time::interval(period);
+        let mut tick = self.sh.time.interval(period);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
             tick.tick().await;
             let sp = *lock(&self.sh.setpoint);
-            let fresh = sp.filter(|(_, t)| t.elapsed().as_secs_f64() <= SETPOINT_FRESH_S);
+            let fresh = sp.filter(|(_, t)| self.sh.time.since(*t).as_secs_f64() <= SETPOINT_FRESH_S);
             let (Some((sp, _)), Some((sys, comp)), Some(frame)) =
                 (fresh, self.target(), lock(&self.sh.builder).local_frame())
             else {
@@ -597,7 +617,8 @@ impl AutopilotLink {
             match self.send(&MavMessage::SET_POSITION_TARGET_LOCAL_NED(msg)).await {
                 Ok(()) => {
                     lock(&self.sh.stats).record(Instant::now());
-                    lock(&self.sh.streaming_since).get_or_insert_with(Instant::now);
+                    let now = self.sh.time.mark();
+                    lock(&self.sh.streaming_since).get_or_insert(now);
                 }
                 Err(e) => tracing::debug!(%e, "setpoint not sent"),
             }
@@ -623,16 +644,17 @@ impl AutopilotLink {
         for attempt in 0..attempts {
             long.confirmation = attempt.min(255) as u8;
             self.send(&MavMessage::COMMAND_LONG(long.clone())).await?;
-            let mut deadline = tokio::time::Instant::now() + per_try;
+            let mut waiting_since = self.sh.time.mark();
             loop {
-                match tokio::time::timeout_at(deadline, acks.recv()).await {
+                let left = per_try.saturating_sub(self.sh.time.since(waiting_since));
+                match self.sh.time.timeout(left, acks.recv()).await {
                     Err(_) => break,
                     Ok(Err(broadcast::error::RecvError::Lagged(_))) => continue,
                     Ok(Err(broadcast::error::RecvError::Closed)) => return Err(CommandError::Link("closed".into())),
                     Ok(Ok(ack)) => {
                         match interpret_ack(long.command, &ack, self.sh.cfg.system_id, self.sh.cfg.component_id) {
                             AckOutcome::Unrelated => continue,
-                            AckOutcome::InProgress => deadline = tokio::time::Instant::now() + per_try,
+                            AckOutcome::InProgress => waiting_since = self.sh.time.mark(),
                             AckOutcome::Accepted => return Ok(()),
                             AckOutcome::Refused(result) => {
                                 return Err(CommandError::Refused {
@@ -662,7 +684,7 @@ impl AutopilotLink {
     /// Arm as dispatched under `epoch0`: a disarm/land dispatched after it cancels it even
     /// when this task starts later.
     pub async fn arm_in(&self, epoch0: u64) -> Result<(), CommandError> {
-        let start = Instant::now();
+        let start = self.sh.time.mark();
         let cancelled = || Err(CommandError::Cancelled(Command::Arm));
         loop {
             let r = tokio::select! {
@@ -672,10 +694,13 @@ impl AutopilotLink {
             };
             match r {
                 Ok(()) => return Ok(()),
-                Err(e) if e.is_transient_refusal() && start.elapsed().as_secs_f64() < self.sh.cfg.arm_timeout_s => {
+                Err(e)
+                    if e.is_transient_refusal()
+                        && self.sh.time.since(start).as_secs_f64() < self.sh.cfg.arm_timeout_s =>
+                {
                     tracing::info!(%e, "arming refused; retrying");
                     tokio::select! {
-                        _ = tokio::time::sleep(Duration::from_secs_f64(self.sh.cfg.arm_retry_interval_s)) => {}
+                        _ = self.sh.time.sleep(Duration::from_secs_f64(self.sh.cfg.arm_retry_interval_s)) => {}
                         _ = self.epoch_moved_from(epoch0) => return cancelled(),
                     }
                 }
@@ -754,14 +779,14 @@ impl AutopilotLink {
         const CONFIRM: Duration = Duration::from_millis(2500);
         for _ in 0..2 {
             self.command(Command::Disarm).await?;
-            let acked = Instant::now();
-            while acked.elapsed() < CONFIRM {
+            let acked = self.sh.time.mark();
+            while self.sh.time.since(acked) < CONFIRM {
                 let fresh = lock(&self.sh.last_heartbeat).is_some_and(|t| t > acked);
                 let armed = lock(&self.sh.builder).status().map(|s| s.armed);
                 if fresh && armed == Some(false) {
                     return Ok(());
                 }
-                tokio::time::sleep(Duration::from_millis(50)).await;
+                self.sh.time.sleep(Duration::from_millis(50)).await;
             }
             tracing::warn!("disarm acknowledged but the HEARTBEAT still shows armed; sending again");
         }
@@ -778,18 +803,18 @@ impl AutopilotLink {
     pub async fn set_guided(&self) -> Result<(), CommandError> {
         let family = self.family().unwrap_or(AutopilotFamily::Other);
         if needs_setpoints_before_guided(family) {
-            let t0 = Instant::now();
+            let t0 = self.sh.time.mark();
             loop {
                 let since = *lock(&self.sh.streaming_since);
-                if since.is_some_and(|t| t.elapsed().as_secs_f64() >= PX4_PRESTREAM_S) {
+                if since.is_some_and(|t| self.sh.time.since(t).as_secs_f64() >= PX4_PRESTREAM_S) {
                     break;
                 }
-                if t0.elapsed() > Duration::from_secs(5) {
+                if self.sh.time.since(t0) > Duration::from_secs(5) {
                     return Err(CommandError::Link(
                         "no setpoints streaming for 5 s: OFFBOARD would be refused".into(),
                     ));
                 }
-                tokio::time::sleep(Duration::from_millis(50)).await;
+                self.sh.time.sleep(Duration::from_millis(50)).await;
             }
         }
         self.command(Command::SetMode(FlightMode::Guided)).await

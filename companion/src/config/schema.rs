@@ -32,6 +32,9 @@ pub struct CompanionConfig {
     /// Signed operator commands and acks (docs/security.md); absent = unsigned obeyed.
     #[serde(default)]
     pub command_auth: Option<crate::command_auth::CommandAuthConfig>,
+    /// Wall clock (default) or the hil's simulation clock (`crate::clock`).
+    #[serde(default)]
+    pub clock: crate::clock::ClockConfig,
 }
 
 /// Geodetic origin of the fleet ENU frame. `alt_m` must be in the same vertical datum the

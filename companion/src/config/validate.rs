@@ -119,6 +119,7 @@ impl CompanionConfig {
                 };
                 bad(&format!("formation.{field}"), e.to_string())
             })?;
+        self.validate_clock()?;
         let r = &self.recording;
         if r.dir.as_os_str().is_empty() {
             return Err(bad("recording.dir", "empty path"));
@@ -135,6 +136,20 @@ impl CompanionConfig {
         }
         if !(1..=8).contains(&r.encoder_threads) {
             return Err(bad("recording.encoder_threads", "must be 1..=8"));
+        }
+        Ok(())
+    }
+
+    fn validate_clock(&self) -> Result<(), ConfigError> {
+        duration_s("clock.stall_alert_s", self.clock.stall_alert_s, 0.1, 3600.0)?;
+        if self.clock.source == crate::clock::ClockSource::Sim
+            && self.zenoh.connect.is_empty()
+            && self.zenoh.listen.is_empty()
+        {
+            return Err(bad(
+                "clock.source",
+                "\"sim\" takes the hil's sim clock over Zenoh: set zenoh.connect to the hil's endpoint",
+            ));
         }
         Ok(())
     }
