@@ -12,6 +12,12 @@
 # Binaries are release builds (what a user runs is what is measured); the first build takes
 # a while on 2 cores.
 #
+# The whole loop runs on the simulation clock (`aircap-hil --clock sim`, companions with
+# `--clock sim`): the world waits for its renderers instead of dropping frames, so the
+# recordings hold the configured camera rate on any machine, and everything runs slower than
+# real time where the CPUs are few. --capture-s is simulated seconds. At the end the demo
+# prints, per MAV, frames rendered vs recorded vs the configured rate × the recorded sim span.
+#
 #   scripts/demo.sh [--capture-s 40] [--fit-range START..END]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -49,14 +55,15 @@ ZENOH_HUB=7447
 body=()
 [[ -n "${AIRCAP_DEMO_BODY:-}" ]] && body=(--body-model "$AIRCAP_DEMO_BODY")
 echo "== world simulator (logs in $logs)"
-"$BIN/aircap-hil" --scenario hil/scenarios/default.toml --zenoh-listen $ZENOH_HUB "${body[@]}" \
+scenario=hil/scenarios/default.toml
+"$BIN/aircap-hil" --scenario "$scenario" --clock sim --zenoh-listen $ZENOH_HUB "${body[@]}" \
   --truth-record "$sessdir/truth.mcap" >"$logs/hil.log" 2>&1 &
 hil_pid=$!
 pids+=($hil_pid)
 sleep 2
 for i in 1 2 3; do
   echo "== companion mav$i"
-  "$BIN/aircap-companion" --config "companion/config/hil-mav$i.toml" >"$logs/companion-mav$i.log" 2>&1 &
+  "$BIN/aircap-companion" --config "companion/config/hil-mav$i.toml" --clock sim >"$logs/companion-mav$i.log" 2>&1 &
   pids+=($!)
 done
 
@@ -75,22 +82,30 @@ pids+=($!)
 # Recording starts on the ground (`aircap-gs fit --ground takeoff` can use the take-off points).
 echo "== record $session"
 "${gcs[@]}" cmd record-start "$session"
+# The operator's timeouts are wall time; the sim runs slower than real time on few cores.
 echo "== takeoff to 8 m (the autopilots refuse arming until their GPS has a fix)"
-"${gcs[@]}" cmd takeoff 8 --timeout-s 90 --wait completed
+"${gcs[@]}" cmd takeoff 8 --timeout-s 900 --wait completed
 echo "== follow"
 "${gcs[@]}" cmd follow
-echo "== capturing for $capture_s s"
-"$BIN/aircap-eval-tracking" --fleet aircap --connect "tcp/127.0.0.1:$ZENOH_HUB" \
+echo "== capturing for $capture_s s of simulated time"
+wall0=$(date +%s.%N)
+"$BIN/aircap-eval-tracking" --fleet aircap --connect "tcp/127.0.0.1:$ZENOH_HUB" --clock sim \
   --duration-s "$capture_s" --warmup-s 8 --csv "$logs/tracking.csv" | tee "$logs/tracking-error.txt"
+wall1=$(date +%s.%N)
 echo "== stop recording, land"
 "${gcs[@]}" cmd record-stop
-"${gcs[@]}" cmd land --timeout-s 60 --wait completed || true
+"${gcs[@]}" cmd land --timeout-s 900 --wait completed || true
 # The simulator closes its truth file on SIGINT.
 kill -INT "$hil_pid" 2>/dev/null || true
 wait "$hil_pid" 2>/dev/null || true
 mv "$ROOT"/recordings/"${session}"_mav*.mcap "$sessdir"/
 echo "== recordings"
 find "$sessdir" -maxdepth 1 -name '*.mcap' -printf '%p  %s bytes\n' | sort
+echo "== frames per MAV (hil: rendered in the whole run; recordings: over their sim span)"
+grep "aircap-hil: done" "$logs/hil.log" || true
+python3 scripts/frame_report.py "$sessdir" "$logs/hil.log" "$scenario" | tee "$logs/frames.txt"
+python3 -c "import sys; c, w = float(sys.argv[1]), float(sys.argv[2]) - float(sys.argv[3]); print(f'capture: {c:.0f} sim s in {w:.0f} wall s (real-time factor {c / w:.2f})')" \
+  "$capture_s" "$wall1" "$wall0" | tee -a "$logs/frames.txt"
 echo "== offline job: aircap-gs fit (detector, track smoothing, 2D keypoints, body fit, evaluation)"
 "$BIN/aircap-gs" fit --session "$sessdir" --out "$sessdir/fit" "${fit_range[@]}"
 echo "== done: tracking errors above, logs in $logs"

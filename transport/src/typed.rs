@@ -33,6 +33,25 @@ impl<M: WireMessage> TypedPublisher<M> {
         })
     }
 
+    /// A publisher whose puts wait when a link's queue is full instead of dropping
+    /// (`CongestionControl::Block`, also on the routers it passes): for data that must not
+    /// be lost, such as the lockstep hil's camera frames (the world then waits).
+    pub async fn new_blocking(session: &zenoh::Session, key: String) -> Result<Self, TransportError> {
+        let publisher = session
+            .declare_publisher(key.clone())
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .await
+            .map_err(|e| TransportError::Declare {
+                key: key.clone(),
+                reason: e.to_string(),
+            })?;
+        Ok(TypedPublisher {
+            key,
+            publisher,
+            _m: PhantomData,
+        })
+    }
+
     pub fn key(&self) -> &str {
         &self.key
     }

@@ -16,6 +16,10 @@ struct Args {
     /// Only parse and validate the config, print a summary, exit 0 (valid) or 2 (invalid).
     #[arg(long)]
     check_config: bool,
+    /// Override the config's `[clock] source`: `wall`, or `sim` (the clock of
+    /// `aircap-hil --clock sim`, over the config's Zenoh session).
+    #[arg(long, value_name = "wall|sim")]
+    clock: Option<String>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -69,13 +73,28 @@ fn main() -> ExitCode {
         eprintln!("--config FILE is required");
         return ExitCode::from(2);
     };
-    let cfg = match CompanionConfig::load(config) {
+    let mut cfg = match CompanionConfig::load(config) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("{}: {e}", config.display());
             return ExitCode::from(2);
         }
     };
+    if let Some(c) = &args.clock {
+        use aircap_companion::clock::ClockSource;
+        cfg.clock.source = match c.as_str() {
+            "wall" => ClockSource::Wall,
+            "sim" => ClockSource::Sim,
+            other => {
+                eprintln!("--clock {other:?}: expected wall or sim");
+                return ExitCode::from(2);
+            }
+        };
+        if let Err(e) = cfg.validate() {
+            eprintln!("{} with --clock {c}: {e}", config.display());
+            return ExitCode::from(2);
+        }
+    }
     if args.check_config {
         println!(
             "{}: ok (mav {}, fleet {}, autopilot {}, camera {:?})",

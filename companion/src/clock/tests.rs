@@ -132,3 +132,26 @@ fn stall_detection_names_silence_and_a_clock_never_heard() {
     assert_eq!(check_stall(None, d(2.0), 5.0), StallCheck::Running);
     assert_eq!(check_stall(None, d(7.0), 5.0), StallCheck::NeverHeard { waited_s: 7.0 });
 }
+
+#[test]
+fn the_clock_config_defaults_to_wall_and_validates_sim() {
+    use crate::config::CompanionConfig;
+    let base = include_str!("../../config/hil-mav1.toml");
+    let cfg = CompanionConfig::from_toml_str(base).unwrap();
+    assert_eq!(cfg.clock.source, ClockSource::Wall, "real deployments keep the wall clock");
+    let sim = CompanionConfig::from_toml_str(&format!("{base}\n[clock]\nsource = \"sim\"\n")).unwrap();
+    assert_eq!(sim.clock.source, ClockSource::Sim);
+    assert_eq!(sim.clock.stall_alert_s, 5.0);
+    // A misspelt source and a nonsense stall bound are refused, naming the field.
+    let e = CompanionConfig::from_toml_str(&format!("{base}\n[clock]\nsource = \"simulated\"\n")).unwrap_err();
+    assert!(e.to_string().contains("simulated"), "{e}");
+    let e = CompanionConfig::from_toml_str(&format!("{base}\n[clock]\nsource = \"sim\"\nstall_alert_s = 0.0\n"))
+        .unwrap_err();
+    assert!(e.to_string().contains("clock.stall_alert_s"), "{e}");
+    // The sim clock comes over Zenoh: a config without any Zenoh endpoint cannot have it.
+    let no_zenoh = base
+        .replace("listen = [\"tcp/127.0.0.1:7451\"]", "listen = []")
+        .replace("connect = [\"tcp/127.0.0.1:7447\"]", "connect = []");
+    let e = CompanionConfig::from_toml_str(&format!("{no_zenoh}\n[clock]\nsource = \"sim\"\n")).unwrap_err();
+    assert!(e.to_string().contains("clock.source"), "{e}");
+}

@@ -18,9 +18,13 @@ struct Args {
     /// Zenoh endpoints to connect to (repeatable), e.g. tcp/127.0.0.1:7447.
     #[arg(long = "connect", required = true)]
     connect: Vec<String>,
-    /// How long to listen.
+    /// How long to listen (wall seconds; simulated seconds with `--clock sim`).
     #[arg(long, default_value_t = 30.0)]
     duration_s: f64,
+    /// `sim`: `--duration-s` counts simulated time (the truth's stamps), for a lockstep hil
+    /// (`aircap-hil --clock sim`) that runs slower than real time. Warm-up is always sim time.
+    #[arg(long, default_value = "wall", value_parser = ["wall", "sim"])]
+    clock: String,
     /// Estimates in the first seconds are ignored (filter convergence).
     #[arg(long, default_value_t = 5.0)]
     warmup_s: f64,
@@ -53,14 +57,33 @@ async fn main() -> anyhow::Result<()> {
     let mut vehicles = TypedSubscriber::<VehicleTruth>::new(&session, keys.every_node(Topic::VehicleTruth)).await?;
 
     let mut eval: Option<TrackingEvaluator> = None;
-    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(args.duration_s);
+    let sim_clock = args.clock == "sim";
+    // On the sim clock the wall deadline only catches a hil that stopped (no truth for long).
+    const SIM_SILENCE: Duration = Duration::from_secs(60);
+    let wall_budget = if sim_clock {
+        SIM_SILENCE
+    } else {
+        Duration::from_secs_f64(args.duration_s)
+    };
+    let mut deadline = tokio::time::Instant::now() + wall_budget;
     let mut first_truth: Option<Timestamp> = None;
     loop {
         tokio::select! {
-            _ = tokio::time::sleep_until(deadline) => break,
+            _ = tokio::time::sleep_until(deadline) => {
+                if sim_clock {
+                    eprintln!("aircap-eval-tracking: no person truth for {} s (wall): stopping early", SIM_SILENCE.as_secs());
+                }
+                break;
+            }
             Some(t) = truth.recv() => {
                 // Simulation time, not wall time: warm-up counts from the first truth seen.
                 let start = *first_truth.get_or_insert(t.msg.stamp);
+                if sim_clock {
+                    if t.msg.stamp.seconds_since(start) >= args.duration_s {
+                        break;
+                    }
+                    deadline = tokio::time::Instant::now() + SIM_SILENCE;
+                }
                 eval.get_or_insert_with(|| TrackingEvaluator::new(Some(start.plus_secs(args.warmup_s)))).add_truth(&t.msg);
             }
             Some(e) = estimates.recv() => {

@@ -174,7 +174,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         Some(z) => {
             let session = open_session(z).await.context("opening the Zenoh session")?;
             let mavs: Vec<_> = (0..world.num_mavs()).map(|i| world.mav_id(i)).collect();
-            let pubs = Publishers::declare(&session, &keys, &mavs).await?;
+            let pubs = Publishers::declare(&session, &keys, &mavs, lockstep).await?;
             tokio::spawn(pubs.run(out_rx));
             if lockstep {
                 sim_clock_tx = Some(lockstep::spawn_clock_publisher(&session, &keys, world.now()).await?);

@@ -27,6 +27,7 @@ impl Publishers {
         session: &zenoh::Session,
         keys: &FleetKeys,
         mavs: &[aircap_protocol::messages::MavId],
+        lockstep: bool,
     ) -> anyhow::Result<Self> {
         let mut p = Publishers {
             frames: vec![],
@@ -37,11 +38,15 @@ impl Publishers {
                 .context("person truth publisher")?,
         };
         for m in mavs {
-            p.frames.push(
-                TypedPublisher::new(session, keys.mav(*m, Topic::Camera))
-                    .await
-                    .context("camera publisher")?,
-            );
+            // Lockstep: a frame is never dropped on the way either; a slow subscriber holds the
+            // publisher, then the render workers, then the world.
+            let key = keys.mav(*m, Topic::Camera);
+            let frames = if lockstep {
+                TypedPublisher::new_blocking(session, key).await
+            } else {
+                TypedPublisher::new(session, key).await
+            };
+            p.frames.push(frames.context("camera publisher")?);
             p.vehicles.push(
                 TypedPublisher::new(session, keys.mav(*m, Topic::VehicleTruth))
                     .await
