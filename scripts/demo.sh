@@ -84,7 +84,17 @@ echo "== record $session"
 "${gcs[@]}" cmd record-start "$session"
 # The operator's timeouts are wall time; the sim runs slower than real time on few cores.
 echo "== takeoff to 8 m (the autopilots refuse arming until their GPS has a fix)"
-"${gcs[@]}" cmd takeoff 8 --timeout-s 900 --wait completed
+# A MAV whose autopilot link is not up yet (sim time runs slow) refuses: ask it again.
+out=$("${gcs[@]}" cmd takeoff 8 --timeout-s 900 --wait completed | tee /dev/stderr)
+for _ in $(seq 20); do
+  retry=$(grep -o '^mav[0-9]*: Rejected' <<<"$out" | grep -o '[0-9]*' || true)
+  [[ -z "$retry" ]] && break
+  sleep 5
+  out=""
+  for m in $retry; do
+    out+=$("${gcs[@]}" cmd takeoff 8 --mav "$m" --timeout-s 900 --wait completed | tee /dev/stderr)$'\n'
+  done
+done
 echo "== follow"
 "${gcs[@]}" cmd follow
 echo "== capturing for $capture_s s of simulated time"

@@ -401,7 +401,9 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
     let period = Duration::from_secs_f64(1.0 / cfg.mission.control_rate_hz);
     let mut control = clock.interval(period);
     control.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut slow = clock.interval(Duration::from_millis(500));
+    // Heartbeats, alerts and health stay on the wall clock: they tell the operator (a person,
+    // in real time) that this node is alive, also while a sim clock runs slow or stalls.
+    let mut slow = tokio::time::interval(Duration::from_millis(500));
     let mut slow_ticks: u64 = 0;
     let mut state_share = clock.interval(Duration::from_millis(100));
     let mut shutdown = std::pin::pin!(shutdown_signal());

@@ -9,8 +9,8 @@ mod companion_support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::time::{Duration, Instant};
 
 use aircap_groundstation::offline::range::TimeRange;
@@ -92,13 +92,11 @@ fn lockstep_hil_and_sim_clock_companions_record_the_full_camera_rate() {
         .map(|i| {
             // The simulated detector (ground-truth boxes): this test is about the clock and the
             // recorder, not about the ONNX detector's CPU load.
-            let extra = [
-                (
-                    "detector = { kind = \"onnx\", model = \"detectors/ssd_mobilenetv2_oidv4.toml\", threads = 1 }"
-                        .to_string(),
-                    "detector = { kind = \"sim\", seed = 1 }".to_string(),
-                ),
-            ];
+            let extra = [(
+                "detector = { kind = \"onnx\", model = \"detectors/ssd_mobilenetv2_oidv4.toml\", threads = 1 }"
+                    .to_string(),
+                "detector = { kind = \"sim\", seed = 1 }".to_string(),
+            )];
             let p = hil_companion_config(
                 dir.path(),
                 i,
@@ -139,7 +137,15 @@ fn lockstep_hil_and_sim_clock_companions_record_the_full_camera_rate() {
     let watcher = watch_sim_clock(hub, newest.clone(), stop.clone());
     wait_sim(&newest, 1, Duration::from_secs(30), "its first value");
 
-    let (ok, out) = gcs.run(&["cmd", "record-start", "simclock", "--wait", "completed", "--timeout-s", "60"]);
+    let (ok, out) = gcs.run(&[
+        "cmd",
+        "record-start",
+        "simclock",
+        "--wait",
+        "completed",
+        "--timeout-s",
+        "60",
+    ]);
     assert!(ok && out.matches("Completed").count() == 3, "record-start: {out}");
     let started_ns = newest.load(Ordering::Relaxed);
     let wall0 = Instant::now();
@@ -176,7 +182,14 @@ fn lockstep_hil_and_sim_clock_companions_record_the_full_camera_rate() {
         std::thread::sleep(Duration::from_millis(200));
     };
     drop(hil);
-    eprintln!("{}", hil_text.lines().filter(|l| l.starts_with("aircap-hil: ")).collect::<Vec<_>>().join("\n"));
+    eprintln!(
+        "{}",
+        hil_text
+            .lines()
+            .filter(|l| l.starts_with("aircap-hil: "))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
     assert!(hil_text.contains("dropped 0"), "lockstep dropped captures: {hil_text}");
 
     let reference = Reference::load(&truth).unwrap();
@@ -227,7 +240,10 @@ fn lockstep_hil_and_sim_clock_companions_record_the_full_camera_rate() {
     }
     // The companions ran on the sim clock: the recording spans sim seconds, whatever wall time
     // that took (on a 2-core machine many times more).
-    eprintln!("capture: {sim_span_s:.2} sim s in {wall_s:.1} wall s (real-time factor {:.2})", sim_span_s / wall_s);
+    eprintln!(
+        "capture: {sim_span_s:.2} sim s in {wall_s:.1} wall s (real-time factor {:.2})",
+        sim_span_s / wall_s
+    );
     assert!(sim_span_s >= RECORD_SIM_S * 0.9, "recorded only {sim_span_s:.2} sim s");
 }
 

@@ -32,8 +32,12 @@ pub async fn spawn_feed(session: &zenoh::Session, keys: &FleetKeys, feed: SimClo
 pub enum StallCheck {
     Running,
     /// Silent for longer than the threshold: warn (at most every [`REPEAT_WARNING`]).
-    Stalled { silent_s: f64 },
-    NeverHeard { waited_s: f64 },
+    Stalled {
+        silent_s: f64,
+    },
+    NeverHeard {
+        waited_s: f64,
+    },
 }
 
 /// Pure: the watchdog's verdict.

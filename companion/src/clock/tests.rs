@@ -55,7 +55,10 @@ async fn a_sim_sleep_wakes_only_when_sim_time_passes_its_deadline() {
     tokio::time::sleep(Duration::from_millis(50)).await;
     assert!(!sleeper.is_finished(), "woke at sim +150 ms for a 200 ms sleep");
     feed.advance(at(210));
-    let woke_at = tokio::time::timeout(Duration::from_secs(2), sleeper).await.unwrap().unwrap();
+    let woke_at = tokio::time::timeout(Duration::from_secs(2), sleeper)
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(woke_at, at(210));
 }
 
@@ -64,11 +67,20 @@ async fn a_sim_timeout_fires_on_sim_time_not_wall_time() {
     let (clock, feed) = Clock::sim();
     feed.advance(at(0));
     let c = clock.clone();
-    let waiting = tokio::spawn(async move { c.timeout(Duration::from_millis(100), std::future::pending::<()>()).await });
+    let waiting = tokio::spawn(async move {
+        c.timeout(Duration::from_millis(100), std::future::pending::<()>())
+            .await
+    });
     tokio::time::sleep(Duration::from_millis(150)).await;
-    assert!(!waiting.is_finished(), "150 ms of wall time, 0 of sim time: no timeout yet");
+    assert!(
+        !waiting.is_finished(),
+        "150 ms of wall time, 0 of sim time: no timeout yet"
+    );
     feed.advance(at(100));
-    let r = tokio::time::timeout(Duration::from_secs(2), waiting).await.unwrap().unwrap();
+    let r = tokio::time::timeout(Duration::from_secs(2), waiting)
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(r, Err(Elapsed));
     // A future that finishes first wins.
     assert_eq!(clock.timeout(Duration::from_millis(1), async { 7 }).await, Ok(7));
@@ -97,7 +109,10 @@ async fn a_sim_interval_ticks_once_per_period_of_sim_time_without_bursts() {
         tokio::task::yield_now().await;
         tokio::time::sleep(Duration::from_millis(1)).await;
     }
-    let n = tokio::time::timeout(Duration::from_secs(2), ticks).await.unwrap().unwrap();
+    let n = tokio::time::timeout(Duration::from_secs(2), ticks)
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(n, 10);
 
     // A jump of 1 s gives one tick, not ten.
@@ -138,7 +153,11 @@ fn the_clock_config_defaults_to_wall_and_validates_sim() {
     use crate::config::CompanionConfig;
     let base = include_str!("../../config/hil-mav1.toml");
     let cfg = CompanionConfig::from_toml_str(base).unwrap();
-    assert_eq!(cfg.clock.source, ClockSource::Wall, "real deployments keep the wall clock");
+    assert_eq!(
+        cfg.clock.source,
+        ClockSource::Wall,
+        "real deployments keep the wall clock"
+    );
     let sim = CompanionConfig::from_toml_str(&format!("{base}\n[clock]\nsource = \"sim\"\n")).unwrap();
     assert_eq!(sim.clock.source, ClockSource::Sim);
     assert_eq!(sim.clock.stall_alert_s, 5.0);
@@ -148,10 +167,8 @@ fn the_clock_config_defaults_to_wall_and_validates_sim() {
     let e = CompanionConfig::from_toml_str(&format!("{base}\n[clock]\nsource = \"sim\"\nstall_alert_s = 0.0\n"))
         .unwrap_err();
     assert!(e.to_string().contains("clock.stall_alert_s"), "{e}");
-    // The sim clock comes over Zenoh: a config without any Zenoh endpoint cannot have it.
-    let no_zenoh = base
-        .replace("listen = [\"tcp/127.0.0.1:7451\"]", "listen = []")
-        .replace("connect = [\"tcp/127.0.0.1:7447\"]", "connect = []");
+    // The sim clock comes from the hil, the hub a companion connects to: no connect, no sim clock.
+    let no_zenoh = base.replace("connect = [\"tcp/127.0.0.1:7447\"]", "connect = []");
     let e = CompanionConfig::from_toml_str(&format!("{no_zenoh}\n[clock]\nsource = \"sim\"\n")).unwrap_err();
     assert!(e.to_string().contains("clock.source"), "{e}");
 }

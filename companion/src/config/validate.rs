@@ -142,10 +142,8 @@ impl CompanionConfig {
 
     fn validate_clock(&self) -> Result<(), ConfigError> {
         duration_s("clock.stall_alert_s", self.clock.stall_alert_s, 0.1, 3600.0)?;
-        if self.clock.source == crate::clock::ClockSource::Sim
-            && self.zenoh.connect.is_empty()
-            && self.zenoh.listen.is_empty()
-        {
+        // The hil is the hub the companions connect to; its clock comes from there.
+        if self.clock.source == crate::clock::ClockSource::Sim && self.zenoh.connect.is_empty() {
             return Err(bad(
                 "clock.source",
                 "\"sim\" takes the hil's sim clock over Zenoh: set zenoh.connect to the hil's endpoint",

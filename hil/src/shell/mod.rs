@@ -201,7 +201,9 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             let k = *world.intrinsics();
             let threads = args.render_threads;
             let counts = rendered_per_mav.clone();
-            workers.push(std::thread::spawn(move || render_worker(rx, out, terrain, k, threads, counts)));
+            workers.push(std::thread::spawn(move || {
+                render_worker(rx, out, terrain, k, threads, counts)
+            }));
         }
     }
 
@@ -321,8 +323,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         }
         if let Some(tx) = &sim_clock_tx {
             let now_ns = world.now().as_nanos();
-            let due = last_clock_sent
-                .is_none_or(|(at, ns)| ns != now_ns || at.elapsed() >= lockstep::CLOCK_PERIOD);
+            let due = last_clock_sent.is_none_or(|(at, ns)| ns != now_ns || at.elapsed() >= lockstep::CLOCK_PERIOD);
             if due {
                 tx.send_replace(aircap_protocol::messages::SimClock {
                     sim_time: world.now(),
