@@ -88,7 +88,11 @@ async fn main() -> anyhow::Result<()> {
                     deadline = tokio::time::Instant::now() + SIM_SILENCE;
                 }
                 eval.get_or_insert_with(|| TrackingEvaluator::new(Some(start.plus_secs(args.warmup_s)))).add_truth(&t.msg);
-                health.get_or_insert_with(|| HealthEvaluator::new(Some(start.plus_secs(args.warmup_s))));
+                // Heartbeats are stamped on the wall clock (operator liveness), the truth on the
+                // sim clock: the health window opens when the truth passes the warm-up.
+                if health.is_none() && t.msg.stamp.seconds_since(start) >= args.warmup_s {
+                    health = Some(HealthEvaluator::new(None));
+                }
             }
             Some(h) = heartbeats.recv() => {
                 if let Some(ev) = health.as_mut() { ev.add(&h.msg); }
