@@ -122,7 +122,22 @@ impl Alerts {
 
 type SharedRecorder = Arc<Mutex<Option<Recorder>>>;
 /// Each teammate's mission state from its latest heartbeat, and when that arrived.
-type MateMissions = Vec<(MavId, Option<MissionState>, Timestamp)>;
+type MateMissions = Vec<(MavId, Option<MissionState>, f64)>;
+
+/// The receipt clock (review s8 m-a): monotonic seconds since the first reading. Teammates'
+/// states and heartbeats are stamped on it when they arrive and the control loop judges
+/// their silence on it, so a wall-clock step (NTP, GPS time) neither silences nor freshens a
+/// teammate. The one place to change when another clock (a simulation clock) drives the
+/// companion.
+fn receipt_now_s() -> f64 {
+    static ORIGIN: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    ORIGIN.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
+
+/// [`receipt_now_s`] as a timestamp, for the [`LinkWatch`] (the ground station's silence).
+fn receipt_now() -> Timestamp {
+    Timestamp::from_secs_f64(receipt_now_s())
+}
 
 /// Run the daemon until SIGINT/SIGTERM.
 ///
@@ -169,7 +184,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             cfg.command_auth.as_ref(),
             ack_pub.clone(),
             move |cmd| {
-                lock(&watch).on_ground(wall_now());
+                lock(&watch).on_ground(receipt_now());
                 lock(&inbox).push(cmd);
                 ready.notify_one();
             },
@@ -189,19 +204,19 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 if id == mav || r.msg.mav != id {
                     continue;
                 }
-                lock(&watch).on_teammate(wall_now());
+                lock(&watch).on_teammate(receipt_now());
                 // Velocity, uncertainty, armed and mode all count (safety/teammate.rs).
-                let received = wall_now();
+                let (received_wall, received_s) = (wall_now(), receipt_now_s());
                 // A heartbeat mission older than two heartbeat periods is unknown (review s7 m5).
                 let mission = lock(&missions)
                     .iter()
                     .find(|(m, _, _)| *m == id)
-                    .and_then(|(_, s, at)| crate::safety::fresh_mission(*s, *at, received));
-                // Silence is decided on this companion's clock (the control loop's `now`),
-                // from when each state arrived; the stamp gives only the latency (review s7 N2).
+                    .and_then(|(_, s, at)| crate::safety::fresh_mission(*s, *at, received_s));
+                // Silence is decided on this companion's monotonic receipt clock, from when
+                // each state arrived; the stamp gives only the latency (review s7 N2, s8 m-a).
                 let mut g = lock(&mates);
                 let prev = g.iter().find(|(m, _)| *m == id).map(|(_, t)| *t);
-                let t = Teammate::from_shared(&r.msg, mission).heard_at(received, prev.as_ref(), stale_s);
+                let t = Teammate::from_shared(&r.msg, mission).heard_at(received_wall, received_s, prev.as_ref(), stale_s);
                 match g.iter_mut().find(|(m, _)| *m == id) {
                     Some(e) => e.1 = t,
                     None => g.push((id, t)),
@@ -215,11 +230,11 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 match keys2.parse(&r.key) {
-                    Some((Node::GroundStation, _)) => lock(&watch).on_ground(wall_now()),
+                    Some((Node::GroundStation, _)) => lock(&watch).on_ground(receipt_now()),
                     Some((Node::Mav(id), _)) if id != mav => {
-                        lock(&watch).on_teammate(wall_now());
+                        lock(&watch).on_teammate(receipt_now());
                         let mut g = lock(&missions);
-                        let at = wall_now();
+                        let at = receipt_now_s();
                         match g.iter_mut().find(|(m, _, _)| *m == id) {
                             Some(e) => (e.1, e.2) = (r.msg.mission, at),
                             None => g.push((id, r.msg.mission, at)),
@@ -420,7 +435,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             autopilot_silence_s: link.heartbeat_age_s(),
             autopilot_family: link.family().unwrap_or(AutopilotFamily::Other),
             estimator_ok: link.estimator().map(|e| e.position_ok),
-            ground_silence_s: lock(&watch).ground_silence_s(now),
+            ground_silence_s: lock(&watch).ground_silence_s(receipt_now()),
             person,
             internal_error: lock(&internal_error).clone(),
         }
@@ -477,6 +492,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     teammates: mates.into_iter().map(|(_, t)| t).collect(),
                     team_plans: lock(&team_plans).values().cloned().collect(),
                     self_sigma_m: state_rx.borrow().as_ref().and_then(horizontal_sigma_m),
+                    receipt_now_s: receipt_now_s(),
                 };
                 let out = control_loop.tick(&obs, &input);
                 link.set_setpoint(out.setpoint);

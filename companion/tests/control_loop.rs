@@ -145,7 +145,12 @@ impl Rig {
     /// One tick; the vehicle flies exactly to the safe setpoint (perfect tracking).
     fn step(&mut self, input: &LoopInput) -> aircap_companion::control::LoopOutput {
         self.obs.now = self.obs.now.plus_secs(0.05);
-        let out = self.cl.tick(&self.obs, input);
+        // The rig runs one clock: the receipt clock reads the same seconds.
+        let input = LoopInput {
+            receipt_now_s: self.obs.now.as_secs_f64(),
+            ..input.clone()
+        };
+        let out = self.cl.tick(&self.obs, &input);
         if let (Some(sp), Some(v)) = (out.setpoint, self.obs.vehicle.as_mut()) {
             for k in 0..3 {
                 v.velocity_enu_mps[k] = (sp.position_enu_m[k] - v.position_enu_m[k]) / 0.05;

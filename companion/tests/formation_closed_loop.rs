@@ -206,6 +206,7 @@ fn run(r: &Run) -> Report {
                 let mates: Vec<Teammate> = (0..n).filter(|&j| j != i).map(|j| shared[j]).collect();
                 let out = safety[i].step(&SafetyInputs {
                     now,
+                    receipt_now_s: now.as_secs_f64(),
                     desired: setpoints[i].map(|s| (s, now)),
                     vehicle_position_enu_m: vehicles[i].p,
                     vehicle_velocity_enu_mps: vehicles[i].v,

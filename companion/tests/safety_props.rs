@@ -99,6 +99,7 @@ proptest! {
             });
             let out = f.step(&SafetyInputs {
                 now,
+                receipt_now_s: now.as_secs_f64(),
                 desired,
                 vehicle_position_enu_m: s.vehicle_p,
                 vehicle_velocity_enu_mps: s.vehicle_v,
@@ -159,6 +160,7 @@ proptest! {
             let out = f
                 .step(&SafetyInputs {
                     now,
+                    receipt_now_s: now.as_secs_f64(),
                     desired: Some((Setpoint { position_enu_m: goal, velocity_enu_mps: [0.0; 3], yaw_ned_rad: 0.0 }, now)),
                     vehicle_position_enu_m: start,
                     vehicle_velocity_enu_mps: [0.0; 3],
@@ -185,6 +187,7 @@ fn converges_to_a_reachable_goal_and_reports_fence_clamps() {
         let out = f
             .step(&SafetyInputs {
                 now,
+                receipt_now_s: now.as_secs_f64(),
                 desired: Some((
                     Setpoint {
                         position_enu_m: goal,
@@ -215,6 +218,7 @@ fn converges_to_a_reachable_goal_and_reports_fence_clamps() {
     let out = f
         .step(&SafetyInputs {
             now: now.plus_nanos(50_000_000),
+            receipt_now_s: now.plus_nanos(50_000_000).as_secs_f64(),
             desired: Some((
                 Setpoint {
                     position_enu_m: [100.0, 0.0, 50.0],
@@ -245,6 +249,7 @@ fn a_stale_plan_holds() {
     let out = f
         .step(&SafetyInputs {
             now: t0,
+            receipt_now_s: t0.as_secs_f64(),
             desired: Some((plan, t0.plus_secs(-5.0))),
             vehicle_position_enu_m: [0.0, 0.0, 8.0],
             vehicle_velocity_enu_mps: [0.0; 3],
@@ -272,6 +277,7 @@ fn the_closing_bound_survives_the_speed_limits() {
     let out = f
         .step(&SafetyInputs {
             now,
+            receipt_now_s: now.as_secs_f64(),
             desired: Some((
                 Setpoint {
                     position_enu_m: [-30.0, 0.0, 10.0],

@@ -244,7 +244,7 @@ fn fly_with(
         for to in 0..n {
             while in_flight[to].front().is_some_and(|(at, _, _)| *at <= t + 1e-9) {
                 let (_, from, mate) = in_flight[to].pop_front().unwrap();
-                latest[to][from] = Some(mate.heard_at(now, latest[to][from].as_ref(), lim.teammate_stale_s));
+                latest[to][from] = Some(mate.heard_at(now, now.as_secs_f64(), latest[to][from].as_ref(), lim.teammate_stale_s));
             }
         }
         if step % 5 == 0 {
@@ -279,6 +279,8 @@ fn fly_with(
                         let mates: Vec<Teammate> = latest[i].iter().flatten().copied().collect();
                         let out = filters[i].step(&SafetyInputs {
                             now,
+                            // The harness's one clock is also the receipt clock.
+                            receipt_now_s: now.as_secs_f64(),
                             desired: Some((desired(i, t, &vehicles), now)),
                             vehicle_position_enu_m: vehicles[i].p,
                             vehicle_velocity_enu_mps: vehicles[i].v,

@@ -185,12 +185,14 @@ impl Companion {
         self.last_network_s = Some(now_s);
     }
 
-    pub fn on_teammate_state(&mut self, s: &VehicleState) {
-        self.teammates.insert(
-            s.mav,
-            // No teammate heartbeats here: counted as not filtering (the whole gap).
-            Teammate::from_shared(s, None),
-        );
+    /// A teammate's state received at `now` (world clock, for the latency) / `now_s` (the
+    /// receipt clock: elapsed simulated seconds), recorded as the daemon does (`heard_at`).
+    pub fn on_teammate_state(&mut self, s: &VehicleState, now: Timestamp, now_s: f64) {
+        let stale_s = self.safety.limits().teammate_stale_s;
+        let prev = self.teammates.get(&s.mav).copied();
+        // No teammate heartbeats here: counted as not filtering (the whole gap).
+        let t = Teammate::from_shared(s, None).heard_at(now, now_s, prev.as_ref(), stale_s);
+        self.teammates.insert(s.mav, t);
     }
 
     pub fn on_teammate_detections(&mut self, d: &PersonDetections, state: Option<&VehicleState>) {
@@ -326,6 +328,7 @@ impl Companion {
         let v = obs.vehicle;
         let out = self.safety.step(&SafetyInputs {
             now,
+            receipt_now_s: now_s,
             desired: desired.map(|d| (d, now)),
             vehicle_position_enu_m: v.map(|v| v.position_enu_m).unwrap_or([f64::NAN; 3]),
             vehicle_velocity_enu_mps: v.map(|v| v.velocity_enu_mps).unwrap_or([0.0; 3]),

@@ -306,7 +306,7 @@ pub fn run_seed_with(
                 };
                 for (j, c) in fleet.iter_mut().enumerate() {
                     if j != from && !inj[j].dropped_out && deliver(&mut net) {
-                        c.on_teammate_state(s);
+                        c.on_teammate_state(s, world.now(), t);
                     }
                 }
             }

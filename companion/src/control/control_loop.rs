@@ -35,6 +35,9 @@ pub struct LoopInput {
     /// Teammates that left the formation on purpose (landed, disarmed): the formation re-spaces
     /// without them. A teammate whose plan merely stops keeps its place in the formation.
     pub left_formation: Vec<MavId>,
+    /// Now on the receipt clock the teammates' `received_s` are on (monotonic, s; the daemon
+    /// reads it in one place). Silence is judged on it (review s8 m-a).
+    pub receipt_now_s: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -138,6 +141,7 @@ impl ControlLoop {
         let v = obs.vehicle;
         let safe = self.safety.step(&SafetyInputs {
             now: obs.now,
+            receipt_now_s: input.receipt_now_s,
             desired: desired.map(|d| (d, obs.now)),
             vehicle_position_enu_m: v.map(|v| v.position_enu_m).unwrap_or([f64::NAN; 3]),
             vehicle_velocity_enu_mps: v.map(|v| v.velocity_enu_mps).unwrap_or([0.0; 3]),

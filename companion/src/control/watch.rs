@@ -1,4 +1,4 @@
-//! Who was heard when (pure; times come in). The ground station's silence drives the
+//! Who was heard when (pure; times come in, on the daemon's monotonic receipt clock). The ground station's silence drives the
 //! network failsafe; teammates' traffic is tracked apart and never hides a lost ground
 //! station.
 

@@ -47,6 +47,9 @@ pub enum Intervention {
 
 pub struct SafetyInputs<'a> {
     pub now: Timestamp,
+    /// Now on the receipt clock of the teammates' `received_s` (monotonic, s): silence and
+    /// the extrapolation age are measured on it, never on the wall clock (review s8 m-a).
+    pub receipt_now_s: f64,
     /// The planner's / mission's setpoint and the time it was computed.
     pub desired: Option<(Setpoint, Timestamp)>,
     pub vehicle_position_enu_m: [f64; 3],
@@ -159,7 +162,7 @@ impl SafetyFilter {
             }
             Some((sp, _)) => sp,
         };
-        let mates: Vec<MateView> = inp.teammates.iter().filter_map(|t| t.view(inp.now, &l)).collect();
+        let mates: Vec<MateView> = inp.teammates.iter().filter_map(|t| t.view(inp.receipt_now_s, &l)).collect();
         // A silent teammate may be anywhere near where it was, and the planner (which spaces
         // the formation from the teammates it hears) no longer accounts for it: hold.
         let goal = if mates.iter().any(|m| m.silent) {

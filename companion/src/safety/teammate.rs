@@ -37,10 +37,11 @@ pub const FRESH_STATES_TO_RESUME: u32 = 2;
 /// that stop while states continue must not leave it "filtered" for good).
 pub const MISSION_FRESH_S: f64 = 1.0;
 
-/// The mission state of a teammate's last heartbeat, received at `heard` (this companion's
-/// clock), as it counts at `now`: `None` (not filtering) once older than [`MISSION_FRESH_S`].
-pub fn fresh_mission(mission: Option<MissionState>, heard: Timestamp, now: Timestamp) -> Option<MissionState> {
-    let age_s = now.seconds_since(heard);
+/// The mission state of a teammate's last heartbeat, received at `heard_s` (this companion's
+/// receipt clock, s), as it counts at `now_s` (same clock): `None` (not filtering) once older
+/// than [`MISSION_FRESH_S`].
+pub fn fresh_mission(mission: Option<MissionState>, heard_s: f64, now_s: f64) -> Option<MissionState> {
+    let age_s = now_s - heard_s;
     mission.filter(|_| age_s.is_finite() && age_s <= MISSION_FRESH_S)
 }
 
@@ -53,8 +54,10 @@ pub struct Teammate {
     pub position_sigma_m: f64,
     /// Time of the state (the teammate's autopilot estimate, on the sender's clock).
     pub stamp: Timestamp,
-    /// When this companion received the state, on the clock of the filter's `now`.
-    pub received: Timestamp,
+    /// When this companion received the state, s on its *receipt clock*: monotonic (never
+    /// the wall clock, which NTP or GPS time may step in flight: review s8 m-a), the clock of
+    /// [`crate::safety::SafetyInputs::receipt_now_s`]. The daemon reads it in one place.
+    pub received_s: f64,
     /// The state's age at receipt from its stamp, within `0..=MAX_STATE_LATENCY_S`, s.
     pub latency_s: f64,
     /// States received in a row, each within `teammate_stale_s` of the one before (saturating).
@@ -76,7 +79,8 @@ impl Teammate {
             velocity_enu_mps: [0.0; 3],
             position_sigma_m: 0.0,
             stamp,
-            received: stamp,
+            // Tests that run one clock: the receipt clock reads the stamp's seconds.
+            received_s: stamp.as_secs_f64(),
             latency_s: 0.0,
             fresh_states: FRESH_STATES_TO_RESUME,
             airborne: true,
@@ -84,8 +88,9 @@ impl Teammate {
         }
     }
 
-    /// This state as received at `received` (this companion's clock, the one the filter's
-    /// `now` is on), after `prev` (the teammate's previous record, if any): the latency comes
+    /// This state as received at `received_wall` (this companion's wall clock, the one the
+    /// sender stamps on: only for the latency) and `received_s` (the receipt clock, monotonic:
+    /// for silence), after `prev` (the teammate's previous record, if any): the latency comes
     /// from the stamp, bounded; the count of fresh states restarts after a gap longer than
     /// `stale_s`. A first contact counts as heard.
     ///
@@ -93,13 +98,13 @@ impl Teammate {
     /// autopilot link died and it keeps publishing the last sample —, a duplicate or an
     /// out-of-order delivery) leaves the record as it was: it is not news of the vehicle, so
     /// it must not keep the teammate from going silent (review s8 P1).
-    pub fn heard_at(self, received: Timestamp, prev: Option<&Teammate>, stale_s: f64) -> Self {
+    pub fn heard_at(self, received_wall: Timestamp, received_s: f64, prev: Option<&Teammate>, stale_s: f64) -> Self {
         if let Some(p) = prev
             && self.stamp.as_nanos() <= p.stamp.as_nanos()
         {
             return *p;
         }
-        let lat = received.seconds_since(self.stamp);
+        let lat = received_wall.seconds_since(self.stamp);
         let latency_s = if lat.is_finite() {
             lat.clamp(0.0, MAX_STATE_LATENCY_S)
         } else {
@@ -107,11 +112,11 @@ impl Teammate {
         };
         let fresh_states = match prev {
             None => FRESH_STATES_TO_RESUME,
-            Some(p) if received.seconds_since(p.received) <= stale_s => p.fresh_states.saturating_add(1),
+            Some(p) if received_s - p.received_s <= stale_s => p.fresh_states.saturating_add(1),
             Some(_) => 1,
         };
         Teammate {
-            received,
+            received_s,
             latency_s,
             fresh_states,
             ..self
@@ -134,7 +139,8 @@ impl Teammate {
             velocity_enu_mps: s.velocity_enu_mps,
             position_sigma_m: if var.is_finite() && var > 0.0 { var.sqrt() } else { 0.0 },
             stamp: s.stamp,
-            received: s.stamp,
+            // Until `heard_at` records the receipt: the stamp's seconds (one clock).
+            received_s: s.stamp.as_secs_f64(),
             latency_s: 0.0,
             fresh_states: FRESH_STATES_TO_RESUME,
             airborne: s.autopilot.armed,
@@ -142,8 +148,9 @@ impl Teammate {
         }
     }
 
-    /// How the filter sees this teammate at `now`; `None` when its position is not finite.
-    pub fn view(&self, now: Timestamp, l: &Limits) -> Option<MateView> {
+    /// How the filter sees this teammate at `receipt_now_s` (the receipt clock, s: see
+    /// `received_s`); `None` when its position is not finite.
+    pub fn view(&self, receipt_now_s: f64, l: &Limits) -> Option<MateView> {
         let p = Vector3::from(self.position_enu_m);
         if !p.iter().all(|x| x.is_finite()) {
             return None;
@@ -154,8 +161,9 @@ impl Teammate {
         } else {
             Vector3::zeros()
         };
-        // Silence on this companion's own clock (review s7 N2): time since the last receipt.
-        let since_s = now.seconds_since(self.received);
+        // Silence on this companion's own monotonic clock (review s7 N2, s8 m-a): time since
+        // the last receipt.
+        let since_s = receipt_now_s - self.received_s;
         let since_s = if since_s.is_finite() {
             since_s.max(0.0)
         } else {
@@ -275,7 +283,7 @@ mod tests {
             velocity_enu_mps: [2.0, 0.0, 0.0],
             ..Teammate::hovering([0.0, 0.0, 8.0], t0)
         };
-        let v = t.view(t0.plus_secs(0.3), &l).unwrap();
+        let v = t.view((t0.plus_secs(0.3)).as_secs_f64(), &l).unwrap();
         assert!((v.position_enu_m - Vector3::new(0.6, 0.0, 8.0)).norm() < 1e-9);
         // Bounded acceleration since the stamp: ½·3·0.3².
         assert!((v.unknown_m - 0.135).abs() < 1e-9, "{}", v.unknown_m);
@@ -283,7 +291,7 @@ mod tests {
         // Silent for 10 s: still there, not cooperating, its sphere bounded by the speeds; its
         // point flown on for the autopilot's own timeout and braking time only, then fixed,
         // with no approach speed (review s7 N1).
-        let v = t.view(t0.plus_secs(10.0), &l).unwrap();
+        let v = t.view((t0.plus_secs(10.0)).as_secs_f64(), &l).unwrap();
         assert!(v.silent && !v.cooperative);
         let flown = 2.0 * (TEAMMATE_KEEPS_REFERENCE_S + 2.0 / 3.0);
         assert!(
@@ -295,7 +303,7 @@ mod tests {
         let reach = 5.0f64.hypot(1.0) + 2.0;
         assert!((v.unknown_m - reach * 10.0).abs() < 1e-9, "{}", v.unknown_m);
         // Within that time it still flies on at its velocity.
-        let v = t.view(t0.plus_secs(2.0), &l).unwrap();
+        let v = t.view((t0.plus_secs(2.0)).as_secs_f64(), &l).unwrap();
         assert!(v.silent && v.velocity_enu_mps == Vector3::new(2.0, 0.0, 0.0));
         // Landed: stays put, no growth, no hold.
         let landed = Teammate {
@@ -303,11 +311,11 @@ mod tests {
             filtered: false,
             ..t
         };
-        let v = landed.view(t0.plus_secs(10.0), &l).unwrap();
+        let v = landed.view((t0.plus_secs(10.0)).as_secs_f64(), &l).unwrap();
         assert!(!v.silent && v.unknown_m == 0.0 && v.position_enu_m == Vector3::new(0.0, 0.0, 8.0));
         // Not finite: not usable.
         let bad = Teammate::hovering([f64::NAN, 0.0, 8.0], t0);
-        assert!(bad.view(t0, &l).is_none());
+        assert!(bad.view(t0.as_secs_f64(), &l).is_none());
     }
 
     #[test]
@@ -321,8 +329,8 @@ mod tests {
                 velocity_enu_mps: [1.0, 0.0, 0.0],
                 ..Teammate::hovering([0.0, 0.0, 8.0], t0.plus_secs(offset_s))
             }
-            .heard_at(t0, None, l.teammate_stale_s);
-            let v = t.view(t0.plus_secs(0.1), &l).unwrap();
+            .heard_at(t0, t0.as_secs_f64(), None, l.teammate_stale_s);
+            let v = t.view((t0.plus_secs(0.1)).as_secs_f64(), &l).unwrap();
             assert!(!v.silent && v.cooperative, "offset {offset_s} s");
             let lat = if offset_s > 0.0 { 0.0 } else { MAX_STATE_LATENCY_S };
             assert!(
@@ -333,16 +341,16 @@ mod tests {
         }
         // Silent after `teammate_stale_s` without a state; one state after the gap does not
         // end it, the second in a row does.
-        let first = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t0, None, l.teammate_stale_s);
-        assert!(!first.view(t0.plus_secs(0.5), &l).unwrap().silent);
-        assert!(first.view(t0.plus_secs(0.51), &l).unwrap().silent);
+        let first = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t0, t0.as_secs_f64(), None, l.teammate_stale_s);
+        assert!(!first.view((t0.plus_secs(0.5)).as_secs_f64(), &l).unwrap().silent);
+        assert!(first.view((t0.plus_secs(0.51)).as_secs_f64(), &l).unwrap().silent);
         let t1 = t0.plus_secs(2.0);
-        let again = Teammate::hovering([0.0, 0.0, 8.0], t1).heard_at(t1, Some(&first), l.teammate_stale_s);
+        let again = Teammate::hovering([0.0, 0.0, 8.0], t1).heard_at(t1, t1.as_secs_f64(), Some(&first), l.teammate_stale_s);
         assert_eq!(again.fresh_states, 1);
-        assert!(again.view(t1, &l).unwrap().silent);
+        assert!(again.view(t1.as_secs_f64(), &l).unwrap().silent);
         let t2 = t1.plus_secs(0.1);
-        let twice = Teammate::hovering([0.0, 0.0, 8.0], t2).heard_at(t2, Some(&again), l.teammate_stale_s);
-        assert!(!twice.view(t2, &l).unwrap().silent);
+        let twice = Teammate::hovering([0.0, 0.0, 8.0], t2).heard_at(t2, t2.as_secs_f64(), Some(&again), l.teammate_stale_s);
+        assert!(!twice.view(t2.as_secs_f64(), &l).unwrap().silent);
     }
 
     /// Review s8 P1: a companion whose autopilot link died keeps re-publishing its last state.
@@ -351,32 +359,73 @@ mod tests {
     fn a_re_sent_frozen_state_does_not_keep_a_teammate_heard() {
         let l = Limits::for_unit_tests();
         let t0 = Timestamp::from_secs_f64(10.0);
-        let mut mate = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t0, None, l.teammate_stale_s);
+        let mut mate = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t0, t0.as_secs_f64(), None, l.teammate_stale_s);
         // The same sample re-sent every 100 ms for 3 s.
         for k in 1..=30 {
             let t = t0.plus_secs(0.1 * k as f64);
-            mate = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t, Some(&mate), l.teammate_stale_s);
+            mate = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t, t.as_secs_f64(), Some(&mate), l.teammate_stale_s);
         }
-        assert_eq!(mate.received, t0, "copies must not refresh the receipt time");
-        assert!(mate.view(t0.plus_secs(3.0), &l).unwrap().silent);
+        assert_eq!(mate.received_s, t0.as_secs_f64(), "copies must not refresh the receipt time");
+        assert!(mate.view((t0.plus_secs(3.0)).as_secs_f64(), &l).unwrap().silent);
         // An older state (out of order) does not either; a newer one does.
-        let older = Teammate::hovering([0.0, 0.0, 8.0], t0.plus_secs(-1.0)).heard_at(
-            t0.plus_secs(3.0),
+        let older = Teammate::hovering([0.0, 0.0, 8.0], t0.plus_secs(-1.0)).heard_at(t0.plus_secs(3.0), (t0.plus_secs(3.0)).as_secs_f64(),
             Some(&mate),
             l.teammate_stale_s,
         );
         assert_eq!(older, mate);
         let t4 = t0.plus_secs(4.0);
-        let newer = Teammate::hovering([0.0, 0.0, 8.0], t4).heard_at(t4, Some(&mate), l.teammate_stale_s);
-        assert_eq!(newer.received, t4);
+        let newer = Teammate::hovering([0.0, 0.0, 8.0], t4).heard_at(t4, t4.as_secs_f64(), Some(&mate), l.teammate_stale_s);
+        assert_eq!(newer.received_s, t4.as_secs_f64());
+    }
+
+    /// Review s8 m-a: a wall-clock step (NTP, GPS time arriving) in flight. States keep
+    /// arriving every 100 ms on the monotonic clock; a forward step must not make the
+    /// teammate look silent, and after a backward step a teammate whose states stop must
+    /// still turn silent after `teammate_stale_s`.
+    #[test]
+    fn a_wall_clock_step_neither_silences_nor_freshens_a_teammate() {
+        let l = Limits::for_unit_tests();
+        for step_s in [-5.0, 5.0] {
+            // Monotonic seconds m → (wall clock, as the daemon read it).
+            let wall = |m: f64| Timestamp::from_secs_f64(1000.0 + m + if m >= 5.0 { step_s } else { 0.0 });
+            let mut mate: Option<Teammate> = None;
+            let stop_at = if step_s > 0.0 { 10.0 } else { 5.0 };
+            let mut false_silence = 0;
+            let mut missed_silence = 0;
+            for k in 0..100 {
+                let m = 0.1 * k as f64;
+                if m < stop_at {
+                    // The sender's stamp is on its own (unstepped) clock.
+                    let stamp = Timestamp::from_secs_f64(1000.0 + m - 0.05);
+                    mate = Some(
+                        Teammate::hovering([0.0, 0.0, 8.0], stamp).heard_at(wall(m), m, mate.as_ref(), l.teammate_stale_s),
+                    );
+                }
+                // A control tick 50 ms later.
+                let v = mate.unwrap().view(m + 0.05, &l).unwrap();
+                let since_last_s = m + 0.05 - (stop_at - 0.1).min(m);
+                if m < stop_at && v.silent {
+                    false_silence += 1;
+                }
+                if since_last_s > l.teammate_stale_s + 0.1 && !v.silent {
+                    missed_silence += 1;
+                }
+            }
+            assert_eq!(
+                (false_silence, missed_silence),
+                (0, 0),
+                "wall step {step_s} s: ticks falsely silent, ticks silence missed"
+            );
+        }
     }
 
     #[test]
     fn a_heartbeat_mission_expires_after_two_periods() {
         let t0 = Timestamp::from_secs_f64(10.0);
         let m = Some(MissionState::Following);
-        assert_eq!(fresh_mission(m, t0, t0.plus_secs(MISSION_FRESH_S)), m);
-        assert_eq!(fresh_mission(m, t0, t0.plus_secs(MISSION_FRESH_S + 0.01)), None);
+        let t0 = t0.as_secs_f64();
+        assert_eq!(fresh_mission(m, t0, t0 + MISSION_FRESH_S), m);
+        assert_eq!(fresh_mission(m, t0, t0 + MISSION_FRESH_S + 0.01), None);
         assert_eq!(fresh_mission(None, t0, t0), None);
     }
 }

@@ -3,7 +3,7 @@
 //! non-MAV nodes, and keeps the [`TeamTable`].
 
 use std::collections::VecDeque;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use aircap_protocol::keys::{FleetKeys, Node, Topic};
 use aircap_protocol::{
@@ -40,12 +40,11 @@ pub struct LinkCounters {
     pub foreign: u64,
 }
 
-fn wall_clock() -> Timestamp {
-    let ns = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_nanos() as i64)
-        .unwrap_or(0);
-    Timestamp::from_nanos(ns)
+/// Local receipt time for membership, on a monotonic clock (review s8 m-a: a wall-clock step
+/// would drop or keep every teammate at once).
+fn receipt_clock() -> Timestamp {
+    static ORIGIN: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    Timestamp::from_nanos(ORIGIN.get_or_init(Instant::now).elapsed().as_nanos() as i64)
 }
 
 /// Which of this MAV's own topics the link publishes. The daemon already publishes the
@@ -194,12 +193,12 @@ impl TeamLink {
                 r = self.sub_plan.recv() => { let Received { key, msg } = r?; (key, msg.mav, TeamMessage::Plan(msg)) }
                 r = self.sub_calibration.recv() => { let Received { key, msg } = r?; (key, msg.mav, TeamMessage::Calibration(msg)) }
                 _ = self.expiry_tick.tick() => {
-                    let events = self.table.expire(wall_clock());
+                    let events = self.table.expire(receipt_clock());
                     self.pending.extend(events.into_iter().map(TeamUpdate::Membership));
                     continue;
                 }
             };
-            self.accept(&key, content_mav, msg, wall_clock());
+            self.accept(&key, content_mav, msg, receipt_clock());
         }
     }
 
