@@ -506,7 +506,8 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 }
             }
             _ = state_share.tick() => {
-                let s = state_rx.borrow().clone();
+                // No news of the vehicle (link down, state old): publish nothing (review s8 P1).
+                let s = crate::sharing::state_to_share(state_rx.borrow().as_ref(), link.is_up(), wall_now()).cloned();
                 if let Some(s) = s && let Err(e) = state_pub.put(&s).await {
                     tracing::debug!(%e, "state not published");
                 }
