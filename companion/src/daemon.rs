@@ -121,8 +121,8 @@ impl Alerts {
 }
 
 type SharedRecorder = Arc<Mutex<Option<Recorder>>>;
-/// Each teammate's mission state from its latest heartbeat, and when that arrived.
-type MateMissions = Vec<(MavId, Option<MissionState>, f64)>;
+/// Each teammate's mission state from its latest heartbeats (when, how many in a row).
+type MateMissions = Vec<(MavId, crate::safety::HeardMission)>;
 
 /// The receipt clock (review s8 m-a): monotonic seconds since the first reading. Teammates'
 /// states and heartbeats are stamped on it when they arrive and the control loop judges
@@ -207,11 +207,12 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 lock(&watch).on_teammate(receipt_now());
                 // Velocity, uncertainty, armed and mode all count (safety/teammate.rs).
                 let (received_wall, received_s) = (wall_now(), receipt_now_s());
-                // A heartbeat mission older than two heartbeat periods is unknown (review s7 m5).
+                // A heartbeat mission older than three heartbeat periods, or not yet heard twice
+                // in a row, is unknown (review s7 m5, s8 m-c).
                 let mission = lock(&missions)
                     .iter()
-                    .find(|(m, _, _)| *m == id)
-                    .and_then(|(_, s, at)| crate::safety::fresh_mission(*s, *at, received_s));
+                    .find(|(m, _)| *m == id)
+                    .and_then(|(_, h)| h.at(received_s));
                 // Silence is decided on this companion's monotonic receipt clock, from when
                 // each state arrived; the stamp gives only the latency (review s7 N2, s8 m-a).
                 let mut g = lock(&mates);
@@ -235,9 +236,9 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                         lock(&watch).on_teammate(receipt_now());
                         let mut g = lock(&missions);
                         let at = receipt_now_s();
-                        match g.iter_mut().find(|(m, _, _)| *m == id) {
-                            Some(e) => (e.1, e.2) = (r.msg.mission, at),
-                            None => g.push((id, r.msg.mission, at)),
+                        match g.iter_mut().find(|(m, _)| *m == id) {
+                            Some(e) => e.1 = crate::safety::HeardMission::heard(Some(&e.1), r.msg.mission, at),
+                            None => g.push((id, crate::safety::HeardMission::heard(None, r.msg.mission, at))),
                         }
                     }
                     _ => {}

@@ -32,17 +32,47 @@ pub const MAX_STATE_LATENCY_S: f64 = 0.5;
 /// a teammate that was silent counts as heard again: one state after a gap does not end a hold.
 pub const FRESH_STATES_TO_RESUME: u32 = 2;
 
-/// A teammate's heartbeat mission state counts this long after its receipt (two periods of
-/// the 2 Hz heartbeat), s; then it is unknown, i.e. not filtering (review s7 m5: heartbeats
-/// that stop while states continue must not leave it "filtered" for good).
-pub const MISSION_FRESH_S: f64 = 1.0;
+/// A teammate's heartbeat mission state counts this long after its receipt, s: three periods
+/// of the 2 Hz heartbeat, so one lost heartbeat plus jitter does not flip it (review s8 m-c);
+/// then it is unknown, i.e. not filtering (review s7 m5: heartbeats that stop while states
+/// continue must not leave it "filtered" for good).
+pub const MISSION_FRESH_S: f64 = 1.5;
+/// Heartbeats that must arrive in a row (each within [`MISSION_FRESH_S`] of the one before)
+/// before a teammate's mission counts, at first contact and after it expired: the
+/// hysteresis's other half (counting a teammate as filtering is the less cautious side).
+pub const HEARTBEATS_TO_TRUST: u32 = 2;
 
-/// The mission state of a teammate's last heartbeat, received at `heard_s` (this companion's
-/// receipt clock, s), as it counts at `now_s` (same clock): `None` (not filtering) once older
-/// than [`MISSION_FRESH_S`].
-pub fn fresh_mission(mission: Option<MissionState>, heard_s: f64, now_s: f64) -> Option<MissionState> {
-    let age_s = now_s - heard_s;
-    mission.filter(|_| age_s.is_finite() && age_s <= MISSION_FRESH_S)
+/// A teammate's latest heartbeat mission, when it arrived (s on the receipt clock) and how
+/// many arrived in a row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeardMission {
+    pub mission: Option<MissionState>,
+    pub heard_s: f64,
+    pub in_row: u32,
+}
+
+impl HeardMission {
+    /// A heartbeat carrying `mission` received at `at_s`, after `prev`.
+    pub fn heard(prev: Option<&HeardMission>, mission: Option<MissionState>, at_s: f64) -> Self {
+        let in_row = match prev {
+            Some(p) if at_s - p.heard_s <= MISSION_FRESH_S => p.in_row.saturating_add(1),
+            _ => 1,
+        };
+        HeardMission {
+            mission,
+            heard_s: at_s,
+            in_row,
+        }
+    }
+
+    /// The mission as it counts at `now_s` (receipt clock): `None` (not filtering) once the
+    /// last heartbeat is older than [`MISSION_FRESH_S`] or fewer than [`HEARTBEATS_TO_TRUST`]
+    /// arrived in a row. A newer mission (e.g. Landing) counts at once.
+    pub fn at(&self, now_s: f64) -> Option<MissionState> {
+        let age_s = now_s - self.heard_s;
+        self.mission
+            .filter(|_| age_s.is_finite() && age_s <= MISSION_FRESH_S && self.in_row >= HEARTBEATS_TO_TRUST)
+    }
 }
 
 /// A teammate's latest shared state.
@@ -419,13 +449,52 @@ mod tests {
         }
     }
 
+    /// Review s8 m-c: heartbeats at 2 Hz with ±0.1 s jitter and one lost now and then: the
+    /// teammate's mission (and so `filtered`) must not flap to unknown on one late heartbeat.
     #[test]
-    fn a_heartbeat_mission_expires_after_two_periods() {
-        let t0 = Timestamp::from_secs_f64(10.0);
+    fn one_late_heartbeat_does_not_flap_the_teammate_to_unfiltered() {
         let m = Some(MissionState::Following);
-        let t0 = t0.as_secs_f64();
-        assert_eq!(fresh_mission(m, t0, t0 + MISSION_FRESH_S), m);
-        assert_eq!(fresh_mission(m, t0, t0 + MISSION_FRESH_S + 0.01), None);
-        assert_eq!(fresh_mission(None, t0, t0), None);
+        // Arrival times: every 0.5 s, 0.1 s early, then (a slower path) 0.1 s late; the 10th
+        // (at the change) and the 15th lost.
+        let arrivals: Vec<f64> = (0..20)
+            .filter(|k| *k != 10 && *k != 15)
+            .map(|k| 0.5 * k as f64 + if k < 10 { -0.1 } else { 0.1 })
+            .collect();
+        let mut last: Option<HeardMission> = None;
+        let mut flaps = 0;
+        let mut next = 0;
+        for tick in 0..190 {
+            // From the second heartbeat on (the first alone is not trusted).
+            let now = 0.05 * tick as f64 + 0.4;
+            while next < arrivals.len() && arrivals[next] <= now {
+                last = Some(HeardMission::heard(last.as_ref(), m, arrivals[next]));
+                next += 1;
+            }
+            if last.unwrap().at(now).is_none() {
+                flaps += 1;
+            }
+        }
+        assert_eq!(flaps, 0, "ticks the teammate counted as not filtering");
+    }
+
+    #[test]
+    fn a_heartbeat_mission_expires_after_three_periods_and_needs_two_to_return() {
+        let m = Some(MissionState::Following);
+        let t0 = 10.0;
+        let first = HeardMission::heard(None, m, t0);
+        assert_eq!(first.at(t0), None, "one heartbeat alone is not trusted");
+        let second = HeardMission::heard(Some(&first), m, t0 + 0.5);
+        assert_eq!(second.at(t0 + 0.5 + MISSION_FRESH_S), m);
+        assert_eq!(second.at(t0 + 0.5 + MISSION_FRESH_S + 0.01), None, "expired");
+        // After the expiry one heartbeat does not bring it back, the second in a row does.
+        let t1 = t0 + 10.0;
+        let back = HeardMission::heard(Some(&second), m, t1);
+        assert_eq!(back.at(t1), None);
+        let back2 = HeardMission::heard(Some(&back), m, t1 + 0.5);
+        assert_eq!(back2.at(t1 + 0.5), m);
+        // A change of mission counts at once.
+        let landing = HeardMission::heard(Some(&back2), Some(MissionState::Landing), t1 + 1.0);
+        assert_eq!(landing.at(t1 + 1.0), Some(MissionState::Landing));
+        assert_eq!(HeardMission::heard(Some(&back2), None, t1 + 1.0).at(t1 + 1.0), None);
     }
 }
