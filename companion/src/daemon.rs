@@ -217,7 +217,8 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 // each state arrived; the stamp gives only the latency (review s7 N2, s8 m-a).
                 let mut g = lock(&mates);
                 let prev = g.iter().find(|(m, _)| *m == id).map(|(_, t)| *t);
-                let t = Teammate::from_shared(&r.msg, mission).heard_at(received_wall, received_s, prev.as_ref(), stale_s);
+                let t =
+                    Teammate::from_shared(&r.msg, mission).heard_at(received_wall, received_s, prev.as_ref(), stale_s);
                 match g.iter_mut().find(|(m, _)| *m == id) {
                     Some(e) => e.1 = t,
                     None => g.push((id, t)),

@@ -220,3 +220,45 @@ fn the_link_failsafe_outlasts_a_missed_heartbeat_and_fps_is_a_rate() {
     assert_ne!(dir_source, base);
     assert_eq!(invalid_field(&dir_source), "camera.source.fps");
 }
+
+/// Review s7 m1/m6: the silent-teammate escalation time and the teammates' speed bound have
+/// defaults (30 s; 13 m/s ≥ PX4's `MPC_XY_VEL_MAX` 12 m/s with a 3 m/s climb) and sane ranges:
+/// the speed at least this fleet's own limits, the escalation long enough for the operator.
+#[test]
+fn the_silent_teammate_escalation_and_the_teammate_speed_are_bounded() {
+    let base = hil1();
+    let cfg = CompanionConfig::from_toml_str(&base).expect("hil-mav1 parses");
+    assert_eq!(cfg.failsafe.teammate_silent_escalate_s, 30.0);
+    assert_eq!(cfg.limits.teammate_max_speed_mps, 13.0);
+    for (after, added, field) in [
+        (
+            "plan_stale_s = 1.0",
+            "teammate_max_speed_mps = 4.0",
+            "limits.teammate_max_speed_mps",
+        ),
+        (
+            "plan_stale_s = 1.0",
+            "teammate_max_speed_mps = 1e20",
+            "limits.teammate_max_speed_mps",
+        ),
+        (
+            "plan_stale_s = 1.0",
+            "teammate_max_speed_mps = nan",
+            "limits.teammate_max_speed_mps",
+        ),
+        (
+            "search_yaw_rate_deg_s = 20.0",
+            "teammate_silent_escalate_s = 1.0",
+            "failsafe.teammate_silent_escalate_s",
+        ),
+        (
+            "search_yaw_rate_deg_s = 20.0",
+            "teammate_silent_escalate_s = 1e20",
+            "failsafe.teammate_silent_escalate_s",
+        ),
+    ] {
+        assert!(base.contains(after), "fixture lacks {after}");
+        let text = base.replacen(after, &format!("{after}\n{added}"), 1);
+        assert_eq!(invalid_field(&text), field, "{added}");
+    }
+}

@@ -43,6 +43,7 @@ fn settings() -> MissionSettings {
             battery_land_frac: 0.2,
             battery_land_v: 0.0,
             search_yaw_rate_deg_s: 20.0,
+            teammate_silent_escalate_s: 30.0,
         },
         limits: Limits {
             fence: Fence::Cylinder { radius_m: 60.0 },
@@ -54,6 +55,7 @@ fn settings() -> MissionSettings {
             min_separation_m: 3.0,
             teammate_stale_s: 2.0,
             plan_stale_s: 1.0,
+            teammate_max_speed_mps: 13.0,
         },
     }
 }
@@ -80,7 +82,10 @@ struct Rig {
 
 impl Rig {
     fn new(formation: bool) -> Self {
-        let s = settings();
+        Self::with_settings(settings(), formation)
+    }
+
+    fn with_settings(s: MissionSettings, formation: bool) -> Self {
         let f = formation.then(|| {
             Arc::new(Mutex::new(
                 MpcFormationPlanner::new(FormationMpcParams::default(), MavId(1)).unwrap(),
@@ -487,6 +492,172 @@ fn a_silent_teammate_holds_the_stream_and_alerts_the_operator() {
     let out = r.step(&landed);
     assert!(
         !out.interventions.contains(&Intervention::TeammateSilent),
+        "{:?}",
+        out.interventions
+    );
+}
+
+fn alert_codes(out: &[MissionOutput]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match o {
+            MissionOutput::Alert(a) => Some(a.code.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A rig holding in GoTo with an armed teammate that fell silent at `silent_at` (its last
+/// state received then), 20 m away horizontally, or 4 m straight below when `below`.
+fn rig_with_a_silent_teammate(escalate_s: f64, below: bool) -> (Rig, aircap_companion::safety::Teammate) {
+    use aircap_companion::safety::Teammate;
+    let mut s = settings();
+    s.failsafe.teammate_silent_escalate_s = escalate_s;
+    let mut r = Rig::with_settings(s, false);
+    r.airborne();
+    let own = r.obs.vehicle.unwrap().position_enu_m;
+    let p = if below {
+        [own[0], own[1], own[2] - 4.0]
+    } else {
+        [own[0] - 20.0, own[1] + 10.0, own[2]]
+    };
+    let mate = Teammate {
+        mav: Some(MavId(2)),
+        ..Teammate::hovering(p, r.obs.now)
+    };
+    (r, mate)
+}
+
+/// Review s7 m1: a hold on a silent teammate ends. After `failsafe.teammate_silent_escalate_s`
+/// of holding, a Critical alert and a LAND here (horizontally clear of the teammate's last
+/// position); before that, holding, no landing.
+#[test]
+fn a_hold_on_a_silent_teammate_escalates_to_a_landing() {
+    let (mut r, mate) = rig_with_a_silent_teammate(5.0, false);
+    let input = LoopInput {
+        teammates: vec![mate],
+        ..Default::default()
+    };
+    let (mut landed_at, mut critical) = (None, 0);
+    for k in 0..200 {
+        let out = r.step(&input);
+        let t = 0.05 * (k + 1) as f64;
+        critical += alert_codes(&out.mission)
+            .iter()
+            .filter(|c| *c == "safety.teammate_silent_escalated")
+            .count();
+        if out.mission.contains(&MissionOutput::Autopilot(AutopilotRequest::Land)) && landed_at.is_none() {
+            landed_at = Some(t);
+            assert_eq!(out.setpoint, None, "the autopilot lands by itself: no stream");
+        }
+    }
+    // Silent after teammate_stale_s (2 s), held for 5 s: LAND at ≈ 7 s.
+    let t = landed_at.expect("no LAND after 10 s on a silent teammate");
+    assert!((6.9..7.3).contains(&t), "LAND at {t} s");
+    assert_eq!(critical, 1, "one Critical alert");
+    assert_eq!(r.cl.state(), MissionState::Landing);
+}
+
+/// The escalation does not descend onto a teammate last seen below: Critical alert, still
+/// holding (setpoints streamed), no LAND.
+#[test]
+fn a_silent_teammate_below_is_not_landed_onto() {
+    let (mut r, mate) = rig_with_a_silent_teammate(5.0, true);
+    let input = LoopInput {
+        teammates: vec![mate],
+        ..Default::default()
+    };
+    let mut critical = 0;
+    for _ in 0..200 {
+        let out = r.step(&input);
+        critical += alert_codes(&out.mission)
+            .iter()
+            .filter(|c| *c == "safety.teammate_silent_escalated")
+            .count();
+        assert!(!out.mission.contains(&MissionOutput::Autopilot(AutopilotRequest::Land)));
+        assert!(out.setpoint.is_some(), "holding: the stream goes on");
+    }
+    assert_eq!(critical, 1);
+    assert_eq!(r.cl.state(), MissionState::Holding);
+}
+
+/// Review s7 m1: the operator's "forget MAV 2" (refused while it is heard or for an unknown
+/// MAV) ends the hold and the keep-out around its last position; a newer state from it
+/// counts again.
+#[test]
+fn the_operator_can_forget_a_silent_teammate_until_it_is_heard_again() {
+    use aircap_companion::safety::{Intervention, Teammate};
+    let (mut r, _) = rig_with_a_silent_teammate(600.0, false);
+    // The teammate 2 m from us, heard now.
+    let own = r.obs.vehicle.unwrap().position_enu_m;
+    let heard_at = r.obs.now.plus_secs(0.05);
+    let mate = Teammate {
+        mav: Some(MavId(2)),
+        ..Teammate::hovering([own[0] + 2.0, own[1], own[2]], heard_at)
+    };
+    let input = LoopInput {
+        teammates: vec![mate],
+        ..Default::default()
+    };
+    r.step(&input);
+    let forget = |r: &mut Rig, mav: u16| r.cmd(CommandKind::ForgetTeammate { mav: MavId(mav) });
+    let rejected = |out: &[MissionOutput]| {
+        matches!(
+            out,
+            [MissionOutput::Ack {
+                result: AckResult::Rejected { .. },
+                ..
+            }]
+        )
+    };
+    assert!(rejected(&forget(&mut r, 2)), "heard: not forgotten");
+    assert!(rejected(&forget(&mut r, 3)), "never heard");
+    assert!(rejected(&forget(&mut r, 1)), "this MAV");
+    for _ in 0..60 {
+        r.step(&input);
+    }
+    let out = r.step(&input);
+    assert!(out.interventions.contains(&Intervention::TeammateSilent));
+    let out = forget(&mut r, 2);
+    assert!(
+        matches!(
+            &out[..],
+            [MissionOutput::Ack {
+                result: AckResult::Completed,
+                ..
+            }]
+        ),
+        "{out:?}"
+    );
+    // Forgotten: no hold, no keep-out around it (a GoTo through its last position flies).
+    r.cmd(CommandKind::GoTo {
+        position_enu_m: [own[0] + 2.0, own[1], own[2]],
+        yaw_deg: None,
+    });
+    let mut closest = f64::INFINITY;
+    for _ in 0..80 {
+        let out = r.step(&input);
+        assert!(!out.interventions.contains(&Intervention::TeammateSilent));
+        let p = out.setpoint.unwrap().position_enu_m;
+        closest = closest.min(
+            (0..3)
+                .map(|k| (p[k] - mate.position_enu_m[k]).powi(2))
+                .sum::<f64>()
+                .sqrt(),
+        );
+    }
+    assert!(closest < 1.0, "flew to its last position ({closest} m)");
+    // Heard again (a newer state): kept clear of again, with an alert.
+    let back = LoopInput {
+        teammates: vec![Teammate {
+            mav: Some(MavId(2)),
+            ..Teammate::hovering(mate.position_enu_m, r.obs.now.plus_secs(0.05))
+        }],
+        ..Default::default()
+    };
+    let out = r.step(&back);
+    assert!(alert_codes(&out.mission).contains(&"safety.teammate_back".to_string()));
+    assert!(
+        out.interventions.contains(&Intervention::Separation),
         "{:?}",
         out.interventions
     );

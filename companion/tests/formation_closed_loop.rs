@@ -66,6 +66,7 @@ fn limits() -> Limits {
         min_separation_m: 3.0,
         teammate_stale_s: 2.0,
         plan_stale_s: 1.0,
+        teammate_max_speed_mps: 13.0,
     })
 }
 

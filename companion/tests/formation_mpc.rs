@@ -1037,6 +1037,7 @@ fn mpc_limits_beyond_the_safety_layer_are_refused() {
         min_separation_m: 3.0,
         teammate_stale_s: 2.0,
         plan_stale_s: 1.0,
+        teammate_max_speed_mps: 13.0,
     });
     let d = FormationMpcParams {
         flight_area: FlightArea {

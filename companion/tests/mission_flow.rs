@@ -31,6 +31,7 @@ fn settings(action: NetworkLostAction) -> MissionSettings {
             battery_land_frac: 0.2,
             battery_land_v: 0.0,
             search_yaw_rate_deg_s: 20.0,
+            teammate_silent_escalate_s: 30.0,
         },
         limits: Limits {
             fence: Fence::Cylinder { radius_m: 40.0 },
@@ -42,6 +43,7 @@ fn settings(action: NetworkLostAction) -> MissionSettings {
             min_separation_m: 3.0,
             teammate_stale_s: 2.0,
             plan_stale_s: 1.0,
+            teammate_max_speed_mps: 13.0,
         },
     }
 }

@@ -16,6 +16,7 @@ fn limits(fence: Fence, min_alt: f64, band: f64, vh: f64, vz: f64, a: f64, sep: 
         min_separation_m: sep,
         teammate_stale_s: 2.0,
         plan_stale_s: 1.0,
+        teammate_max_speed_mps: 13.0,
     }
 }
 

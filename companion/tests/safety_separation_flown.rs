@@ -39,6 +39,7 @@ fn limits() -> Limits {
         // The config's default.
         teammate_stale_s: 1.0,
         plan_stale_s: 1.0,
+        teammate_max_speed_mps: 13.0,
     }
 }
 
@@ -244,7 +245,8 @@ fn fly_with(
         for to in 0..n {
             while in_flight[to].front().is_some_and(|(at, _, _)| *at <= t + 1e-9) {
                 let (_, from, mate) = in_flight[to].pop_front().unwrap();
-                latest[to][from] = Some(mate.heard_at(now, now.as_secs_f64(), latest[to][from].as_ref(), lim.teammate_stale_s));
+                latest[to][from] =
+                    Some(mate.heard_at(now, now.as_secs_f64(), latest[to][from].as_ref(), lim.teammate_stale_s));
             }
         }
         if step % 5 == 0 {

@@ -273,6 +273,12 @@ pub enum CommandKind {
         position_enu_m: [f64; 3],
         yaw_deg: Option<f64>,
     },
+    /// Declare a teammate gone (crashed, powered off, radio dead and accounted for): the
+    /// companions stop keeping out of its last known position and stop holding for it, until
+    /// it is heard again. Refused for a teammate that is heard.
+    ForgetTeammate {
+        mav: MavId,
+    },
 }
 
 /// An operator command; every receiver acknowledges it with the same `request_id`.

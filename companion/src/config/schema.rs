@@ -223,6 +223,18 @@ pub struct LimitsConfig {
     /// A plan (desired setpoint) older than this is replaced by holding.
     #[serde(default = "default_plan_stale_s")]
     pub plan_stale_s: f64,
+    /// The fastest a teammate's autopilot may fly on its own (RTL, Land, a failsafe, a
+    /// pilot), any direction, m/s: ≥ the teammates' ArduPilot `WPNAV_SPEED` / `RTL_SPEED`
+    /// (10 m/s default) or PX4 `MPC_XY_VEL_MAX` (12 m/s) combined with their climb rate
+    /// (`PILOT_SPEED_UP` 2.5, `MPC_Z_VEL_MAX_UP` 3 m/s). The region a silent teammate may
+    /// have reached grows at this speed (review s7 m6).
+    #[serde(default = "default_teammate_max_speed_mps")]
+    pub teammate_max_speed_mps: f64,
+}
+
+fn default_teammate_max_speed_mps() -> f64 {
+    // hypot(12, 3) = 12.4 (PX4's defaults), rounded up.
+    13.0
 }
 
 fn default_teammate_stale_s() -> f64 {
@@ -260,6 +272,15 @@ pub struct FailsafeConfig {
     pub battery_land_v: f64,
     /// Yaw rate while searching.
     pub search_yaw_rate_deg_s: f64,
+    /// Holding this long for a silent teammate (review s7 m1) → Critical alert and LAND here
+    /// when horizontally clear of the silent teammate's last position (else keep holding and
+    /// say so); the operator may end the hold sooner with `ForgetTeammate`.
+    #[serde(default = "default_teammate_silent_escalate_s")]
+    pub teammate_silent_escalate_s: f64,
+}
+
+fn default_teammate_silent_escalate_s() -> f64 {
+    30.0
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]

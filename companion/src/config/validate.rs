@@ -302,6 +302,19 @@ impl CompanionConfig {
         // At least 3 state periods (10 Hz): less holds on every late state (review s7 N2).
         duration_s("limits.teammate_stale_s", l.teammate_stale_s, 0.3, 5.0)?;
         duration_s("limits.plan_stale_s", l.plan_stale_s, 0.05, 60.0)?;
+        // A teammate flies at least as fast as our own limits allow, and no multirotor the
+        // companion flies reaches 40 m/s.
+        finite("limits.teammate_max_speed_mps", l.teammate_max_speed_mps)?;
+        let own = l.max_horizontal_speed_mps.hypot(l.max_vertical_speed_mps);
+        if !(own..=40.0).contains(&l.teammate_max_speed_mps) {
+            return Err(bad(
+                "limits.teammate_max_speed_mps",
+                format!(
+                    "{} m/s outside {own:.2}..40 m/s (at least this fleet's own speed limits)",
+                    l.teammate_max_speed_mps
+                ),
+            ));
+        }
         Ok(())
     }
 
@@ -337,6 +350,14 @@ impl CompanionConfig {
         }
         at_least("failsafe.battery_land_v", f.battery_land_v, 0.0)?;
         positive("failsafe.search_yaw_rate_deg_s", f.search_yaw_rate_deg_s)?;
+        // Long enough for the operator to act (ForgetTeammate, Land), short enough to land
+        // before the batteries force every autopilot into its own RTL at one shared altitude.
+        duration_s(
+            "failsafe.teammate_silent_escalate_s",
+            f.teammate_silent_escalate_s,
+            5.0,
+            600.0,
+        )?;
         Ok(())
     }
 

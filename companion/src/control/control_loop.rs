@@ -14,6 +14,7 @@ use aircap_protocol::{
     PlannedTrajectory, Severity,
 };
 
+use super::silent_teammates::{Escalation, SilentTeammates};
 use crate::formation::MpcFormationPlanner;
 use crate::mission::{
     AutopilotRequest, CompanionStatus, Mission, MissionOutput, MissionSettings, Observation, Planner, RequestFailure,
@@ -67,6 +68,9 @@ pub struct ControlLoop {
     ticks: u64,
     /// The safety layer holds for a silent teammate (alerted on the edges).
     teammate_silent: bool,
+    /// Forgotten teammates and the hold's escalation (review s7 m1).
+    silent_mates: SilentTeammates,
+    escalate_s: f64,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -94,6 +98,8 @@ impl ControlLoop {
             seen: VecDeque::new(),
             ticks: 0,
             teammate_silent: false,
+            silent_mates: SilentTeammates::default(),
+            escalate_s: settings.failsafe.teammate_silent_escalate_s,
         }
     }
 
@@ -123,6 +129,8 @@ impl ControlLoop {
             }
         }
         let mut mission = self.mission.on_tick(obs);
+        let (teammates, back) = self.silent_mates.counted(&input.teammates, input.receipt_now_s);
+        mission.extend(back.into_iter().map(MissionOutput::Alert));
         let desired = self.mission.desired_setpoint(obs);
         let status = self.mission.companion_status(obs);
         if !self.mission.wants_setpoints() {
@@ -130,6 +138,7 @@ impl ControlLoop {
             // Not steering: no hold to report; the next steering tick alerts afresh if a
             // teammate is still silent (review s7 m8).
             self.teammate_silent = false;
+            self.silent_mates.reset();
             return LoopOutput {
                 mission,
                 setpoint: None,
@@ -146,7 +155,7 @@ impl ControlLoop {
             vehicle_position_enu_m: v.map(|v| v.position_enu_m).unwrap_or([f64::NAN; 3]),
             vehicle_velocity_enu_mps: v.map(|v| v.velocity_enu_mps).unwrap_or([0.0; 3]),
             vehicle_yaw_ned_rad: v.map(|v| v.yaw_ned_rad).unwrap_or(0.0),
-            teammates: &input.teammates,
+            teammates: &teammates,
         });
         // Teammates space themselves against this plan (every other tick: 10 Hz at 20 Hz).
         let plan = self
@@ -162,6 +171,28 @@ impl ControlLoop {
         if silent != self.teammate_silent {
             self.teammate_silent = silent;
             mission.push(MissionOutput::Alert(teammate_silent_alert(silent)));
+        }
+        let own = v.map(|v| v.position_enu_m);
+        match self
+            .silent_mates
+            .tick(silent, own, self.escalate_s, self.safety.limits())
+        {
+            Some(Escalation::Land(a)) => {
+                mission.push(MissionOutput::Alert(a));
+                mission.extend(self.mission.land_here("held too long for a silent teammate", obs));
+                // The autopilot lands by itself now: nothing more to stream.
+                self.safety.reset();
+                self.teammate_silent = false;
+                return LoopOutput {
+                    mission,
+                    setpoint: None,
+                    interventions,
+                    plan: None,
+                    status: self.mission.companion_status(obs),
+                };
+            }
+            Some(Escalation::KeepHolding(a)) => mission.push(MissionOutput::Alert(a)),
+            None => {}
         }
         LoopOutput {
             mission,
@@ -205,6 +236,18 @@ impl ControlLoop {
                     request_id: cmd.request_id,
                 }),
             ),
+            CommandKind::ForgetTeammate { mav } => {
+                let result = match self.silent_mates.forget(*mav, self.mav, self.safety.limits()) {
+                    Ok(()) => {
+                        if let Some(f) = &self.formation {
+                            lock(f).forget_teammate(*mav);
+                        }
+                        AckResult::Completed
+                    }
+                    Err(reason) => AckResult::Rejected { reason },
+                };
+                (vec![ack(result)], None)
+            }
             CommandKind::SetFormation(settings) => {
                 let result = match &self.formation {
                     Some(f) => apply_formation(f, settings, self.mav, self.safety.limits()),

@@ -3,6 +3,7 @@
 //!
 //! [`inbox`] (operator commands queued by priority: Land/Abort/RTL first, never dropped
 //! for ordinary commands),
+//! [`silent_teammates`] (what ends a hold on a silent teammate: forget, escalation),
 //! [`watch`] (who was heard when: the ground station apart from teammates), [`control_loop`]
 //! (mission → safety → setpoint, formation planning, command dispatch), [`health`]
 //! (budgets and the companion's health figures).
@@ -10,6 +11,7 @@
 pub mod control_loop;
 pub mod health;
 pub mod inbox;
+pub mod silent_teammates;
 pub mod watch;
 
 pub use control_loop::{ControlLoop, DaemonAction, LoopInput, LoopOutput};

@@ -243,7 +243,10 @@ impl Mission {
                     out.push(reject("no vehicle state yet"));
                 }
             }
-            CommandKind::RecordStart { .. } | CommandKind::RecordStop | CommandKind::SetFormation(_) => {
+            CommandKind::RecordStart { .. }
+            | CommandKind::RecordStop
+            | CommandKind::SetFormation(_)
+            | CommandKind::ForgetTeammate { .. } => {
                 out.push(reject("not a mission command (handled by the daemon)"));
             }
         }

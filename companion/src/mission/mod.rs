@@ -9,6 +9,7 @@
 //! setpoint to fly), [`planner`] (where to fly while following).
 
 mod commands;
+mod escalation;
 mod failsafes;
 mod handover;
 mod landing;

@@ -162,7 +162,11 @@ impl SafetyFilter {
             }
             Some((sp, _)) => sp,
         };
-        let mates: Vec<MateView> = inp.teammates.iter().filter_map(|t| t.view(inp.receipt_now_s, &l)).collect();
+        let mates: Vec<MateView> = inp
+            .teammates
+            .iter()
+            .filter_map(|t| t.view(inp.receipt_now_s, &l))
+            .collect();
         // A silent teammate may be anywhere near where it was, and the planner (which spaces
         // the formation from the teammates it hears) no longer accounts for it: hold.
         let goal = if mates.iter().any(|m| m.silent) {

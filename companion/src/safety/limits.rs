@@ -29,10 +29,14 @@ pub struct Limits {
     pub min_separation_m: f64,
     pub teammate_stale_s: f64,
     pub plan_stale_s: f64,
+    /// The fastest a teammate may fly, any direction, m/s: silent or unfiltered it flies on
+    /// its autopilot's limits, not ours (review s7 m6).
+    pub teammate_max_speed_mps: f64,
 }
 
 impl Limits {
-    /// The unit tests' limits: a 40 m cylinder, 2–20 m, 5 / 1 m/s, 3 m/s², 3 m apart, 0.5 s.
+    /// The unit tests' limits: a 40 m cylinder, 2–20 m, 5 / 1 m/s, 3 m/s², 3 m apart, 0.5 s;
+    /// teammates up to 13 m/s.
     #[cfg(test)]
     pub(crate) fn for_unit_tests() -> Self {
         Limits {
@@ -45,6 +49,7 @@ impl Limits {
             min_separation_m: 3.0,
             teammate_stale_s: 0.5,
             plan_stale_s: 1.0,
+            teammate_max_speed_mps: 13.0,
         }
     }
 
@@ -73,6 +78,7 @@ impl Limits {
             min_separation_m: c.min_separation_m,
             teammate_stale_s: c.teammate_stale_s,
             plan_stale_s: c.plan_stale_s,
+            teammate_max_speed_mps: c.teammate_max_speed_mps,
         }
     }
 

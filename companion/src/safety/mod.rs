@@ -11,8 +11,8 @@ mod teammate;
 pub use filter::{Intervention, SafeOutput, SafetyFilter, SafetyInputs};
 pub use limits::{Fence, Limits};
 pub use teammate::{
-    FRESH_STATES_TO_RESUME, HEARTBEATS_TO_TRUST, HeardMission, MAX_STATE_LATENCY_S, MISSION_FRESH_S, MateView,
-    SIGMA_K, TEAMMATE_KEEPS_REFERENCE_S, Teammate,
+    FRESH_STATES_TO_RESUME, HEARTBEATS_TO_TRUST, HeardMission, MAX_STATE_LATENCY_S, MISSION_FRESH_S, MateView, SIGMA_K,
+    TEAMMATE_KEEPS_REFERENCE_S, Teammate,
 };
 
 /// A position + velocity + yaw setpoint in the fleet frame.

@@ -8,7 +8,7 @@
 //! A teammate that is not running this filter on its own setpoints (takeoff, Land/RTL, a
 //! failsafe, a pilot, a crashed companion) takes no share of the gap: see `closing.rs`.
 
-use aircap_protocol::{FlightMode, MissionState, Timestamp, VehicleState};
+use aircap_protocol::{FlightMode, MavId, MissionState, Timestamp, VehicleState};
 use nalgebra::Vector3;
 
 use super::limits::Limits;
@@ -78,6 +78,9 @@ impl HeardMission {
 /// A teammate's latest shared state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Teammate {
+    /// Who it is (from its state); `None` in tests that need no identity. The operator's
+    /// `ForgetTeammate` names it.
+    pub mav: Option<MavId>,
     pub position_enu_m: [f64; 3],
     pub velocity_enu_mps: [f64; 3],
     /// 1σ horizontal position uncertainty it reported (larger axis), m; 0 when unknown.
@@ -105,6 +108,7 @@ impl Teammate {
     /// companion in formation does).
     pub fn hovering(position_enu_m: [f64; 3], stamp: Timestamp) -> Self {
         Teammate {
+            mav: None,
             position_enu_m,
             velocity_enu_mps: [0.0; 3],
             position_sigma_m: 0.0,
@@ -165,6 +169,7 @@ impl Teammate {
             Some(MissionState::Following | MissionState::Holding | MissionState::Searching)
         );
         Teammate {
+            mav: Some(s.mav),
             position_enu_m: s.position_enu_m,
             velocity_enu_mps: s.velocity_enu_mps,
             position_sigma_m: if var.is_finite() && var > 0.0 { var.sqrt() } else { 0.0 },
@@ -227,12 +232,14 @@ impl Teammate {
         // reference and then brakes (review s7 N1): past that, a fixed point with no approach
         // speed, so only the growing sphere bounds the closing and nothing pushes away from a
         // phantom. What it may have done besides: accelerate at up to the fleet's limit, and
-        // never faster than the speed limit either way.
+        // fly at up to a teammate's own speed limit (its autopilot's RTL/waypoint speed,
+        // review s7 m6), never less than ours.
         let a = l.max_acceleration_mps2;
         let extrapolate_s = TEAMMATE_KEEPS_REFERENCE_S + if a > 0.0 { u.norm() / a } else { 0.0 };
         let flown_s = age.min(extrapolate_s);
         let stopped = silent && age >= extrapolate_s;
-        let reach_v = l.max_horizontal_speed_mps.hypot(l.max_vertical_speed_mps) + u.norm();
+        let own_v = l.max_horizontal_speed_mps.hypot(l.max_vertical_speed_mps);
+        let reach_v = l.teammate_max_speed_mps.max(own_v) + u.norm();
         let unknown_m = (0.5 * a * age * age).min(reach_v * age);
         Some(MateView {
             position_enu_m: p + u * flown_s,
@@ -265,7 +272,6 @@ pub struct MateView {
 
 #[cfg(test)]
 mod tests {
-    use aircap_protocol::MavId;
     use aircap_protocol::fixtures::vehicle_state;
     use aircap_protocol::frames::Quat;
 
@@ -330,7 +336,7 @@ mod tests {
             v.position_enu_m
         );
         assert_eq!(v.velocity_enu_mps, Vector3::zeros());
-        let reach = 5.0f64.hypot(1.0) + 2.0;
+        let reach = l.teammate_max_speed_mps + 2.0;
         assert!((v.unknown_m - reach * 10.0).abs() < 1e-9, "{}", v.unknown_m);
         // Within that time it still flies on at its velocity.
         let v = t.view((t0.plus_secs(2.0)).as_secs_f64(), &l).unwrap();
@@ -375,11 +381,13 @@ mod tests {
         assert!(!first.view((t0.plus_secs(0.5)).as_secs_f64(), &l).unwrap().silent);
         assert!(first.view((t0.plus_secs(0.51)).as_secs_f64(), &l).unwrap().silent);
         let t1 = t0.plus_secs(2.0);
-        let again = Teammate::hovering([0.0, 0.0, 8.0], t1).heard_at(t1, t1.as_secs_f64(), Some(&first), l.teammate_stale_s);
+        let again =
+            Teammate::hovering([0.0, 0.0, 8.0], t1).heard_at(t1, t1.as_secs_f64(), Some(&first), l.teammate_stale_s);
         assert_eq!(again.fresh_states, 1);
         assert!(again.view(t1.as_secs_f64(), &l).unwrap().silent);
         let t2 = t1.plus_secs(0.1);
-        let twice = Teammate::hovering([0.0, 0.0, 8.0], t2).heard_at(t2, t2.as_secs_f64(), Some(&again), l.teammate_stale_s);
+        let twice =
+            Teammate::hovering([0.0, 0.0, 8.0], t2).heard_at(t2, t2.as_secs_f64(), Some(&again), l.teammate_stale_s);
         assert!(!twice.view(t2.as_secs_f64(), &l).unwrap().silent);
     }
 
@@ -393,18 +401,26 @@ mod tests {
         // The same sample re-sent every 100 ms for 3 s.
         for k in 1..=30 {
             let t = t0.plus_secs(0.1 * k as f64);
-            mate = Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t, t.as_secs_f64(), Some(&mate), l.teammate_stale_s);
+            mate =
+                Teammate::hovering([0.0, 0.0, 8.0], t0).heard_at(t, t.as_secs_f64(), Some(&mate), l.teammate_stale_s);
         }
-        assert_eq!(mate.received_s, t0.as_secs_f64(), "copies must not refresh the receipt time");
+        assert_eq!(
+            mate.received_s,
+            t0.as_secs_f64(),
+            "copies must not refresh the receipt time"
+        );
         assert!(mate.view((t0.plus_secs(3.0)).as_secs_f64(), &l).unwrap().silent);
         // An older state (out of order) does not either; a newer one does.
-        let older = Teammate::hovering([0.0, 0.0, 8.0], t0.plus_secs(-1.0)).heard_at(t0.plus_secs(3.0), (t0.plus_secs(3.0)).as_secs_f64(),
+        let older = Teammate::hovering([0.0, 0.0, 8.0], t0.plus_secs(-1.0)).heard_at(
+            t0.plus_secs(3.0),
+            (t0.plus_secs(3.0)).as_secs_f64(),
             Some(&mate),
             l.teammate_stale_s,
         );
         assert_eq!(older, mate);
         let t4 = t0.plus_secs(4.0);
-        let newer = Teammate::hovering([0.0, 0.0, 8.0], t4).heard_at(t4, t4.as_secs_f64(), Some(&mate), l.teammate_stale_s);
+        let newer =
+            Teammate::hovering([0.0, 0.0, 8.0], t4).heard_at(t4, t4.as_secs_f64(), Some(&mate), l.teammate_stale_s);
         assert_eq!(newer.received_s, t4.as_secs_f64());
     }
 
@@ -427,9 +443,12 @@ mod tests {
                 if m < stop_at {
                     // The sender's stamp is on its own (unstepped) clock.
                     let stamp = Timestamp::from_secs_f64(1000.0 + m - 0.05);
-                    mate = Some(
-                        Teammate::hovering([0.0, 0.0, 8.0], stamp).heard_at(wall(m), m, mate.as_ref(), l.teammate_stale_s),
-                    );
+                    mate = Some(Teammate::hovering([0.0, 0.0, 8.0], stamp).heard_at(
+                        wall(m),
+                        m,
+                        mate.as_ref(),
+                        l.teammate_stale_s,
+                    ));
                 }
                 // A control tick 50 ms later.
                 let v = mate.unwrap().view(m + 0.05, &l).unwrap();
@@ -475,6 +494,25 @@ mod tests {
             }
         }
         assert_eq!(flaps, 0, "ticks the teammate counted as not filtering");
+    }
+
+    /// Review s7 m6: a silent teammate that flies off on its own autopilot (an RTL at PX4's
+    /// `MPC_XY_VEL_MAX` 12 m/s, accelerating at 3 m/s²) stays inside the region it may have
+    /// reached: the sphere grows at `teammate_max_speed_mps`, not at this fleet's 5 m/s.
+    #[test]
+    fn a_teammate_faster_than_the_fleet_stays_inside_its_sphere() {
+        let l = Limits::for_unit_tests();
+        let t0 = Timestamp::from_secs_f64(10.0);
+        let mate = Teammate::hovering([0.0, 0.0, 8.0], t0);
+        let mut worst = f64::INFINITY;
+        for k in 1..=200 {
+            let t = 0.1 * k as f64;
+            // 0 → 12 m/s at 3 m/s² (4 s), then 12 m/s.
+            let flown_m = if t < 4.0 { 1.5 * t * t } else { 24.0 + 12.0 * (t - 4.0) };
+            let v = mate.view(t0.plus_secs(t).as_secs_f64(), &l).unwrap();
+            worst = worst.min(v.unknown_m - flown_m);
+        }
+        assert!(worst >= -1e-9, "the teammate got {:.1} m outside its sphere", -worst);
     }
 
     #[test]

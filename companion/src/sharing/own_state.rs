@@ -47,7 +47,12 @@ mod tests {
             let now = t0.plus_secs(0.1 * k as f64);
             let link_up = k < 10;
             if link_up {
-                latest = Some(vehicle_state(MavId(2), now.plus_secs(-0.05), [0.0, 0.0, 8.0], Quat::IDENTITY));
+                latest = Some(vehicle_state(
+                    MavId(2),
+                    now.plus_secs(-0.05),
+                    [0.0, 0.0, 8.0],
+                    Quat::IDENTITY,
+                ));
             }
             if let Some(s) = state_to_share(latest.as_ref(), link_up, now) {
                 if !link_up {

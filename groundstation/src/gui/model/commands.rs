@@ -55,6 +55,7 @@ pub fn command_label(kind: &CommandKind) -> String {
             f.radius_m, f.altitude_above_person_m, f.min_separation_m
         ),
         CommandKind::GoTo { position_enu_m: p, .. } => format!("Go to [{:.1}, {:.1}, {:.1}]", p[0], p[1], p[2]),
+        CommandKind::ForgetTeammate { mav } => format!("Forget {mav}"),
     }
 }
 
