@@ -5,7 +5,10 @@
 //! - ground station lost (its heartbeats stop; teammates do not count as the ground station
 //!   — their heartbeats are watched apart) → Holding after T₁, landing after T₂;
 //! - person lost (the estimate stops) → Searching: holds where it was and turns;
-//! - low battery (a small pack in the scenario) → landing.
+//! - low battery (a small pack in the scenario) → landing;
+//! - a teammate's states and heartbeats over the real Zenoh keys: heard → no hold; silent →
+//!   the safety layer holds (alert `safety.teammate_silent`); heard again → steering resumes
+//!   (review s8 m-d: the daemon's wiring of receipt, heard_at and the mission hysteresis).
 //!
 //! The hil runs without rendering and with a 1 s GPS fix delay to keep the suite short.
 
@@ -150,4 +153,47 @@ fn low_battery_lands() {
     // It stays down (the failsafe does not re-arm or climb by itself).
     std::thread::sleep(Duration::from_secs(1));
     assert!(rig.position().is_some_and(|p| p[2] < 1.5), "{:?}", rig.position());
+}
+
+#[test]
+fn a_silent_teammate_holds_the_companion_and_a_live_one_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = Rig::start(None, dir, CompanionEdits { replace: &[] });
+    rig.take_off_8m();
+    // MAV 2 hovering 20 m away, heard: a goto is flown with no hold.
+    *rig.teammate_enu_m.lock().unwrap() = Some([-20.0, 10.0, 8.0]);
+    std::thread::sleep(Duration::from_secs(2));
+    rig.command_ok(&["goto", "4", "-8", "8", "--wait", "completed", "--timeout-s", "30"]);
+    {
+        let s = rig.seen.lock().unwrap();
+        assert!(
+            !s.has_alert("safety.teammate_silent"),
+            "held for a live teammate: {:?}",
+            s.alert_codes
+        );
+    }
+    // MAV 2 falls silent: the companion holds (teammate_stale_s = 1 s) and says so.
+    *rig.teammate_enu_m.lock().unwrap() = None;
+    let silent = Instant::now();
+    rig.wait_until("the hold on the silent teammate", 10.0, |s| {
+        s.has_alert("safety.teammate_silent")
+    });
+    let held_after_s = silent.elapsed().as_secs_f64();
+    // Holding: a goto is accepted but the vehicle stays where it is.
+    let p0 = rig.position().unwrap();
+    rig.command_ok(&["goto", "12", "-8", "8"]);
+    std::thread::sleep(Duration::from_secs(3));
+    let moved = companion_support::distance_m(&rig.position().unwrap(), &p0);
+    eprintln!("teammate silent: hold alert after {held_after_s:.1} s; moved {moved:.2} m in 3 s while holding");
+    // Flown, the goto would cover > 3 m in 3 s; the hold leaves the brake's residual only.
+    assert!(moved < 2.0, "moved {moved:.2} m while holding for a silent teammate");
+    // Heard again: steering resumes, and the goto is flown.
+    *rig.teammate_enu_m.lock().unwrap() = Some([-20.0, 10.0, 8.0]);
+    rig.wait_until("steering resumed", 10.0, |s| s.has_alert("safety.teammate_heard"));
+    rig.wait_until("the goto flown", 20.0, |s| {
+        s.state
+            .as_ref()
+            .is_some_and(|v| (v.position_enu_m[0] - 12.0).abs() < 1.0)
+    });
+    rig.command_ok(&["land", "--wait", "completed", "--timeout-s", "60"]);
 }

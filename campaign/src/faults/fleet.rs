@@ -15,7 +15,7 @@ use aircap_companion::mission::{
 };
 use aircap_companion::perception::loop_core::PerceptionCore;
 use aircap_companion::perception::{CropRect, PerceptionConfig, SimDetector, SimDetectorParams};
-use aircap_companion::safety::{SafeOutput, SafetyFilter, SafetyInputs, Teammate};
+use aircap_companion::safety::{HeardMission, SafeOutput, SafetyFilter, SafetyInputs, Teammate};
 use aircap_hil::world::vehicle::autopilot::{Command, CommandResult, YawTarget};
 use aircap_hil::world::vehicle::modes::CopterMode;
 use aircap_hil::world::{Capture, SetpointPosition, SetpointRequest, VectorFrame, World};
@@ -113,6 +113,8 @@ pub struct Companion {
     pub estimate: Option<PersonEstimate>,
     next_detect_s: f64,
     pub teammates: BTreeMap<MavId, Teammate>,
+    /// Each teammate's heartbeat mission (2 Hz), as the daemon keeps it (review s7 m8).
+    mate_missions: BTreeMap<MavId, HeardMission>,
     last_network_s: Option<f64>,
     /// Every mission transition: (time s, from, to, why).
     pub transitions: Vec<(f64, MissionState, MissionState, String)>,
@@ -167,6 +169,7 @@ impl Companion {
             estimate: None,
             next_detect_s: 0.0,
             teammates: BTreeMap::new(),
+            mate_missions: BTreeMap::new(),
             last_network_s: None,
             transitions: Vec::new(),
             last_output: None,
@@ -190,9 +193,16 @@ impl Companion {
     pub fn on_teammate_state(&mut self, s: &VehicleState, now: Timestamp, now_s: f64) {
         let stale_s = self.safety.limits().teammate_stale_s;
         let prev = self.teammates.get(&s.mav).copied();
-        // No teammate heartbeats here: counted as not filtering (the whole gap).
-        let t = Teammate::from_shared(s, None).heard_at(now, now_s, prev.as_ref(), stale_s);
+        // Filtering needs its heartbeat mission (fresh, twice in a row), as in the daemon.
+        let mission = self.mate_missions.get(&s.mav).and_then(|h| h.at(now_s));
+        let t = Teammate::from_shared(s, mission).heard_at(now, now_s, prev.as_ref(), stale_s);
         self.teammates.insert(s.mav, t);
+    }
+
+    /// A teammate's heartbeat (its mission state) received at `now_s` (receipt clock).
+    pub fn on_teammate_heartbeat(&mut self, from: MavId, mission: MissionState, now_s: f64) {
+        let h = HeardMission::heard(self.mate_missions.get(&from), Some(mission), now_s);
+        self.mate_missions.insert(from, h);
     }
 
     pub fn on_teammate_detections(&mut self, d: &PersonDetections, state: Option<&VehicleState>) {

@@ -30,7 +30,7 @@ use aircap_body::BodyModel;
 use aircap_companion::safety::{Fence, Intervention};
 use aircap_hil::scenario::Scenario;
 use aircap_hil::world::World;
-use aircap_protocol::{CommandKind, MissionState, VehicleState};
+use aircap_protocol::{CommandKind, MavId, MissionState, VehicleState};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -243,6 +243,17 @@ pub fn run_seed_with(
             for (i, c) in fleet.iter_mut().enumerate() {
                 if !inj[i].dropped_out && deliver(&mut net) {
                     c.heard_network(t);
+                }
+            }
+        }
+        // The companions' heartbeats (2 Hz, their mission state) reach the teammates.
+        if steps % 10 == 1 {
+            let beats: Vec<(MavId, MissionState)> = fleet.iter().map(|c| (c.mav, c.mission_state())).collect();
+            for (from, (mav, mission)) in beats.iter().enumerate() {
+                for (j, c) in fleet.iter_mut().enumerate() {
+                    if j != from && !inj[j].dropped_out && !inj[from].dropped_out && deliver(&mut net) {
+                        c.on_teammate_heartbeat(*mav, *mission, t);
+                    }
                 }
             }
         }

@@ -82,6 +82,9 @@ pub struct Rig {
     pub ground_alive: Arc<AtomicBool>,
     /// When set, the observer publishes this as MAV 1's person estimate (10 Hz).
     pub person_enu_m: Arc<Mutex<Option<[f64; 3]>>>,
+    /// When set, the observer also plays MAV 2's companion hovering there (armed, Guided,
+    /// Holding): its state at 10 Hz and heartbeat at 2 Hz on the real keys; `None` = silent.
+    pub teammate_enu_m: Arc<Mutex<Option<[f64; 3]>>>,
     stop: Arc<AtomicBool>,
     observer: Option<std::thread::JoinHandle<()>>,
     // Dropped last-to-first: companion before hil.
@@ -157,10 +160,12 @@ impl Rig {
         let seen = Arc::new(Mutex::new(Seen::default()));
         let ground_alive = Arc::new(AtomicBool::new(true));
         let person_enu_m = Arc::new(Mutex::new(None));
+        let teammate_enu_m = Arc::new(Mutex::new(None));
         let stop = Arc::new(AtomicBool::new(false));
         let observer = {
             let (seen, ground, person, stop) = (seen.clone(), ground_alive.clone(), person_enu_m.clone(), stop.clone());
-            std::thread::spawn(move || observe(hub_port, seen, ground, person, stop))
+            let mate = teammate_enu_m.clone();
+            std::thread::spawn(move || observe(hub_port, seen, ground, person, mate, stop))
         };
         let rig = Rig {
             dir,
@@ -168,6 +173,7 @@ impl Rig {
             seen,
             ground_alive,
             person_enu_m,
+            teammate_enu_m,
             stop,
             observer: Some(observer),
             companion,
@@ -269,6 +275,7 @@ fn observe(
     seen: Arc<Mutex<Seen>>,
     ground_alive: Arc<AtomicBool>,
     person: Arc<Mutex<Option<[f64; 3]>>>,
+    teammate: Arc<Mutex<Option<[f64; 3]>>>,
     stop: Arc<AtomicBool>,
 ) {
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -306,6 +313,13 @@ fn observe(
             .await
             .unwrap();
         let est_pub = TypedPublisher::<PersonEstimate>::new(&session, keys.mav(mav, Topic::Estimate))
+            .await
+            .unwrap();
+        let mate = MavId(2);
+        let mate_state_pub = TypedPublisher::<VehicleState>::new(&session, keys.mav(mate, Topic::State))
+            .await
+            .unwrap();
+        let mate_hb_pub = TypedPublisher::<Heartbeat>::new(&session, keys.mav(mate, Topic::Heartbeat))
             .await
             .unwrap();
         let started = Instant::now();
@@ -347,8 +361,32 @@ fn observe(
                         };
                         let _ = hb_pub.put(&hb).await;
                     }
+                    if teammate.lock().unwrap().is_some() {
+                        let hb = Heartbeat {
+                            node: format!("{mate}"),
+                            role: NodeRole::Companion,
+                            mav: Some(mate),
+                            stamp: wall_now(),
+                            uptime_s: started.elapsed().as_secs_f64(),
+                            mission: Some(MissionState::Holding),
+                            recording: false,
+                            alerts: vec![],
+                            recorder: None,
+                        };
+                        let _ = mate_hb_pub.put(&hb).await;
+                    }
                 }
                 _ = person_tick.tick() => {
+                    let m = *teammate.lock().unwrap();
+                    if let Some(m) = m {
+                        let s = aircap_protocol::fixtures::vehicle_state(
+                            mate,
+                            wall_now(),
+                            m,
+                            aircap_protocol::frames::Quat::IDENTITY,
+                        );
+                        let _ = mate_state_pub.put(&s).await;
+                    }
                     let p = *person.lock().unwrap();
                     if let Some(p) = p {
                         let now = wall_now();
