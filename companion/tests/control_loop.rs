@@ -527,62 +527,39 @@ fn rig_with_a_silent_teammate(escalate_s: f64, below: bool) -> (Rig, aircap_comp
     (r, mate)
 }
 
-/// Review s7 m1: a hold on a silent teammate ends. After `failsafe.teammate_silent_escalate_s`
-/// of holding, a Critical alert and a LAND here (horizontally clear of the teammate's last
-/// position); before that, holding, no landing.
+/// Review s7 m1 / s9 Q2: after `failsafe.teammate_silent_escalate_s` of holding for a silent
+/// teammate, a Critical alert to the operator, repeated every 30 s; the MAV keeps holding
+/// (no autonomous LAND: it could not check its descent column against every teammate).
 #[test]
-fn a_hold_on_a_silent_teammate_escalates_to_a_landing() {
+fn a_long_hold_on_a_silent_teammate_escalates_to_the_operator_and_keeps_holding() {
     let (mut r, mate) = rig_with_a_silent_teammate(5.0, false);
     let input = LoopInput {
         teammates: vec![mate],
         ..Default::default()
     };
-    let (mut landed_at, mut critical) = (None, 0);
-    for k in 0..200 {
+    let mut critical_at = Vec::new();
+    for k in 0..800 {
         let out = r.step(&input);
         let t = 0.05 * (k + 1) as f64;
-        critical += alert_codes(&out.mission)
-            .iter()
-            .filter(|c| *c == "safety.teammate_silent_escalated")
-            .count();
-        if out.mission.contains(&MissionOutput::Autopilot(AutopilotRequest::Land)) && landed_at.is_none() {
-            landed_at = Some(t);
-            assert_eq!(out.setpoint, None, "the autopilot lands by itself: no stream");
+        if alert_codes(&out.mission).contains(&"safety.teammate_silent_escalated".to_string()) {
+            critical_at.push(t);
         }
-    }
-    // Silent after teammate_stale_s (2 s), held for 5 s: LAND at ≈ 7 s.
-    let t = landed_at.expect("no LAND after 10 s on a silent teammate");
-    assert!((6.9..7.3).contains(&t), "LAND at {t} s");
-    assert_eq!(critical, 1, "one Critical alert");
-    assert_eq!(r.cl.state(), MissionState::Landing);
-}
-
-/// The escalation does not descend onto a teammate last seen below: Critical alert, still
-/// holding (setpoints streamed), no LAND.
-#[test]
-fn a_silent_teammate_below_is_not_landed_onto() {
-    let (mut r, mate) = rig_with_a_silent_teammate(5.0, true);
-    let input = LoopInput {
-        teammates: vec![mate],
-        ..Default::default()
-    };
-    let mut critical = 0;
-    for _ in 0..200 {
-        let out = r.step(&input);
-        critical += alert_codes(&out.mission)
-            .iter()
-            .filter(|c| *c == "safety.teammate_silent_escalated")
-            .count();
-        assert!(!out.mission.contains(&MissionOutput::Autopilot(AutopilotRequest::Land)));
+        assert!(
+            !out.mission.contains(&MissionOutput::Autopilot(AutopilotRequest::Land)),
+            "no LAND"
+        );
         assert!(out.setpoint.is_some(), "holding: the stream goes on");
     }
-    assert_eq!(critical, 1);
+    // Silent after teammate_stale_s (2 s), held for 5 s: the alert at ≈ 7 s, again 30 s later.
+    assert_eq!(critical_at.len(), 2, "{critical_at:?}");
+    assert!((6.9..7.3).contains(&critical_at[0]), "{critical_at:?}");
+    assert!((critical_at[1] - critical_at[0] - 30.0).abs() < 0.11, "{critical_at:?}");
     assert_eq!(r.cl.state(), MissionState::Holding);
 }
 
-/// Review s7 m1: the operator's "forget MAV 2" (refused while it is heard or for an unknown
-/// MAV) ends the hold and the keep-out around its last position; a newer state from it
-/// counts again.
+/// Review s7 m1 / s9 Q1: the operator's "forget MAV 2" (refused while it is heard or for an
+/// unknown MAV) ends the hold but keeps a static keep-out around where it may hover; a newer
+/// state from it counts again.
 #[test]
 fn the_operator_can_forget_a_silent_teammate_until_it_is_heard_again() {
     use aircap_companion::safety::{Intervention, Teammate};
@@ -628,7 +605,7 @@ fn the_operator_can_forget_a_silent_teammate_until_it_is_heard_again() {
         ),
         "{out:?}"
     );
-    // Forgotten: no hold, no keep-out around it (a GoTo through its last position flies).
+    // Forgotten: no hold, but a GoTo through its last position keeps the separation.
     r.cmd(CommandKind::GoTo {
         position_enu_m: [own[0] + 2.0, own[1], own[2]],
         yaw_deg: None,
@@ -645,7 +622,10 @@ fn the_operator_can_forget_a_silent_teammate_until_it_is_heard_again() {
                 .sqrt(),
         );
     }
-    assert!(closest < 1.0, "flew to its last position ({closest} m)");
+    assert!(
+        closest >= 3.0 - 1e-6,
+        "came within {closest} m of the forgotten teammate"
+    );
     // Heard again (a newer state): kept clear of again, with an alert.
     let back = LoopInput {
         teammates: vec![Teammate {
@@ -656,9 +636,10 @@ fn the_operator_can_forget_a_silent_teammate_until_it_is_heard_again() {
     };
     let out = r.step(&back);
     assert!(alert_codes(&out.mission).contains(&"safety.teammate_back".to_string()));
-    assert!(
-        out.interventions.contains(&Intervention::Separation),
-        "{:?}",
-        out.interventions
-    );
+    let p = out.setpoint.unwrap().position_enu_m;
+    let d = (0..3)
+        .map(|k| (p[k] - mate.position_enu_m[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(d >= 3.0 - 1e-6, "{d} m from the teammate heard again");
 }

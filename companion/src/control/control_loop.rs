@@ -14,7 +14,7 @@ use aircap_protocol::{
     PlannedTrajectory, Severity,
 };
 
-use super::silent_teammates::{Escalation, SilentTeammates};
+use super::silent_teammates::SilentTeammates;
 use crate::formation::MpcFormationPlanner;
 use crate::mission::{
     AutopilotRequest, CompanionStatus, Mission, MissionOutput, MissionSettings, Observation, Planner, RequestFailure,
@@ -129,7 +129,9 @@ impl ControlLoop {
             }
         }
         let mut mission = self.mission.on_tick(obs);
-        let (teammates, back) = self.silent_mates.counted(&input.teammates, input.receipt_now_s);
+        let (teammates, back) = self
+            .silent_mates
+            .counted(&input.teammates, input.receipt_now_s, self.safety.limits());
         mission.extend(back.into_iter().map(MissionOutput::Alert));
         let desired = self.mission.desired_setpoint(obs);
         let status = self.mission.companion_status(obs);
@@ -172,27 +174,8 @@ impl ControlLoop {
             self.teammate_silent = silent;
             mission.push(MissionOutput::Alert(teammate_silent_alert(silent)));
         }
-        let own = v.map(|v| v.position_enu_m);
-        match self
-            .silent_mates
-            .tick(silent, own, self.escalate_s, self.safety.limits())
-        {
-            Some(Escalation::Land(a)) => {
-                mission.push(MissionOutput::Alert(a));
-                mission.extend(self.mission.land_here("held too long for a silent teammate", obs));
-                // The autopilot lands by itself now: nothing more to stream.
-                self.safety.reset();
-                self.teammate_silent = false;
-                return LoopOutput {
-                    mission,
-                    setpoint: None,
-                    interventions,
-                    plan: None,
-                    status: self.mission.companion_status(obs),
-                };
-            }
-            Some(Escalation::KeepHolding(a)) => mission.push(MissionOutput::Alert(a)),
-            None => {}
+        if let Some(a) = self.silent_mates.tick(silent, self.escalate_s) {
+            mission.push(MissionOutput::Alert(a));
         }
         LoopOutput {
             mission,

@@ -1,30 +1,27 @@
-//! What ends a hold on a silent teammate (review s7 m1), pure: the operator's "forget MAV n"
-//! and, failing that, an escalation after `failsafe.teammate_silent_escalate_s`.
+//! What ends a hold on a silent teammate (review s7 m1, s9 Q1/Q2), pure: the operator's
+//! "forget MAV n" and an escalation alert after `failsafe.teammate_silent_escalate_s`.
 //!
-//! Why LAND here is the escalation. A silent teammate's autopilot has stopped flying our
-//! reference: ArduPilot Guided holds its last target after `GUID_TIMEOUT`, PX4 takes its
-//! offboard-loss action after `COM_OF_LOSS_T` (Hold, Land at its own spot, or RTL, which
-//! first climbs where it is). Hovering on is no answer: the batteries end it with each
-//! autopilot's own failsafe RTL, all at one default altitude (AP `RTL_ALT`, PX4
-//! `RTL_RETURN_ALT`), staggered only by chance. A LAND (AP LAND / PX4 AUTO.LAND) descends
-//! vertically: away from the RTL layers above the formation and, when this MAV is
-//! horizontally clear of the teammate's last position by the separation plus its σ, without
-//! closing on it. When it is not clear (the teammate last seen below or above us) the MAV
-//! keeps holding and the operator is told: only they can know where it went.
+//! The escalation does not fly anything by itself (review s9 Q2: an autonomous fleet-wide
+//! LAND cannot check its descent column against every teammate): a Critical alert to the
+//! operator, repeated every [`ESCALATION_REPEAT_S`], while the MAV keeps holding. A forgotten
+//! teammate ends the hold and frees its formation slot, but on both stacks it most likely
+//! still hovers where it went silent (AP Guided holds its target, PX4's default offboard-loss
+//! action holds): it stays a static keep-out (review s9 Q1) — a vertical column over the
+//! whole altitude band around the segment from its last heard position to its capped
+//! extrapolated point, radius separation + σ + [`FORGOTTEN_DRIFT_M`] — fed to the filter as
+//! stopped, non-cooperative points, until it is heard again.
 
 use aircap_protocol::{Alert, MavId, Severity};
-use nalgebra::Vector2;
 
 use crate::safety::{Limits, Teammate};
 
-/// What [`SilentTeammates::tick`] asks of the control loop.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Escalation {
-    /// Critical alert and LAND here.
-    Land(Alert),
-    /// Critical alert; keep holding (not horizontally clear of the silent teammate).
-    KeepHolding(Alert),
-}
+/// The escalation alert is repeated this often while the hold lasts, s.
+pub const ESCALATION_REPEAT_S: f64 = 30.0;
+/// What a forgotten (hovering, unheard) teammate may have drifted besides its σ, m.
+pub const FORGOTTEN_DRIFT_M: f64 = 2.0;
+/// Spacing of the points that make a forgotten teammate's column, m (≤ half the separation
+/// in practice: the column's surface lies within the points' spheres).
+const COLUMN_STEP_M: f64 = 1.5;
 
 #[derive(Debug, Clone, Default)]
 pub struct SilentTeammates {
@@ -33,7 +30,8 @@ pub struct SilentTeammates {
     forgotten: Vec<(MavId, f64)>,
     /// Since when (receipt clock, s) the safety layer holds for a silent teammate.
     holding_since_s: Option<f64>,
-    escalated: bool,
+    /// When the last escalation alert went out (receipt clock, s).
+    alerted_at_s: Option<f64>,
     /// The teammates and the receipt clock of the last tick (for the operator's command).
     last: Vec<Teammate>,
     last_now_s: f64,
@@ -43,7 +41,7 @@ impl SilentTeammates {
     /// The teammates that count this tick: the forgotten ones are left out until heard
     /// again (a state received after the command); a teammate heard again is remembered no
     /// more, with an alert.
-    pub fn counted(&mut self, mates: &[Teammate], receipt_now_s: f64) -> (Vec<Teammate>, Vec<Alert>) {
+    pub fn counted(&mut self, mates: &[Teammate], receipt_now_s: f64, l: &Limits) -> (Vec<Teammate>, Vec<Alert>) {
         let mut alerts = Vec::new();
         self.forgotten.retain(|(id, at_s)| {
             let back = mates.iter().any(|t| t.mav == Some(*id) && t.received_s > *at_s);
@@ -56,11 +54,12 @@ impl SilentTeammates {
             }
             !back
         });
-        let counted: Vec<Teammate> = mates
+        let (forgotten, mut counted): (Vec<Teammate>, Vec<Teammate>) = mates
             .iter()
-            .filter(|t| !t.mav.is_some_and(|id| self.forgotten.iter().any(|(f, _)| *f == id)))
-            .copied()
-            .collect();
+            .partition(|t| t.mav.is_some_and(|id| self.forgotten.iter().any(|(f, _)| *f == id)));
+        for t in &forgotten {
+            counted.extend(column_keepout(t, receipt_now_s, l));
+        }
         self.last = mates.to_vec();
         self.last_now_s = receipt_now_s;
         (counted, alerts)
@@ -88,61 +87,69 @@ impl SilentTeammates {
     /// Not steering: no hold, no escalation pending.
     pub fn reset(&mut self) {
         self.holding_since_s = None;
-        self.escalated = false;
+        self.alerted_at_s = None;
     }
 
-    /// One steering tick: `holding` whether the safety layer held for a silent teammate,
-    /// `own_enu_m` this vehicle. Escalates once per hold, after `escalate_s`.
-    pub fn tick(
-        &mut self,
-        holding: bool,
-        own_enu_m: Option<[f64; 3]>,
-        escalate_s: f64,
-        l: &Limits,
-    ) -> Option<Escalation> {
+    /// One steering tick: `holding` whether the safety layer held for a silent teammate.
+    /// After `escalate_s` of holding, a Critical alert, repeated every
+    /// [`ESCALATION_REPEAT_S`]; the MAV keeps holding.
+    pub fn tick(&mut self, holding: bool, escalate_s: f64) -> Option<Alert> {
         if !holding {
             self.reset();
             return None;
         }
         let now_s = self.last_now_s;
         let since = *self.holding_since_s.get_or_insert(now_s);
-        if self.escalated || now_s - since < escalate_s {
+        let due = match self.alerted_at_s {
+            None => now_s - since >= escalate_s,
+            Some(at) => now_s - at >= ESCALATION_REPEAT_S,
+        };
+        if !due {
             return None;
         }
-        self.escalated = true;
-        let clear_m = own_enu_m.map(|p| self.horizontal_clearance_m(&p, l));
-        let text = |what: &str| {
-            format!(
-                "held {:.0} s for a silent teammate: {what} (ForgetTeammate ends the hold if it is gone)",
+        self.alerted_at_s = Some(now_s);
+        Some(Alert {
+            severity: Severity::Critical,
+            code: "safety.teammate_silent_escalated".into(),
+            text: format!(
+                "held {:.0} s for a silent teammate: still holding; land the fleet, or ForgetTeammate if it is gone (it stays a keep-out)",
                 now_s - since
-            )
-        };
-        match clear_m {
-            Some(c) if c >= 0.0 => Some(Escalation::Land(Alert {
-                severity: Severity::Critical,
-                code: "safety.teammate_silent_escalated".into(),
-                text: text("landing here, clear of its last position"),
-            })),
-            _ => Some(Escalation::KeepHolding(Alert {
-                severity: Severity::Critical,
-                code: "safety.teammate_silent_escalated".into(),
-                text: text("not clear of its last position to descend: still holding, land or forget it"),
-            })),
+            ),
+        })
+    }
+}
+
+/// A forgotten teammate as stopped, non-cooperative, heard points: a vertical column over
+/// the altitude band around the segment from its last heard position to its capped
+/// extrapolated point, each point with σ + [`FORGOTTEN_DRIFT_M`] of margin.
+fn column_keepout(t: &Teammate, receipt_now_s: f64, l: &Limits) -> Vec<Teammate> {
+    let Some(v) = t.view(receipt_now_s, l) else {
+        return vec![];
+    };
+    let from = nalgebra::Vector3::from(t.position_enu_m);
+    let to = v.position_enu_m;
+    let along = ((to - from).norm() / COLUMN_STEP_M).ceil().max(0.0) as usize;
+    let band = l.max_altitude_m - l.min_altitude_m;
+    let up = (band.max(0.0) / COLUMN_STEP_M).ceil() as usize;
+    let mut out = Vec::with_capacity((along + 1) * (up + 1));
+    for a in 0..=along {
+        let f = if along == 0 { 0.0 } else { a as f64 / along as f64 };
+        let p = from + (to - from) * f;
+        for k in 0..=up {
+            let z = l.min_altitude_m + band * if up == 0 { 0.0 } else { k as f64 / up as f64 };
+            out.push(Teammate {
+                mav: None,
+                position_enu_m: [p.x, p.y, z],
+                velocity_enu_mps: [0.0; 3],
+                position_sigma_m: v.sigma_m + FORGOTTEN_DRIFT_M,
+                received_s: receipt_now_s,
+                latency_s: 0.0,
+                fresh_states: crate::safety::FRESH_STATES_TO_RESUME,
+                airborne: true,
+                filtered: false,
+                ..*t
+            });
         }
     }
-
-    /// The least horizontal distance to a silent teammate's (extrapolated, capped) position
-    /// beyond the separation and its σ, m: ≥ 0 means a vertical descent does not close on it.
-    fn horizontal_clearance_m(&self, own: &[f64; 3], l: &Limits) -> f64 {
-        self.last
-            .iter()
-            .filter(|t| !t.mav.is_some_and(|id| self.forgotten.iter().any(|(f, _)| *f == id)))
-            .filter_map(|t| t.view(self.last_now_s, l))
-            .filter(|v| v.silent)
-            .map(|v| {
-                let d = Vector2::new(own[0] - v.position_enu_m.x, own[1] - v.position_enu_m.y).norm();
-                d - l.min_separation_m - v.sigma_m
-            })
-            .fold(f64::INFINITY, f64::min)
-    }
+    out
 }

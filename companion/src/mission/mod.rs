@@ -9,7 +9,6 @@
 //! setpoint to fly), [`planner`] (where to fly while following).
 
 mod commands;
-mod escalation;
 mod failsafes;
 mod handover;
 mod landing;
