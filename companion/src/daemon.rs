@@ -22,6 +22,7 @@ use tokio::sync::{Notify, mpsc};
 use crate::autopilot::link::AutopilotLink;
 use crate::autopilot::mav::MavState;
 use crate::camera::CapturedFrame;
+use crate::clock::Clock;
 use crate::config::{CompanionConfig, FollowMode};
 use crate::control::health::HealthSample;
 use crate::control::{CommandInbox, ControlLoop, DaemonAction, HealthBudgets, HealthMonitor, LinkWatch, LoopInput};
@@ -121,8 +122,24 @@ impl Alerts {
 }
 
 type SharedRecorder = Arc<Mutex<Option<Recorder>>>;
-/// Each teammate's mission state from its latest heartbeat, and when that arrived.
-type MateMissions = Vec<(MavId, Option<MissionState>, Timestamp)>;
+/// Each teammate's mission state from its latest heartbeats (when, how many in a row).
+type MateMissions = Vec<(MavId, crate::safety::HeardMission)>;
+
+/// The receipt clock (review s8 m-a): monotonic seconds since the first reading. Teammates'
+/// states and heartbeats are stamped on it when they arrive and the control loop judges
+/// their silence on it, so a wall-clock step (NTP, GPS time) neither silences nor freshens a
+/// teammate. The one place to change when another clock (a simulation clock) drives the
+/// companion.
+fn receipt_now_s(clock: &Clock) -> f64 {
+    // A mark is monotonic on the wall clock and is the sim time on the sim clock, where
+    // teammates' states arrive at sim rates (a slow machine runs the world slower).
+    clock.mark().as_secs_f64()
+}
+
+/// [`receipt_now_s`] as a timestamp, for the [`LinkWatch`] (the ground station's silence).
+fn receipt_now(clock: &Clock) -> Timestamp {
+    Timestamp::from_secs_f64(receipt_now_s(clock))
+}
 
 /// Run the daemon until SIGINT/SIGTERM.
 ///
@@ -172,7 +189,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             cfg.command_auth.as_ref(),
             ack_pub.clone(),
             move |cmd| {
-                lock(&watch).on_ground(clock.now());
+                lock(&watch).on_ground(receipt_now(&clock));
                 lock(&inbox).push(cmd);
                 ready.notify_one();
             },
@@ -193,19 +210,21 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 if id == mav || r.msg.mav != id {
                     continue;
                 }
-                lock(&watch).on_teammate(clock.now());
+                lock(&watch).on_teammate(receipt_now(&clock));
                 // Velocity, uncertainty, armed and mode all count (safety/teammate.rs).
-                let received = clock.now();
-                // A heartbeat mission older than two heartbeat periods is unknown (review s7 m5).
+                let (received_wall, received_s) = (clock.now(), receipt_now_s(&clock));
+                // A heartbeat mission older than three heartbeat periods, or not yet heard twice
+                // in a row, is unknown (review s7 m5, s8 m-c).
                 let mission = lock(&missions)
                     .iter()
-                    .find(|(m, _, _)| *m == id)
-                    .and_then(|(_, s, at)| crate::safety::fresh_mission(*s, *at, received));
-                // Silence is decided on this companion's clock (the control loop's `now`),
-                // from when each state arrived; the stamp gives only the latency (review s7 N2).
+                    .find(|(m, _)| *m == id)
+                    .and_then(|(_, h)| h.at(received_s));
+                // Silence is decided on this companion's monotonic receipt clock, from when
+                // each state arrived; the stamp gives only the latency (review s7 N2, s8 m-a).
                 let mut g = lock(&mates);
                 let prev = g.iter().find(|(m, _)| *m == id).map(|(_, t)| *t);
-                let t = Teammate::from_shared(&r.msg, mission).heard_at(received, prev.as_ref(), stale_s);
+                let t =
+                    Teammate::from_shared(&r.msg, mission).heard_at(received_wall, received_s, prev.as_ref(), stale_s);
                 match g.iter_mut().find(|(m, _)| *m == id) {
                     Some(e) => e.1 = t,
                     None => g.push((id, t)),
@@ -220,14 +239,14 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
         tokio::spawn(async move {
             while let Some(r) = sub.recv().await {
                 match keys2.parse(&r.key) {
-                    Some((Node::GroundStation, _)) => lock(&watch).on_ground(clock.now()),
+                    Some((Node::GroundStation, _)) => lock(&watch).on_ground(receipt_now(&clock)),
                     Some((Node::Mav(id), _)) if id != mav => {
-                        lock(&watch).on_teammate(clock.now());
+                        lock(&watch).on_teammate(receipt_now(&clock));
                         let mut g = lock(&missions);
-                        let at = clock.now();
-                        match g.iter_mut().find(|(m, _, _)| *m == id) {
-                            Some(e) => (e.1, e.2) = (r.msg.mission, at),
-                            None => g.push((id, r.msg.mission, at)),
+                        let at = receipt_now_s(&clock);
+                        match g.iter_mut().find(|(m, _)| *m == id) {
+                            Some(e) => e.1 = crate::safety::HeardMission::heard(Some(&e.1), r.msg.mission, at),
+                            None => g.push((id, crate::safety::HeardMission::heard(None, r.msg.mission, at))),
                         }
                     }
                     _ => {}
@@ -430,7 +449,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
             autopilot_silence_s: link.heartbeat_age_s(),
             autopilot_family: link.family().unwrap_or(AutopilotFamily::Other),
             estimator_ok: link.estimator().map(|e| e.position_ok),
-            ground_silence_s: lock(&watch).ground_silence_s(now),
+            ground_silence_s: lock(&watch).ground_silence_s(receipt_now(&clock)),
             person,
             internal_error: lock(&internal_error).clone(),
         }
@@ -487,6 +506,7 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                     teammates: mates.into_iter().map(|(_, t)| t).collect(),
                     team_plans: lock(&team_plans).values().cloned().collect(),
                     self_sigma_m: state_rx.borrow().as_ref().and_then(horizontal_sigma_m),
+                    receipt_now_s: receipt_now_s(&clock),
                 };
                 let out = control_loop.tick(&obs, &input);
                 link.set_setpoint(out.setpoint);
@@ -500,7 +520,8 @@ pub async fn run(cfg: CompanionConfig) -> anyhow::Result<()> {
                 }
             }
             _ = state_share.tick() => {
-                let s = state_rx.borrow().clone();
+                // No news of the vehicle (link down, state old): publish nothing (review s8 P1).
+                let s = crate::sharing::state_to_share(state_rx.borrow().as_ref(), link.is_up(), clock.now()).cloned();
                 if let Some(s) = s && let Err(e) = state_pub.put(&s).await {
                     tracing::debug!(%e, "state not published");
                 }

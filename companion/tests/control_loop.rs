@@ -43,6 +43,7 @@ fn settings() -> MissionSettings {
             battery_land_frac: 0.2,
             battery_land_v: 0.0,
             search_yaw_rate_deg_s: 20.0,
+            teammate_silent_escalate_s: 30.0,
         },
         limits: Limits {
             fence: Fence::Cylinder { radius_m: 60.0 },
@@ -54,6 +55,7 @@ fn settings() -> MissionSettings {
             min_separation_m: 3.0,
             teammate_stale_s: 2.0,
             plan_stale_s: 1.0,
+            teammate_max_speed_mps: 13.0,
         },
     }
 }
@@ -80,7 +82,10 @@ struct Rig {
 
 impl Rig {
     fn new(formation: bool) -> Self {
-        let s = settings();
+        Self::with_settings(settings(), formation)
+    }
+
+    fn with_settings(s: MissionSettings, formation: bool) -> Self {
         let f = formation.then(|| {
             Arc::new(Mutex::new(
                 MpcFormationPlanner::new(FormationMpcParams::default(), MavId(1)).unwrap(),
@@ -145,7 +150,12 @@ impl Rig {
     /// One tick; the vehicle flies exactly to the safe setpoint (perfect tracking).
     fn step(&mut self, input: &LoopInput) -> aircap_companion::control::LoopOutput {
         self.obs.now = self.obs.now.plus_secs(0.05);
-        let out = self.cl.tick(&self.obs, input);
+        // The rig runs one clock: the receipt clock reads the same seconds.
+        let input = LoopInput {
+            receipt_now_s: self.obs.now.as_secs_f64(),
+            ..input.clone()
+        };
+        let out = self.cl.tick(&self.obs, &input);
         if let (Some(sp), Some(v)) = (out.setpoint, self.obs.vehicle.as_mut()) {
             for k in 0..3 {
                 v.velocity_enu_mps[k] = (sp.position_enu_m[k] - v.position_enu_m[k]) / 0.05;
@@ -485,4 +495,151 @@ fn a_silent_teammate_holds_the_stream_and_alerts_the_operator() {
         "{:?}",
         out.interventions
     );
+}
+
+fn alert_codes(out: &[MissionOutput]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match o {
+            MissionOutput::Alert(a) => Some(a.code.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A rig holding in GoTo with an armed teammate that fell silent at `silent_at` (its last
+/// state received then), 20 m away horizontally, or 4 m straight below when `below`.
+fn rig_with_a_silent_teammate(escalate_s: f64, below: bool) -> (Rig, aircap_companion::safety::Teammate) {
+    use aircap_companion::safety::Teammate;
+    let mut s = settings();
+    s.failsafe.teammate_silent_escalate_s = escalate_s;
+    let mut r = Rig::with_settings(s, false);
+    r.airborne();
+    let own = r.obs.vehicle.unwrap().position_enu_m;
+    let p = if below {
+        [own[0], own[1], own[2] - 4.0]
+    } else {
+        [own[0] - 20.0, own[1] + 10.0, own[2]]
+    };
+    let mate = Teammate {
+        mav: Some(MavId(2)),
+        ..Teammate::hovering(p, r.obs.now)
+    };
+    (r, mate)
+}
+
+/// Review s7 m1 / s9 Q2: after `failsafe.teammate_silent_escalate_s` of holding for a silent
+/// teammate, a Critical alert to the operator, repeated every 30 s; the MAV keeps holding
+/// (no autonomous LAND: it could not check its descent column against every teammate).
+#[test]
+fn a_long_hold_on_a_silent_teammate_escalates_to_the_operator_and_keeps_holding() {
+    let (mut r, mate) = rig_with_a_silent_teammate(5.0, false);
+    let input = LoopInput {
+        teammates: vec![mate],
+        ..Default::default()
+    };
+    let mut critical_at = Vec::new();
+    for k in 0..800 {
+        let out = r.step(&input);
+        let t = 0.05 * (k + 1) as f64;
+        if alert_codes(&out.mission).contains(&"safety.teammate_silent_escalated".to_string()) {
+            critical_at.push(t);
+        }
+        assert!(
+            !out.mission.contains(&MissionOutput::Autopilot(AutopilotRequest::Land)),
+            "no LAND"
+        );
+        assert!(out.setpoint.is_some(), "holding: the stream goes on");
+    }
+    // Silent after teammate_stale_s (2 s), held for 5 s: the alert at ≈ 7 s, again 30 s later.
+    assert_eq!(critical_at.len(), 2, "{critical_at:?}");
+    assert!((6.9..7.3).contains(&critical_at[0]), "{critical_at:?}");
+    assert!((critical_at[1] - critical_at[0] - 30.0).abs() < 0.11, "{critical_at:?}");
+    assert_eq!(r.cl.state(), MissionState::Holding);
+}
+
+/// Review s7 m1 / s9 Q1: the operator's "forget MAV 2" (refused while it is heard or for an
+/// unknown MAV) ends the hold but keeps a static keep-out around where it may hover; a newer
+/// state from it counts again.
+#[test]
+fn the_operator_can_forget_a_silent_teammate_until_it_is_heard_again() {
+    use aircap_companion::safety::{Intervention, Teammate};
+    let (mut r, _) = rig_with_a_silent_teammate(600.0, false);
+    // The teammate 2 m from us, heard now.
+    let own = r.obs.vehicle.unwrap().position_enu_m;
+    let heard_at = r.obs.now.plus_secs(0.05);
+    let mate = Teammate {
+        mav: Some(MavId(2)),
+        ..Teammate::hovering([own[0] + 2.0, own[1], own[2]], heard_at)
+    };
+    let input = LoopInput {
+        teammates: vec![mate],
+        ..Default::default()
+    };
+    r.step(&input);
+    let forget = |r: &mut Rig, mav: u16| r.cmd(CommandKind::ForgetTeammate { mav: MavId(mav) });
+    let rejected = |out: &[MissionOutput]| {
+        matches!(
+            out,
+            [MissionOutput::Ack {
+                result: AckResult::Rejected { .. },
+                ..
+            }]
+        )
+    };
+    assert!(rejected(&forget(&mut r, 2)), "heard: not forgotten");
+    assert!(rejected(&forget(&mut r, 3)), "never heard");
+    assert!(rejected(&forget(&mut r, 1)), "this MAV");
+    for _ in 0..60 {
+        r.step(&input);
+    }
+    let out = r.step(&input);
+    assert!(out.interventions.contains(&Intervention::TeammateSilent));
+    let out = forget(&mut r, 2);
+    assert!(
+        matches!(
+            &out[..],
+            [MissionOutput::Ack {
+                result: AckResult::Completed,
+                ..
+            }]
+        ),
+        "{out:?}"
+    );
+    // Forgotten: no hold, but a GoTo through its last position keeps the separation.
+    r.cmd(CommandKind::GoTo {
+        position_enu_m: [own[0] + 2.0, own[1], own[2]],
+        yaw_deg: None,
+    });
+    let mut closest = f64::INFINITY;
+    for _ in 0..80 {
+        let out = r.step(&input);
+        assert!(!out.interventions.contains(&Intervention::TeammateSilent));
+        let p = out.setpoint.unwrap().position_enu_m;
+        closest = closest.min(
+            (0..3)
+                .map(|k| (p[k] - mate.position_enu_m[k]).powi(2))
+                .sum::<f64>()
+                .sqrt(),
+        );
+    }
+    assert!(
+        closest >= 3.0 - 1e-6,
+        "came within {closest} m of the forgotten teammate"
+    );
+    // Heard again (a newer state): kept clear of again, with an alert.
+    let back = LoopInput {
+        teammates: vec![Teammate {
+            mav: Some(MavId(2)),
+            ..Teammate::hovering(mate.position_enu_m, r.obs.now.plus_secs(0.05))
+        }],
+        ..Default::default()
+    };
+    let out = r.step(&back);
+    assert!(alert_codes(&out.mission).contains(&"safety.teammate_back".to_string()));
+    let p = out.setpoint.unwrap().position_enu_m;
+    let d = (0..3)
+        .map(|k| (p[k] - mate.position_enu_m[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(d >= 3.0 - 1e-6, "{d} m from the teammate heard again");
 }

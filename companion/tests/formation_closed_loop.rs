@@ -66,6 +66,7 @@ fn limits() -> Limits {
         min_separation_m: 3.0,
         teammate_stale_s: 2.0,
         plan_stale_s: 1.0,
+        teammate_max_speed_mps: 13.0,
     })
 }
 
@@ -206,6 +207,7 @@ fn run(r: &Run) -> Report {
                 let mates: Vec<Teammate> = (0..n).filter(|&j| j != i).map(|j| shared[j]).collect();
                 let out = safety[i].step(&SafetyInputs {
                     now,
+                    receipt_now_s: now.as_secs_f64(),
                     desired: setpoints[i].map(|s| (s, now)),
                     vehicle_position_enu_m: vehicles[i].p,
                     vehicle_velocity_enu_mps: vehicles[i].v,

@@ -4,6 +4,7 @@
 //! near the person, no vehicle state (the daemon publishes that), and the record sink must
 //! get detections, estimates and ROIs. Closing the inputs ends the task with `Ok`.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -127,6 +128,7 @@ async fn the_task_publishes_detections_and_a_tracking_estimate_and_records_them(
         },
         ..PerceptionConfig::default()
     };
+    let detector_runs = Arc::new(AtomicU64::new(0));
     let task = tokio::spawn(run_perception(PerceptionInputs {
         session: sa.clone(),
         keys: keys.clone(),
@@ -136,6 +138,7 @@ async fn the_task_publishes_detections_and_a_tracking_estimate_and_records_them(
         frames: frame_rx,
         states: state_rx,
         record: Some(Box::new(move |item| sink.lock().unwrap().push(item))),
+        detector_runs: detector_runs.clone(),
     }));
     tokio::time::sleep(Duration::from_millis(300)).await; // TeamLink declares its keys
 
@@ -183,6 +186,8 @@ async fn the_task_publishes_detections_and_a_tracking_estimate_and_records_them(
         .expect("the task ends")
         .expect("no panic");
     assert!(result.is_ok(), "{result:?}");
+    // The daemon's detector-rate health counts every finished detector run.
+    assert!(detector_runs.load(Ordering::Relaxed) >= 1, "no detector run counted");
     let rec = recorded.lock().unwrap();
     for topic in [topics::DETECTIONS, topics::ESTIMATE, topics::ROI] {
         assert!(rec.iter().any(|r| r.topic == topic), "nothing recorded on {topic}");

@@ -16,6 +16,7 @@ fn limits(fence: Fence, min_alt: f64, band: f64, vh: f64, vz: f64, a: f64, sep: 
         min_separation_m: sep,
         teammate_stale_s: 2.0,
         plan_stale_s: 1.0,
+        teammate_max_speed_mps: 13.0,
     }
 }
 
@@ -99,6 +100,7 @@ proptest! {
             });
             let out = f.step(&SafetyInputs {
                 now,
+                receipt_now_s: now.as_secs_f64(),
                 desired,
                 vehicle_position_enu_m: s.vehicle_p,
                 vehicle_velocity_enu_mps: s.vehicle_v,
@@ -159,6 +161,7 @@ proptest! {
             let out = f
                 .step(&SafetyInputs {
                     now,
+                    receipt_now_s: now.as_secs_f64(),
                     desired: Some((Setpoint { position_enu_m: goal, velocity_enu_mps: [0.0; 3], yaw_ned_rad: 0.0 }, now)),
                     vehicle_position_enu_m: start,
                     vehicle_velocity_enu_mps: [0.0; 3],
@@ -185,6 +188,7 @@ fn converges_to_a_reachable_goal_and_reports_fence_clamps() {
         let out = f
             .step(&SafetyInputs {
                 now,
+                receipt_now_s: now.as_secs_f64(),
                 desired: Some((
                     Setpoint {
                         position_enu_m: goal,
@@ -215,6 +219,7 @@ fn converges_to_a_reachable_goal_and_reports_fence_clamps() {
     let out = f
         .step(&SafetyInputs {
             now: now.plus_nanos(50_000_000),
+            receipt_now_s: now.plus_nanos(50_000_000).as_secs_f64(),
             desired: Some((
                 Setpoint {
                     position_enu_m: [100.0, 0.0, 50.0],
@@ -245,6 +250,7 @@ fn a_stale_plan_holds() {
     let out = f
         .step(&SafetyInputs {
             now: t0,
+            receipt_now_s: t0.as_secs_f64(),
             desired: Some((plan, t0.plus_secs(-5.0))),
             vehicle_position_enu_m: [0.0, 0.0, 8.0],
             vehicle_velocity_enu_mps: [0.0; 3],
@@ -272,6 +278,7 @@ fn the_closing_bound_survives_the_speed_limits() {
     let out = f
         .step(&SafetyInputs {
             now,
+            receipt_now_s: now.as_secs_f64(),
             desired: Some((
                 Setpoint {
                     position_enu_m: [-30.0, 0.0, 10.0],

@@ -34,6 +34,14 @@ use tokio::sync::watch;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Mark(i64);
 
+impl Mark {
+    /// The mark in seconds on its clock's own timeline (monotonic; only differences mean
+    /// something on the wall clock).
+    pub fn as_secs_f64(self) -> f64 {
+        self.0 as f64 * 1e-9
+    }
+}
+
 /// Shared between the clock handles and the feed that advances the sim time.
 struct SimShared {
     time: watch::Sender<Timestamp>,

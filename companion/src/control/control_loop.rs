@@ -14,6 +14,7 @@ use aircap_protocol::{
     PlannedTrajectory, Severity,
 };
 
+use super::silent_teammates::SilentTeammates;
 use crate::formation::MpcFormationPlanner;
 use crate::mission::{
     AutopilotRequest, CompanionStatus, Mission, MissionOutput, MissionSettings, Observation, Planner, RequestFailure,
@@ -35,6 +36,9 @@ pub struct LoopInput {
     /// Teammates that left the formation on purpose (landed, disarmed): the formation re-spaces
     /// without them. A teammate whose plan merely stops keeps its place in the formation.
     pub left_formation: Vec<MavId>,
+    /// Now on the receipt clock the teammates' `received_s` are on (monotonic, s; the daemon
+    /// reads it in one place). Silence is judged on it (review s8 m-a).
+    pub receipt_now_s: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -64,6 +68,9 @@ pub struct ControlLoop {
     ticks: u64,
     /// The safety layer holds for a silent teammate (alerted on the edges).
     teammate_silent: bool,
+    /// Forgotten teammates and the hold's escalation (review s7 m1).
+    silent_mates: SilentTeammates,
+    escalate_s: f64,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -91,6 +98,8 @@ impl ControlLoop {
             seen: VecDeque::new(),
             ticks: 0,
             teammate_silent: false,
+            silent_mates: SilentTeammates::default(),
+            escalate_s: settings.failsafe.teammate_silent_escalate_s,
         }
     }
 
@@ -120,6 +129,10 @@ impl ControlLoop {
             }
         }
         let mut mission = self.mission.on_tick(obs);
+        let (teammates, back) = self
+            .silent_mates
+            .counted(&input.teammates, input.receipt_now_s, self.safety.limits());
+        mission.extend(back.into_iter().map(MissionOutput::Alert));
         let desired = self.mission.desired_setpoint(obs);
         let status = self.mission.companion_status(obs);
         if !self.mission.wants_setpoints() {
@@ -127,6 +140,7 @@ impl ControlLoop {
             // Not steering: no hold to report; the next steering tick alerts afresh if a
             // teammate is still silent (review s7 m8).
             self.teammate_silent = false;
+            self.silent_mates.reset();
             return LoopOutput {
                 mission,
                 setpoint: None,
@@ -138,11 +152,12 @@ impl ControlLoop {
         let v = obs.vehicle;
         let safe = self.safety.step(&SafetyInputs {
             now: obs.now,
+            receipt_now_s: input.receipt_now_s,
             desired: desired.map(|d| (d, obs.now)),
             vehicle_position_enu_m: v.map(|v| v.position_enu_m).unwrap_or([f64::NAN; 3]),
             vehicle_velocity_enu_mps: v.map(|v| v.velocity_enu_mps).unwrap_or([0.0; 3]),
             vehicle_yaw_ned_rad: v.map(|v| v.yaw_ned_rad).unwrap_or(0.0),
-            teammates: &input.teammates,
+            teammates: &teammates,
         });
         // Teammates space themselves against this plan (every other tick: 10 Hz at 20 Hz).
         let plan = self
@@ -158,6 +173,9 @@ impl ControlLoop {
         if silent != self.teammate_silent {
             self.teammate_silent = silent;
             mission.push(MissionOutput::Alert(teammate_silent_alert(silent)));
+        }
+        if let Some(a) = self.silent_mates.tick(silent, self.escalate_s) {
+            mission.push(MissionOutput::Alert(a));
         }
         LoopOutput {
             mission,
@@ -201,6 +219,18 @@ impl ControlLoop {
                     request_id: cmd.request_id,
                 }),
             ),
+            CommandKind::ForgetTeammate { mav } => {
+                let result = match self.silent_mates.forget(*mav, self.mav, self.safety.limits()) {
+                    Ok(()) => {
+                        if let Some(f) = &self.formation {
+                            lock(f).forget_teammate(*mav);
+                        }
+                        AckResult::Completed
+                    }
+                    Err(reason) => AckResult::Rejected { reason },
+                };
+                (vec![ack(result)], None)
+            }
             CommandKind::SetFormation(settings) => {
                 let result = match &self.formation {
                     Some(f) => apply_formation(f, settings, self.mav, self.safety.limits()),
