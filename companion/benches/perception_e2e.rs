@@ -100,6 +100,7 @@ async fn main() {
         frames: frame_rx,
         states: state_rx,
         record: None,
+        detector_runs: Default::default(),
     }));
     let feeder = tokio::spawn(async move {
         let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / 30.0));

@@ -275,9 +275,10 @@ pub struct FailsafeConfig {
     pub battery_land_v: f64,
     /// Yaw rate while searching.
     pub search_yaw_rate_deg_s: f64,
-    /// Holding this long for a silent teammate (review s7 m1) → Critical alert and LAND here
-    /// when horizontally clear of the silent teammate's last position (else keep holding and
-    /// say so); the operator may end the hold sooner with `ForgetTeammate`.
+    /// Holding this long for a silent teammate (review s7 m1) → a Critical alert to the
+    /// operator, repeated every 30 s, while the MAV keeps holding (no autonomous landing:
+    /// review s9 Q2); the operator ends the hold with `ForgetTeammate`, which keeps the
+    /// teammate's possible area as a keep-out until it is heard again.
     #[serde(default = "default_teammate_silent_escalate_s")]
     pub teammate_silent_escalate_s: f64,
 }

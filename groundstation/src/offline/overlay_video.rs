@@ -44,7 +44,7 @@ pub fn video_frames(frames: &[FrameObservation], fitted: &[bool], length_s: f64)
     let (Some(&first), Some(&last)) = (good.first(), good.last()) else {
         return Vec::new();
     };
-    if !(length_s > 0.0) {
+    if length_s.is_nan() || length_s <= 0.0 {
         return Vec::new();
     }
     let (t0, t1) = (frames[first].timestamp, frames[last].timestamp);

@@ -373,6 +373,7 @@ fn observe(
                             recording: false,
                             alerts: vec![],
                             recorder: None,
+                            health: None,
                         };
                         let _ = mate_hb_pub.put(&hb).await;
                     }
