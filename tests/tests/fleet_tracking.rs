@@ -100,7 +100,8 @@ fn three_companion_processes_track_the_walking_person() {
     // Every MAV evaluated, and its track Tracking most of the time.
     let rows: Vec<&str> = table
         .lines()
-        .filter(|l| l.starts_with("mav") && l.split_whitespace().count() > 5)
+        // The tracking table's rows (the health table's rows below it have no percentage).
+        .filter(|l| l.starts_with("mav") && l.split_whitespace().count() > 5 && l.contains('%'))
         .collect();
     assert_eq!(rows.len(), 3, "{table}");
     for row in rows {
@@ -128,7 +129,7 @@ fn three_companion_processes_track_the_walking_person() {
     let formation: Vec<Vec<&str>> = table
         .lines()
         .map(|l| l.split_whitespace().collect::<Vec<_>>())
-        .filter(|w| w.len() == 5 && w[0].starts_with("mav"))
+        .filter(|w| w.len() == 5 && w[0].starts_with("mav") && w[2] == "m")
         .collect();
     assert_eq!(formation.len(), 3, "{table}");
     for w in &formation {
