@@ -18,17 +18,23 @@
 # real time where the CPUs are few. --capture-s is simulated seconds. At the end the demo
 # prints, per MAV, frames rendered vs recorded vs the configured rate × the recorded sim span.
 #
-#   scripts/demo.sh [--capture-s 40] [--fit-range START..END]
+# The fit runs Step 3 at --fit-hz (10 by default: keypoints on every fourth 35 Hz frame, the
+# costliest stage) to stay within ~10 minutes on 2 cores; the detector and Step 2 see every
+# frame. --fit-hz 0 fits every frame.
+#
+#   scripts/demo.sh [--capture-s 40] [--fit-range START..END] [--fit-hz 10]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 capture_s=40
 fit_range=()
+fit_hz=10
 while (($#)); do
   case "$1" in
     --capture-s) capture_s="$2"; shift 2 ;;
     --fit-range) fit_range=(--range "$2"); shift 2 ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    --fit-hz) fit_hz="$2"; shift 2 ;;
+    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
     *) echo "demo: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -117,7 +123,9 @@ python3 scripts/frame_report.py "$sessdir" "$logs/hil.log" "$scenario" | tee "$l
 python3 -c "import sys; c, w = float(sys.argv[1]), float(sys.argv[2]) - float(sys.argv[3]); print(f'capture: {c:.0f} sim s in {w:.0f} wall s (real-time factor {c / w:.2f})')" \
   "$capture_s" "$wall1" "$wall0" | tee -a "$logs/frames.txt"
 echo "== offline job: aircap-gs fit (detector, track smoothing, 2D keypoints, body fit, evaluation)"
-"$BIN/aircap-gs" fit --session "$sessdir" --out "$sessdir/fit" "${fit_range[@]}"
+fit_rate=()
+[[ "$fit_hz" != 0 ]] && fit_rate=(--fit-hz "$fit_hz")
+"$BIN/aircap-gs" fit --session "$sessdir" --out "$sessdir/fit" "${fit_range[@]}" "${fit_rate[@]}"
 echo "== done: tracking errors above, logs in $logs"
 echo "   report: $sessdir/fit/report.md"
 echo "   BVH:    $sessdir/fit/motion.bvh"

@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use crate::rotation::matrix_from_axis_angle;
 
 /// Shape coefficients β. Missing trailing components count as 0, extra ones are ignored.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Shape(pub Vec<f64>);
 
 impl Shape {
@@ -25,7 +25,7 @@ impl Shape {
 }
 
 /// A pose: root position and one local axis-angle rotation per joint.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BodyPose {
     /// Position of the root (pelvis) joint, body-model frame, metres.
     pub root_translation_m: Vector3<f64>,

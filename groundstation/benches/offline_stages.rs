@@ -18,27 +18,15 @@ fn main() {
     let tmp = tempfile::tempdir().expect("a temporary folder");
     for (run, label) in [(0, "cold (keypoints computed)"), (1, "warm (keypoints cached)")] {
         let job = FitJob {
-            session: session.clone(),
-            out: tmp.path().join(format!("run{run}")),
             range: std::env::var("AIRCAP_BENCH_RANGE")
                 .ok()
                 .and_then(|r| r.parse().ok())
                 .unwrap_or_default(),
-            reference: None,
-            body_model: None,
-            models_dir: offline::job::default_models_dir(),
             cache_dir: Some(tmp.path().join("cache")),
-            max_offset_s: 0.1,
-            ground: offline::Ground::None,
-            keypoints: offline::DEFAULT_FAMILIES.to_vec(),
-            overlays: 8,
-            video_s: 10.0,
-            progress: false,
-            progress_lines: false,
-            bvh_fps: 25.0,
+            ..FitJob::new(session.clone(), tmp.path().join(format!("run{run}")))
         };
         match offline::run(&job) {
-            Ok(s) => {
+            Ok(offline::RunOutcome::Done(s)) => {
                 println!("== {label}");
                 for st in &s.report_data.stages {
                     println!(
@@ -51,6 +39,10 @@ fn main() {
                     );
                 }
                 println!("total {:.2} s", s.report_data.total_s);
+            }
+            Ok(other) => {
+                eprintln!("offline_stages: not a whole run: {other:?}");
+                std::process::exit(1);
             }
             Err(e) => {
                 eprintln!("offline_stages: {e}");

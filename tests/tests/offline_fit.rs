@@ -5,8 +5,9 @@
 //! `summary.json`: the fitted motion against the simulator's truth (MPJPE, PA-MPJPE, root
 //! error under bounds, see docs/offline.md for the measurements behind them), Step 2's root
 //! error below Step 1's, Step 3 with camera refinement not worse than without, the BVH, the GLB
-//! (Khronos validator) and the data files written; a re-run hits the keypoint cache. A synthetic
-//! motion's GLB passes the validator with the model's exact counts.
+//! (Khronos validator) and the data files written; a re-run hits the keypoint cache; the session
+//! fitted as 3 shards through the shipped Slurm scripts and merged equals the single run. A
+//! synthetic motion's GLB passes the validator with the model's exact counts.
 
 mod companion_support;
 
@@ -256,6 +257,124 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
     let s2 = run(&out2);
     assert_eq!(f(&s2, &["keypoint_cache", "computed"]), 0.0, "{s2}");
     assert_eq!(s2["variants"][0]["mpjpe_m"], main["mpjpe_m"], "not deterministic");
+
+    // The same session as a cluster job: the shipped Slurm array script run as its tasks would
+    // be (SLURM_ARRAY_TASK_ID 1..3, separate processes, their own keypoint cache), then the
+    // shipped merge script. The merge must equal the single run frame for frame.
+    let cluster = dir.path().join("cluster");
+    let gs_dir = bin_path("aircap-gs").unwrap().parent().unwrap().to_path_buf();
+    let path = format!("{}:{}", gs_dir.display(), std::env::var("PATH").unwrap_or_default());
+    let shards = 3;
+    // The detection pass, then the fit pass, as `deploy/slurm/submit.sh` chains them.
+    for pass in ["detect", "fit"] {
+        for k in 1..=shards {
+            let o = Command::new("bash")
+                .arg(workspace_root().join("deploy/slurm/fit-array.sbatch"))
+                .arg(&session)
+                .arg(&cluster)
+                .current_dir(workspace_root())
+                .env("PATH", &path)
+                .env("AIRCAP_PASS", pass)
+                .env("SLURM_ARRAY_TASK_ID", k.to_string())
+                .env("SLURM_ARRAY_TASK_COUNT", shards.to_string())
+                .env("SLURM_CPUS_PER_TASK", "2")
+                .output()
+                .unwrap();
+            let text = format!(
+                "{}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            eprintln!("{pass} shard {k}/{shards}: {text}");
+            assert!(o.status.success(), "{pass} shard {k}/{shards} failed: {text}");
+        }
+    }
+    let o = Command::new("bash")
+        .arg(workspace_root().join("deploy/merge.sh"))
+        .arg(&session)
+        .arg(&cluster)
+        .current_dir(workspace_root())
+        .env("PATH", &path)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    eprintln!("merge: {text}");
+    assert!(o.status.success(), "merge failed: {text}");
+    let parts = std::fs::read_dir(cluster.join("parts"))
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().join("part.bin").is_file())
+        .count();
+    assert!(
+        parts >= 2,
+        "the session split into {parts} parts only: nothing was merged"
+    );
+    let merged: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cluster.join("fit/fit.json")).unwrap()).unwrap();
+    let (a, b) = (
+        fit_json["frames"].as_array().unwrap(),
+        merged["frames"].as_array().unwrap(),
+    );
+    assert_eq!(a.len(), b.len(), "frames: single {} vs merged {}", a.len(), b.len());
+    let mut worst = 0.0f64;
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x["time_s"], y["time_s"], "frame times differ");
+        assert_eq!(x["cost"].is_number(), y["cost"].is_number(), "at {}", x["time_s"]);
+        let (jx, jy) = (
+            x["joints_enu_m"].as_array().unwrap(),
+            y["joints_enu_m"].as_array().unwrap(),
+        );
+        assert_eq!(jx.len(), jy.len());
+        for (p, q) in jx.iter().zip(jy) {
+            for i in 0..3 {
+                worst = worst.max((p[i].as_f64().unwrap() - q[i].as_f64().unwrap()).abs());
+            }
+        }
+    }
+    eprintln!(
+        "{parts} shards merged vs single run: {} frames, max joint difference {worst:e} m",
+        a.len()
+    );
+    // Every frame is the same problem in both (whole blocks, the same Step 2, boxes and keypoints
+    // at f32 precision whether computed or cached), so the joints agree to rounding; 1 µm is far
+    // below the solver's own tolerance and allows for ONNX Runtime's float reductions.
+    assert!(worst < 1e-6, "merged shards differ from the single run by {worst} m");
+    let sm: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cluster.join("fit/summary.json")).unwrap()).unwrap();
+    assert_eq!(f(&sm, &["merged_from"]), parts as f64, "{sm}");
+    // The detection pass left nothing for the fit shards to detect.
+    let detect = sm["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["stage"] == "detect")
+        .unwrap();
+    assert_eq!(f(detect, &["items"]), 0.0, "fit shards ran the detector: {detect}");
+    for (x, y) in s["variants"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(sm["variants"].as_array().unwrap())
+    {
+        assert_eq!(x["name"], y["name"]);
+        for k in ["mpjpe_m", "pa_mpjpe_m", "root_mean_m"] {
+            let (p, q) = (f(x, &[k]), f(y, &[k]));
+            assert!((p - q).abs() < 1e-6, "{}: {k} single {p} vs merged {q}", x["name"]);
+        }
+    }
+    for file in [
+        "report.md",
+        "motion.bvh",
+        "motion.glb",
+        "result.mcap",
+        "fit.npz",
+        "evaluation.json",
+    ] {
+        assert!(cluster.join("fit").join(file).is_file(), "merge wrote no {file}");
+    }
 }
 
 /// The GLB writer on a synthetic motion (irregular frame times, every joint moving, a large

@@ -24,7 +24,7 @@ pub enum Solver {
 }
 
 /// Result of one frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FrameFit {
     pub state: FrameState,
     pub cost: f64,

@@ -10,7 +10,7 @@ use aircap_protocol::frames::{CameraPose, Rot};
 use nalgebra::{DVector, Vector3};
 
 /// Correction of one camera's logged extrinsics.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct CameraCorrection {
     pub rotation_rad: Vector3<f64>,
     pub translation_m: Vector3<f64>,
@@ -26,7 +26,7 @@ impl CameraCorrection {
 }
 
 /// Body and camera unknowns of one frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FrameState {
     pub pose: BodyPose,
     pub shape: Shape,

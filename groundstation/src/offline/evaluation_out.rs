@@ -120,6 +120,8 @@ mod tests {
             images_without_pose: 0,
             stages: vec![],
             total_s: 0.0,
+            merged_from: 1,
+            fitting: String::new(),
         }
     }
 

@@ -22,7 +22,7 @@ pub struct FleetMeasurement {
 }
 
 /// The smoothed (or filtered) state at one instant.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrackPoint {
     pub stamp: Timestamp,
     pub position_enu_m: Vector3<f64>,

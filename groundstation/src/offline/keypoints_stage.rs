@@ -195,6 +195,7 @@ pub fn run(
                                 presence: 0.0,
                             },
                         };
+                        let entry = entry.at_f32();
                         caches[k].put(img.stamp, b, entry.clone());
                         results[k].insert(img.stamp, entry);
                     }

@@ -23,7 +23,7 @@ pub struct RawMessage {
 }
 
 /// Data the reader could not use: the rest of a damaged file, or one undecodable message.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Skipped {
     pub file: PathBuf,
     /// The channel of an undecodable message; `None` for the unreadable rest of a file.

@@ -21,20 +21,20 @@ use super::session::{MavRecording, SessionIndex};
 use super::step2::Step2Result;
 use super::step3::Variant;
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StageTime {
-    pub stage: &'static str,
+    pub stage: String,
     pub items: usize,
-    pub unit: &'static str,
+    pub unit: String,
     pub seconds: f64,
 }
 
 impl StageTime {
-    pub fn new(stage: &'static str, items: usize, unit: &'static str, seconds: f64) -> Self {
+    pub fn new(stage: &str, items: usize, unit: &str, seconds: f64) -> Self {
         StageTime {
-            stage,
+            stage: stage.to_string(),
             items,
-            unit,
+            unit: unit.to_string(),
             seconds,
         }
     }
@@ -96,6 +96,10 @@ pub struct Report {
     pub images_without_pose: usize,
     pub stages: Vec<StageTime>,
     pub total_s: f64,
+    /// Parts merged into this run (1: a single run); their stage times are summed.
+    pub merged_from: usize,
+    /// How the fit ran: blocks, overlap, frame rate, Step 2's window.
+    pub fitting: String,
 }
 
 fn rel(p: &Path) -> String {
@@ -160,12 +164,14 @@ impl Report {
                         s.len()
                     })
                     .unwrap_or(0);
+                // The index covers Step 2's window (by default the whole session).
+                let in_range = m.image_stamps.iter().filter(|t| range.contains(**t)).count();
                 MavRow {
                     mav: m.mav.0,
                     file: rel(&m.file),
                     span_s,
-                    images: m.image_stamps.len(),
-                    images_per_s: m.image_stamps.len() as f64 / span_s.max(1e-9),
+                    images: in_range,
+                    images_per_s: in_range as f64 / span_s.max(1e-9),
                     with_box,
                     with_keypoints,
                     shutters: counts.map(|c| c.shutters).filter(|&s| s > 0),
@@ -237,6 +243,16 @@ impl Report {
             images_without_pose,
             stages: Vec::new(),
             total_s: 0.0,
+            merged_from: 1,
+            fitting: format!(
+                "blocks of {} s (overlap {} s), {}, Step 2 over {}",
+                job.block_s,
+                job.overlap_s,
+                job.fit_hz
+                    .map_or("every reference-camera image".to_string(), |h| format!("{h} frames/s")),
+                job.step2_margin_s
+                    .map_or("the whole session".to_string(), |m| format!("the range ± {m} s"))
+            ),
         }
     }
 
@@ -340,6 +356,13 @@ impl Report {
             );
         }
         let _ = writeln!(s, "| total | | {:.2} | |", self.total_s);
+        if self.merged_from > 1 {
+            let _ = writeln!(
+                s,
+                "\nMerged from {} parts (`aircap-gs merge`): the index to fit stages are the parts' summed times (CPU time of the whole job), the rest the merge's own.",
+                self.merged_from
+            );
+        }
         s
     }
 
@@ -374,6 +397,8 @@ impl Report {
                 "stage": s.stage, "items": s.items, "unit": s.unit, "seconds": s.seconds, "per_s": s.per_s(),
             })).collect::<Vec<_>>(),
             "total_s": self.total_s,
+            "merged_from": self.merged_from,
+            "fitting": self.fitting,
             "skipped": self.skipped,
             "keypoint_cache": {"hits": self.cache.0, "computed": self.cache.1},
             "keypoint_families": self.keypoint_families,
@@ -447,6 +472,7 @@ pub fn write_report(path: &Path, out: &Path, r: &Report, _model: &BodyModel) -> 
     let mut s = String::new();
     let _ = writeln!(s, "# aircap-gs fit report\n");
     let _ = writeln!(s, "- session: `{}`, range `{}`", r.session.display(), r.range);
+    let _ = writeln!(s, "- fitted in {}", r.fitting);
     let _ = writeln!(
         s,
         "- person detector: {}; 2D keypoints: {}",

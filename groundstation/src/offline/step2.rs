@@ -24,7 +24,7 @@ pub struct DetectedImage {
 }
 
 /// Step 2's result for one image.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RefinedImage {
     pub mav_index: usize,
     pub stamp: Timestamp,
@@ -41,7 +41,7 @@ pub struct RefinedImage {
     pub smoothed: Option<TrackPoint>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Step2Result {
     pub images: Vec<RefinedImage>,
     pub measurements: usize,

@@ -1,12 +1,12 @@
 //! Paper Step 3: the fitting core over the session. Every camera's images with their 2D
 //! keypoints (all detectors) become [`CameraStream`]s with the Step 2 (offset-corrected) or
 //! the believed extrinsics; `fit::sync` assembles one frame per reference-camera image; the
-//! variants (camera refinement on/off, per-frame or sequence mode) run in parallel (rayon),
-//! each deterministic on its own.
+//! variants (camera refinement on/off, per-frame or sequence mode) × the time blocks run in
+//! parallel (rayon), each deterministic on its own.
 
 use std::collections::BTreeMap;
 
-use aircap_body::BodyModel;
+use aircap_body::{BodyModel, Shape};
 use aircap_protocol::Timestamp;
 use aircap_protocol::camera::Intrinsics;
 use rayon::prelude::*;
@@ -17,6 +17,8 @@ use crate::fit::sequence::{SequenceConfig, fit_sequence};
 use crate::fit::sync::{CameraImage, CameraStream, PoseTrack, assemble_frames};
 use crate::fit::{FitConfig, FrameFit, FrameFitter, Solver};
 
+use super::blocks::Block;
+use super::range::TimeRange;
 use super::step2::RefinedImage;
 
 /// Which extrinsics the frames carry.
@@ -110,23 +112,36 @@ pub fn camera_streams(
         .collect()
 }
 
-/// Frames on the camera with the most images (the paper's reference camera); the others join
-/// within `max_offset_s`.
-pub fn frames(streams: &[CameraStream], max_offset_s: f64) -> Vec<FrameObservation> {
-    let Some(reference) = streams.iter().max_by_key(|s| (s.images.len(), usize::MAX - s.camera)) else {
-        return Vec::new();
-    };
-    assemble_frames(streams, reference.camera, max_offset_s)
+/// The paper's reference camera: the one with the most images (`counts[c]`, over the whole
+/// session so that every range and shard picks the same one; ties to the lower index).
+pub fn reference_camera(counts: &[usize]) -> Option<usize> {
+    (0..counts.len()).max_by_key(|&c| (counts[c], usize::MAX - c))
 }
 
-/// Fits every variant (in parallel); results in [`VARIANTS`] order.
+/// Frames on `reference`'s images; the other cameras join within `max_offset_s`.
+pub fn frames(streams: &[CameraStream], reference: usize, max_offset_s: f64) -> Vec<FrameObservation> {
+    if !streams.iter().any(|s| s.camera == reference) {
+        return Vec::new();
+    }
+    assemble_frames(streams, reference, max_offset_s)
+}
+
+/// One variant's kept frames and their fits, in time order.
+pub type VariantFit = (Variant, Vec<FrameObservation>, Vec<FrameFit>);
+
+/// Fits every variant block by block (see [`super::blocks`]): each block over its window,
+/// keeping the frames of its core inside `keep`. Blocks × variants run in parallel (rayon);
+/// each is deterministic on its own, so the result does not depend on the thread count nor on
+/// which other blocks ran. Results in [`VARIANTS`] order.
 pub fn fit_variants(
     model: &BodyModel,
     prior: &GaussianPosePrior,
     base: &FitConfig,
     num_cameras: usize,
+    blocks: &[Block],
+    keep: &TimeRange,
     frames_of: &(dyn Fn(Extrinsics) -> Vec<FrameObservation> + Sync),
-) -> Vec<(Variant, Vec<FrameObservation>, Vec<FrameFit>)> {
+) -> Vec<VariantFit> {
     VARIANTS
         .as_slice()
         .par_iter()
@@ -137,12 +152,49 @@ pub fn fit_variants(
                 ..base.clone()
             };
             let fitter = FrameFitter::new(model, prior, cfg, num_cameras, Solver::LevenbergMarquardt);
-            let fits = if v.sequence {
-                fit_sequence(&fitter, &frames, &SequenceConfig::default())
-            } else {
-                fitter.fit_sequence(&frames)
-            };
-            (*v, frames, fits)
+            let parts: Vec<(Vec<FrameObservation>, Vec<FrameFit>)> = blocks
+                .par_iter()
+                .map(|b| {
+                    let window: Vec<FrameObservation> =
+                        frames.iter().filter(|f| b.in_window(f.timestamp)).cloned().collect();
+                    let fits = if v.sequence {
+                        fit_sequence(&fitter, &window, &SequenceConfig::default())
+                    } else {
+                        fitter.fit_sequence(&window)
+                    };
+                    window
+                        .into_iter()
+                        .zip(fits)
+                        .filter(|(f, _)| b.in_core(f.timestamp) && keep.contains(f.timestamp))
+                        .unzip()
+                })
+                .collect();
+            let (mut kept_frames, mut kept_fits) = (Vec::new(), Vec::new());
+            for (f, x) in parts {
+                kept_frames.extend(f);
+                kept_fits.extend(x);
+            }
+            (*v, kept_frames, kept_fits)
         })
         .collect()
+}
+
+/// The body shape of a fitted motion: the mean β over its fitted frames (each block fits its
+/// own β; every frame carries its block's). A function of the kept frames alone, so a merge of
+/// parts gets the same shape as one process.
+pub fn motion_shape(fits: &[FrameFit], num_shape: usize) -> Shape {
+    let good: Vec<&FrameFit> = fits.iter().filter(|f| f.cost.is_finite()).collect();
+    if good.is_empty() {
+        return Shape::zeros(num_shape);
+    }
+    let mut beta = vec![0.0; num_shape];
+    for f in &good {
+        for (k, b) in beta.iter_mut().enumerate() {
+            *b += f.state.shape.0.get(k).copied().unwrap_or(0.0);
+        }
+    }
+    for b in &mut beta {
+        *b /= good.len() as f64;
+    }
+    Shape(beta)
 }
