@@ -15,7 +15,7 @@
 //! closely). Marks without a regressor next to one that has it (eye corners, mouth, MediaPipe's
 //! toe tip) keep their table displacement from it, so one face is not mixed from two head models.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3xX, Vector3};
 
 use crate::Shape;
 use crate::joints::*;
@@ -242,6 +242,22 @@ fn mesh_mark(model: &BodyModel, m: Mark, left: bool, shape: Option<&Shape>) -> O
     })
 }
 
+/// `∂offset/∂β` (3×S) of a mesh mark's offset: the regressor's shape directions minus the
+/// carrier joint's (the table displacement of a ridden mark is constant).
+fn mesh_mark_shape_basis(model: &BodyModel, m: Mark, left: bool) -> Option<Matrix3xX<f64>> {
+    let (base, _) = mesh_anchor(m)?;
+    let name = match base {
+        "nose" => base.to_string(),
+        _ if left => format!("left_{base}"),
+        _ => format!("right_{base}"),
+    };
+    let reg = model.landmark_regressor(&name)?;
+    let KeypointSource::Landmark { joint, .. } = table_mark(m, left) else {
+        return None;
+    };
+    Some(model.landmark_shape_basis(reg) - model.rest_joint_basis_3(joint)?)
+}
+
 impl Spec {
     fn table(self) -> KeypointSource {
         match self {
@@ -353,6 +369,23 @@ impl KeypointLayout {
         self.specs()
             .into_iter()
             .map(|s| s.on_model(model, Some(shape)))
+            .collect()
+    }
+
+    /// Per keypoint, how the offset of [`Self::sources_for_model_at`] moves with β: `D` (3×S)
+    /// with `o(β) = o(0) + D·β` for a mesh-regressed landmark, `None` for a joint or a table
+    /// landmark (and for every keypoint on a model without regressors). What a fit with a free β
+    /// needs for the landmarks' β-Jacobian `G_joint·D`.
+    pub fn shape_basis_for_model(&self, model: &BodyModel) -> Vec<Option<Matrix3xX<f64>>> {
+        if model.landmark_regressors().is_empty() || !model.is_smpl24() {
+            return vec![None; self.len()];
+        }
+        self.specs()
+            .into_iter()
+            .map(|s| match s {
+                Spec::Mark(m, left) => mesh_mark_shape_basis(model, m, left),
+                Spec::Joint(_) => None,
+            })
             .collect()
     }
 

@@ -6,7 +6,7 @@
 //! - [`BodyPose::root_translation_m`] is **where the root (pelvis) joint ends up**. SMPL's `transl`
 //!   is instead an offset added after skinning; `root = transl + J_0(β)` converts.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Vector3};
 
 use crate::rotation::matrix_from_axis_angle;
 
@@ -247,6 +247,15 @@ impl BodyModel {
         layout.sources_for_model_at(self, shape)
     }
 
+    /// Per keypoint of `layout`, `∂offset/∂β` (3×S) of a mesh-regressed landmark's offset
+    /// (`o(β) = o₀ + D·β`, see [`KeypointLayout::shape_basis_for_model`]); `None` for joints and
+    /// table landmarks, all `None` on models without regressors.
+    ///
+    /// [`KeypointLayout::shape_basis_for_model`]: crate::keypoints::KeypointLayout::shape_basis_for_model
+    pub fn keypoint_shape_basis(&self, layout: crate::keypoints::KeypointLayout) -> Vec<Option<Matrix3xX<f64>>> {
+        layout.shape_basis_for_model(self)
+    }
+
     /// The rest position of joint `j` for a shape; `None` when out of range.
     pub(crate) fn rest_joint_at(&self, j: usize, shape: &Shape) -> Option<Vector3<f64>> {
         let b = self.shape_vector(shape);
@@ -262,6 +271,22 @@ impl BodyModel {
                 _ => acc,
             }
         })
+    }
+
+    /// ∂(landmark on the rest mesh)/∂β (3×S): the regressor applied to the shape directions.
+    pub(crate) fn landmark_shape_basis(&self, reg: &LandmarkRegressor) -> Matrix3xX<f64> {
+        let mut d = Matrix3xX::zeros(self.num_shape);
+        for &(v, w) in &reg.weights {
+            if let Some(sd) = self.shapedirs.get(v) {
+                d += w * sd.fixed_rows::<3>(0);
+            }
+        }
+        d
+    }
+
+    /// ∂J_j/∂β of rest joint `j` as a 3×S matrix; `None` when out of range.
+    pub(crate) fn rest_joint_basis_3(&self, j: usize) -> Option<Matrix3xX<f64>> {
+        Some(self.joint_shapedirs.get(j)?.fixed_rows::<3>(0).into_owned())
     }
 
     /// Whether the joints are the SMPL-24 set in SMPL order.

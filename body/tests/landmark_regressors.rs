@@ -157,6 +157,7 @@ fn models_without_regressors_keep_the_table_offsets() {
     for m in [&default, &plain] {
         for layout in KeypointLayout::ALL {
             assert_eq!(m.keypoint_sources(layout), layout.sources(), "{} {layout:?}", m.name());
+            assert!(m.keypoint_shape_basis(layout).iter().all(Option::is_none));
         }
     }
 }
@@ -410,5 +411,45 @@ fn prepared_anny_landmarks_follow_the_shaped_mesh() {
             fixed_worst_m > 0.005,
             "{file}: β = 0 offsets miss the shaped mesh by only {fixed_worst_m} m: the test would not tell them apart"
         );
+    }
+}
+
+/// The landmarks' shape basis (what a free-β fit differentiates): `o(β) = o(0) + D·β` equals the
+/// offsets taken on the shaped rest mesh, for every layout, on both prepared anny files; `None`
+/// exactly where the source is not mesh-regressed.
+#[test]
+fn prepared_anny_landmark_shape_basis_is_the_offsets_derivative() {
+    for path in prepared_anny() {
+        let m = BodyModel::load_smpl_npz(&path).unwrap();
+        let file = m.name().to_string();
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for layout in KeypointLayout::ALL {
+            let basis = m.keypoint_shape_basis(layout);
+            let zero = m.keypoint_sources(layout);
+            assert_eq!(basis.len(), zero.len());
+            assert!(
+                basis.iter().any(Option::is_some),
+                "{file} {layout:?}: no regressed landmark"
+            );
+            for _ in 0..4 {
+                let shape = Shape((0..m.num_shape()).map(|_| rng.random_range(-1.5..1.5)).collect());
+                let b = nalgebra::DVector::from_column_slice(&shape.0);
+                let shaped = m.keypoint_sources_at(layout, &shape);
+                for (k, ((z, s), d)) in zero.iter().zip(&shaped).zip(&basis).enumerate() {
+                    match (z, s, d) {
+                        (
+                            KeypointSource::Landmark { offset_m: oz, .. },
+                            KeypointSource::Landmark { offset_m: os, .. },
+                            Some(d),
+                        ) => {
+                            let err = (oz + d * &b - os).norm();
+                            assert!(err < 1e-12, "{file} {layout:?} keypoint {k}: {err} m");
+                        }
+                        (_, _, None) => assert_eq!(z, s, "{file} {layout:?} keypoint {k} moved with β"),
+                        _ => panic!("{file} {layout:?} keypoint {k}: a basis on a joint keypoint"),
+                    }
+                }
+            }
+        }
     }
 }
