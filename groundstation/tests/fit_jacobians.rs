@@ -236,3 +236,45 @@ fn ground_contact_gradient_matches_finite_differences_on_both_branches() {
         assert!(ne.h.clone().symmetric_eigenvalues().min() > -1e-8);
     }
 }
+
+/// A free β on the prepared anny body: the mesh landmarks' offsets follow β in the objective
+/// (`o(β) = o₀ + D·β`), so their β-Jacobian `G_joint·D` is part of the gradient. BlazePose-33 has
+/// the most regressed landmarks (face, ears, feet).
+#[test]
+fn objective_gradient_with_free_shape_and_mesh_landmarks_matches_finite_differences() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/cache/body/anny_smpl_layout_lowres.npz");
+    assert!(
+        path.is_file(),
+        "{} is missing: run scripts/prepare-models.sh (scripts/setup.sh runs it) to prepare the anny body",
+        path.display()
+    );
+    let m = BodyModel::load_smpl_npz(&path).unwrap();
+    let prior = GaussianPosePrior::default_procedural();
+    let seq = generate(
+        &m,
+        &SyntheticConfig {
+            num_frames: 1,
+            detectors: vec![KeypointLayout::MediaPipe33, KeypointLayout::Halpe26],
+            shape_std: 1.0,
+            ..Default::default()
+        },
+    );
+    let cfg = FitConfig::default();
+    let fitter = FrameFitter::new(&m, &prior, cfg.clone(), 3, Solver::LevenbergMarquardt);
+    let layout: Layout = fitter.layout;
+    let mut state = fitter.cold_start(&seq.frames[0]).expect("triangulable");
+    state.shape = Shape((0..m.num_shape()).map(|k| 0.3 * (k as f64 - 4.0)).collect());
+    state.cameras[1].rotation_rad = Vector3::new(0.01, -0.02, 0.015);
+    let problem = FrameProblem::new(&m, &seq.frames[0], &cfg, &prior, layout);
+    let x = layout.pack(&state);
+    assert!(assert_gradient_matches(&problem, &x) < 1e-4);
+    // The case exercises the shaped landmarks (regressed face and feet with a β-basis).
+    assert!(
+        m.keypoint_shape_basis(KeypointLayout::MediaPipe33)
+            .iter()
+            .filter(|d| d.as_ref().is_some_and(|d| d.amax() > 1e-3))
+            .count()
+            >= 9
+    );
+}

@@ -91,3 +91,71 @@ fn known_shape_pins_the_rig_scale_with_shaped_landmarks() {
         assert!(med_px < 6.0, "seed {seed}: median pixel error {med_px} px");
     }
 }
+
+/// A free β (no known shape): the fit's mesh landmarks follow its current β
+/// (`FitConfig::landmarks_follow_shape`, the default) instead of sitting at their β = 0 offsets.
+/// Same scene; per-frame LM. Measured (β = 0 offsets → following β): MPJPE 33.4 → 33.0,
+/// 17.0 → 16.4, 37.9 → 37.8 mm; mean pixel error 6.77 → 6.67, 7.51 → 7.33, 7.78 → 7.78 px (only
+/// face and feet move with β, ≤ 2 cm). Bounds: summed MPJPE and mean pixel error lower, no seed
+/// worse by more than 0.5 mm / 0.05 px.
+#[test]
+fn free_shape_fit_with_landmarks_that_follow_beta() {
+    use aircap_groundstation::fit::eval::{frame_errors, summarize};
+    let m = anny();
+    let cache = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/cache");
+    let p = GaussianPosePrior::default_for_model(&m, &cache).0;
+    let mut sums = [[0.0f64; 3]; 2];
+    let mut per_seed = Vec::new();
+    for seed in [1u64, 2, 3] {
+        let seq = generate(&m, &scene(seed));
+        for (i, follow) in [false, true].into_iter().enumerate() {
+            let cfg = FitConfig {
+                landmarks_follow_shape: follow,
+                ..Default::default()
+            };
+            let fits = FrameFitter::new(&m, &p, cfg.clone(), 4, Solver::LevenbergMarquardt).fit_sequence(&seq.frames);
+            let mut px = Vec::new();
+            for (obs, fit) in seq.frames.iter().zip(&fits) {
+                px.extend(pixel_errors(&m, &fit.state, obs, cfg.min_confidence));
+            }
+            let errs: Vec<_> = fits
+                .iter()
+                .zip(&seq.truth)
+                .map(|(f, t)| frame_errors(&m, &f.state, &t.pose, &seq.shape, f.keypoints, f.low_confidence))
+                .collect();
+            let s = summarize(&errs);
+            let mean_px = px.iter().sum::<f64>() / px.len() as f64;
+            eprintln!(
+                "seed {seed}, landmarks follow β: {follow}: MPJPE {:.4} m, PA-MPJPE {:.4} m, mean pixel error {mean_px:.3} px, median {:.3} px",
+                s.mpjpe_mean_m,
+                s.pa_mpjpe_mean_m,
+                median(px.clone())
+            );
+            sums[i][0] += s.mpjpe_mean_m;
+            sums[i][1] += s.pa_mpjpe_mean_m;
+            sums[i][2] += mean_px;
+            per_seed.push((seed, follow, s.mpjpe_mean_m, mean_px));
+        }
+    }
+    eprintln!("sums (β = 0 offsets / following β): {sums:?}");
+    for pair in per_seed.chunks(2) {
+        let [(seed, _, mpjpe_fixed, px_fixed), (_, _, mpjpe_follow, px_follow)] = pair else {
+            unreachable!("two runs per seed")
+        };
+        assert!(
+            mpjpe_follow < &(mpjpe_fixed + 5e-4),
+            "seed {seed}: MPJPE {mpjpe_follow} vs {mpjpe_fixed}"
+        );
+        assert!(
+            px_follow < &(px_fixed + 0.05),
+            "seed {seed}: pixel error {px_follow} vs {px_fixed}"
+        );
+    }
+    assert!(sums[1][0] < sums[0][0], "summed MPJPE {} vs {}", sums[1][0], sums[0][0]);
+    assert!(
+        sums[1][2] < sums[0][2],
+        "summed pixel error {} vs {}",
+        sums[1][2],
+        sums[0][2]
+    );
+}

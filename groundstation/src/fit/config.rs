@@ -1,5 +1,6 @@
 //! Weights and scales of the objective (defaults follow the original code where it has them).
 
+use super::keypoint_offsets::DetectorOffsets;
 use super::observation::PoseAccuracy;
 
 /// Form of the camera-extrinsic prior.
@@ -93,6 +94,19 @@ pub struct FitConfig {
     pub known_height_m: Option<f64>,
     pub sigma_known_height_m: f64,
     pub weight_known_height: f64,
+    /// With a free β, mesh-regressed landmarks (nose, eyes, ears, toes, heels on models with
+    /// regressors) follow the current β in the objective, with their β-Jacobian; false: their
+    /// β = 0 offsets (the behaviour before issue 12). No effect on models without regressors.
+    pub landmarks_follow_shape: bool,
+    /// Per-detector keypoint offsets applied in the objective (`fit/keypoint_offsets.rs`): a 3D
+    /// offset per keypoint in its carrier joint's frame; held in every frame's fit. Empty: the
+    /// model's keypoints as they are.
+    pub keypoint_offsets: Vec<DetectorOffsets>,
+    /// Sequence mode estimates `keypoint_offsets` (shared by all frames; per-frame mode never
+    /// does: one frame cannot tell them from its pose and cameras).
+    pub estimate_keypoint_offsets: bool,
+    /// 1-σ per axis of the offsets' zero-mean Gaussian prior (metres).
+    pub sigma_keypoint_offset_m: f64,
 }
 
 impl FitConfig {
@@ -148,6 +162,10 @@ impl Default for FitConfig {
             known_height_m: None,
             sigma_known_height_m: 0.01,
             weight_known_height: 10.0,
+            landmarks_follow_shape: true,
+            keypoint_offsets: Vec::new(),
+            estimate_keypoint_offsets: false,
+            sigma_keypoint_offset_m: 0.03,
         }
     }
 }

@@ -77,6 +77,12 @@ impl Kinematics {
         &self.joints_m
     }
 
+    /// ∂X/∂offset (world from the carrier joint's frame, 3×3) of a landmark carried by `joint`:
+    /// `world_from_body · G_joint`.
+    pub fn offset_jacobian(&self, joint: usize) -> Matrix3<f64> {
+        self.world_from_body * self.global_rotation[joint]
+    }
+
     /// A keypoint's world position only.
     pub fn position(&self, src: &KeypointSource) -> Vector3<f64> {
         self.world_from_body * self.body_position(src)

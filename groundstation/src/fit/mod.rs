@@ -20,6 +20,7 @@ pub mod ground;
 pub mod height;
 pub mod holdout;
 pub mod init;
+pub mod keypoint_offsets;
 pub mod kinematics;
 pub mod latent;
 pub mod lm;

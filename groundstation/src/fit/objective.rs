@@ -7,13 +7,16 @@
 //!
 //! ρ is Geman–McClure, applied per pixel coordinate as in the original code.
 
-use aircap_body::keypoints::KeypointSource;
+use std::borrow::Cow;
+
+use aircap_body::keypoints::{KeypointLayout, KeypointSource};
 use aircap_body::rotation::so3_left_jacobian;
 use aircap_body::{BodyModel, Shape};
-use nalgebra::{DVector, Matrix2x3, Vector3};
+use nalgebra::{DVector, Matrix2x3, Matrix3, Matrix3xX, Vector2, Vector3};
 
 use super::config::{CameraPriorModel, FitConfig};
 use super::ground::{GroundWeights, SolePoints, add_ground_contact};
+use super::keypoint_offsets::apply_offsets;
 use super::kinematics::Kinematics;
 use super::normal_equations::NormalEquations;
 use super::observation::{FrameObservation, Keypoint2d};
@@ -116,7 +119,16 @@ pub struct FrameProblem<'a> {
     /// Sole points of the ground-contact term (empty: no term).
     pub soles: SolePoints,
     /// Keypoint sources of each layout in the observation, on this model.
-    sources: Vec<(aircap_body::keypoints::KeypointLayout, Vec<KeypointSource>)>,
+    sources: Vec<LayoutSources>,
+}
+
+/// One layout's keypoint sources (at β = 0, or at the known shape), with the detector's offsets,
+/// and, for a free β on a model with mesh landmarks, each landmark offset's β-basis `D`
+/// (`o(β) = o(0) + D·β`, cached here once per problem).
+struct LayoutSources {
+    layout: KeypointLayout,
+    sources: Vec<KeypointSource>,
+    shape_basis: Option<Vec<Option<Matrix3xX<f64>>>>,
 }
 
 impl<'a> FrameProblem<'a> {
@@ -164,14 +176,27 @@ impl<'a> FrameProblem<'a> {
                     .collect();
                 layouts.sort_by_key(|l| l.id());
                 layouts.dedup();
-                // A held (known) shape gives the mesh landmarks of that shape; a free β uses
-                // the β = 0 offsets (their β-dependence is not in the Jacobians).
+                // A held (known) shape gives the mesh landmarks of that shape; a free β the
+                // β = 0 ones plus their β-basis (rebuilt at the current β in every evaluation).
                 let known = config.known_shape.as_ref().map(|b| Shape(b.clone()));
+                // Per-detector offsets (held here; sequence mode estimates them) ride on top.
                 layouts
                     .into_iter()
-                    .map(|l| match &known {
-                        Some(b) => (l, model.keypoint_sources_at(l, b)),
-                        None => (l, model.keypoint_sources(l)),
+                    .map(|l| {
+                        let (base, shape_basis) = match &known {
+                            Some(b) => (model.keypoint_sources_at(l, b), None),
+                            None if !config.landmarks_follow_shape => (model.keypoint_sources(l), None),
+                            None => {
+                                let basis = model.keypoint_shape_basis(l);
+                                let any = basis.iter().any(Option::is_some);
+                                (model.keypoint_sources(l), any.then_some(basis))
+                            }
+                        };
+                        LayoutSources {
+                            layout: l,
+                            sources: apply_offsets(l, base, &config.keypoint_offsets),
+                            shape_basis,
+                        }
                     })
                     .collect()
             },
@@ -249,12 +274,36 @@ impl<'a> FrameProblem<'a> {
         self.add_anchors(s, ne);
     }
 
-    /// The layout's keypoint sources on this model (computed once per problem).
-    fn sources(&self, layout: aircap_body::keypoints::KeypointLayout) -> std::borrow::Cow<'_, [KeypointSource]> {
-        match self.sources.iter().find(|(l, _)| *l == layout) {
-            Some((_, v)) => std::borrow::Cow::Borrowed(v.as_slice()),
-            None => std::borrow::Cow::Owned(self.model.keypoint_sources(layout)),
-        }
+    /// The layout's keypoint sources on this model for a body of shape `shape` (computed once
+    /// per problem; mesh landmarks moved to `shape` when β is free), and their offsets' β-bases
+    /// when they have them.
+    fn sources(
+        &self,
+        layout: KeypointLayout,
+        shape: &Shape,
+    ) -> (Cow<'_, [KeypointSource]>, Option<&[Option<Matrix3xX<f64>>]>) {
+        let Some(ls) = self.sources.iter().find(|ls| ls.layout == layout) else {
+            return (Cow::Owned(self.model.keypoint_sources(layout)), None);
+        };
+        let Some(basis) = &ls.shape_basis else {
+            return (Cow::Borrowed(ls.sources.as_slice()), None);
+        };
+        let b = DVector::from_fn(self.layout.num_shape, |k, _| shape.0.get(k).copied().unwrap_or(0.0));
+        let shaped = ls
+            .sources
+            .iter()
+            .zip(basis)
+            .map(|(src, d)| match (*src, d) {
+                (KeypointSource::Landmark { joint, offset_m }, Some(d)) if d.ncols() == b.len() => {
+                    KeypointSource::Landmark {
+                        joint,
+                        offset_m: offset_m + d * &b,
+                    }
+                }
+                (src, _) => src,
+            })
+            .collect();
+        (Cow::Owned(shaped), Some(basis.as_slice()))
     }
 
     /// Whether a detected keypoint takes part in the fit.
@@ -273,7 +322,7 @@ impl<'a> FrameProblem<'a> {
             let corr = s.cameras.get(view.camera).copied().unwrap_or_default();
             let pose = corr.apply(&view.logged_pose);
             for det in &view.detections {
-                let sources = self.sources(det.layout);
+                let (sources, _) = self.sources(det.layout, &s.shape);
                 for (kp, src) in det.keypoints.iter().zip(sources.iter()) {
                     let Some(kp) = kp else { continue };
                     if !self.usable(kp) {
@@ -306,8 +355,8 @@ impl<'a> FrameProblem<'a> {
             let jl_cam = so3_left_jacobian(&corr.rotation_rad);
             for det in &view.detections {
                 // The model's own landmarks (mesh-regressed where it has them), as in the data.
-                let sources = self.sources(det.layout);
-                for (kp, src) in det.keypoints.iter().zip(sources.iter()) {
+                let (sources, basis) = self.sources(det.layout, &s.shape);
+                for (i, (kp, src)) in det.keypoints.iter().zip(sources.iter()).enumerate() {
                     let Some(kp) = kp else { continue };
                     if !self.usable(kp) {
                         continue;
@@ -325,8 +374,16 @@ impl<'a> FrameProblem<'a> {
                     for (j, d) in pj.d_pose.iter().rev() {
                         row.push3(l.pose(*j), &(j_point * d));
                     }
+                    // A mesh landmark's offset follows β too: ∂X/∂β += G_joint·D (world).
+                    let d_offset_shape: Option<Matrix3xX<f64>> = basis
+                        .and_then(|b| b.get(i))
+                        .and_then(Option::as_ref)
+                        .map(|d| kin.offset_jacobian(src.joint()) * d);
                     for k in 0..ns.min(pj.d_shape.ncols()) {
-                        let c: Vector3<f64> = pj.d_shape.fixed_view::<3, 1>(0, k).into_owned();
+                        let mut c: Vector3<f64> = pj.d_shape.fixed_view::<3, 1>(0, k).into_owned();
+                        if let Some(ds) = &d_offset_shape {
+                            c += ds.fixed_view::<3, 1>(0, k);
+                        }
                         let d = j_point * c;
                         row.push(l.shape() + k, d.x, d.y);
                     }
@@ -345,6 +402,43 @@ impl<'a> FrameProblem<'a> {
                         lam * geman_mcclure_weight(ey2, cfg.sigma_2d_px),
                     );
                     ne.add_row_pair(&row.cols, &row.jx, &row.jy, (e.x, e.y), w);
+                }
+            }
+        }
+    }
+
+    /// Calls `f(layout, keypoint index, residual px, ∂π/∂X, ∂X/∂offset, weight λ₂D·c)` for every
+    /// usable, projectable keypoint at state `s`: what a step on the detectors' keypoint offsets
+    /// needs (`super::keypoint_offsets`).
+    pub(crate) fn for_each_keypoint_residual(
+        &self,
+        s: &FrameState,
+        mut f: impl FnMut(KeypointLayout, usize, Vector2<f64>, &Matrix2x3<f64>, Matrix3<f64>, f64),
+    ) {
+        let kin = Kinematics::new(self.model, &s.pose, &s.shape);
+        for view in &self.obs.views {
+            let corr = s.cameras.get(view.camera).copied().unwrap_or_default();
+            let pose = corr.apply(&view.logged_pose);
+            for det in &view.detections {
+                let (sources, _) = self.sources(det.layout, &s.shape);
+                for (k, (kp, src)) in det.keypoints.iter().zip(sources.iter()).enumerate() {
+                    let Some(kp) = kp else { continue };
+                    if !self.usable(kp) {
+                        continue;
+                    }
+                    let x = kin.position(src);
+                    let Some((px, j_point, _)) = view.intrinsics.project_world_with_jacobians(&pose, &x) else {
+                        continue;
+                    };
+                    let lam = self.config.weight_2d * kp.confidence.min(1.0);
+                    f(
+                        det.layout,
+                        k,
+                        px - kp.pixel_px,
+                        &j_point,
+                        kin.offset_jacobian(src.joint()),
+                        lam,
+                    );
                 }
             }
         }

@@ -10,6 +10,7 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 use super::frame_fit::{FrameFit, FrameFitter};
+use super::keypoint_offsets::{DetectorOffsets, refine_keypoint_offsets};
 use super::objective::{FrameProblem, TemporalAnchor};
 use super::observation::FrameObservation;
 use super::params::FrameState;
@@ -168,9 +169,38 @@ fn apply(states: &mut [FrameState], fits: &mut [FrameFit], t: usize, s: FrameSta
 
 /// Fits a whole sequence: per-frame initialisation, then shared β and temporal sweeps.
 pub fn fit_sequence(fitter: &FrameFitter, frames: &[FrameObservation], seq: &SequenceConfig) -> Vec<FrameFit> {
+    fit_sequence_with_offsets(fitter, frames, seq).fits
+}
+
+/// A sequence's fit and the detectors' keypoint offsets it used (estimated when
+/// `FitConfig::estimate_keypoint_offsets`, else the config's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequenceFit {
+    pub fits: Vec<FrameFit>,
+    pub keypoint_offsets: Vec<DetectorOffsets>,
+}
+
+/// One Gauss–Newton step on the detectors' shared keypoint offsets with every frame held.
+fn refine_offsets(sub: &FrameFitter, frames: &[FrameObservation], states: &[FrameState]) -> Vec<DetectorOffsets> {
+    let problems: Vec<FrameProblem> = frames
+        .iter()
+        .map(|obs| FrameProblem::new(sub.model, obs, &sub.config, sub.prior, sub.layout))
+        .collect();
+    refine_keypoint_offsets(&problems, states)
+}
+
+/// [`fit_sequence`] returning the keypoint offsets too.
+pub fn fit_sequence_with_offsets(
+    fitter: &FrameFitter,
+    frames: &[FrameObservation],
+    seq: &SequenceConfig,
+) -> SequenceFit {
     let mut fits = fitter.fit_sequence(frames);
     if fits.is_empty() {
-        return fits;
+        return SequenceFit {
+            fits,
+            keypoint_offsets: fitter.config.keypoint_offsets.clone(),
+        };
     }
     let mut states: Vec<FrameState> = fits.iter().map(|f| f.state.clone()).collect();
     // A frame the per-frame pass could not fit (nothing to triangulate from, no history) holds
@@ -208,7 +238,7 @@ pub fn fit_sequence(fitter: &FrameFitter, frames: &[FrameObservation], seq: &Seq
     let mut cfg = fitter.config.clone();
     cfg.estimate_shape = false;
     cfg.lm_iterations = seq.iterations_per_sweep;
-    let sub = FrameFitter {
+    let mut sub = FrameFitter {
         model: fitter.model,
         config: cfg,
         prior: fitter.prior,
@@ -220,6 +250,9 @@ pub fn fit_sequence(fitter: &FrameFitter, frames: &[FrameObservation], seq: &Seq
     for _ in 0..seq.sweeps {
         if shape_free {
             refine_shared_shape(&sub, frames, &mut states);
+        }
+        if fitter.config.estimate_keypoint_offsets {
+            sub.config.keypoint_offsets = refine_offsets(&sub, frames, &states);
         }
         if seq.parallel {
             for colour in [0usize, 1, 2, 2, 1, 0] {
@@ -243,5 +276,8 @@ pub fn fit_sequence(fitter: &FrameFitter, frames: &[FrameObservation], seq: &Seq
             }
         }
     }
-    fits
+    SequenceFit {
+        fits,
+        keypoint_offsets: sub.config.keypoint_offsets,
+    }
 }

@@ -14,6 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+use super::keypoint_offsets::{DetectorOffsets, apply_offsets};
 use super::observation::{Detection, FrameObservation, Keypoint2d, PoseAccuracy, View};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -47,6 +48,10 @@ pub struct SyntheticConfig {
     /// The filmed person's landmark offsets (nose, eyes, ears, toes, … from their joint) are the
     /// model's times this factor: the body the detector sees is not the model's (1 = the model).
     pub landmark_offset_scale: f64,
+    /// Detector keypoint definitions: standard deviation (metres, per axis) of a constant 3D
+    /// offset per detector and keypoint in the frame of the joint that carries it, the same in
+    /// every view and frame (a detector's "hip" is not the model's hip joint). 0: none.
+    pub detector_offset_m: f64,
     /// Views carry the logged-pose accuracy (`View::accuracy`: the error magnitudes above per
     /// axis); false: `None`, the fit's default.
     pub report_camera_accuracy: bool,
@@ -74,6 +79,7 @@ impl Default for SyntheticConfig {
             motion: None,
             keypoint_bias_px: 0.0,
             landmark_offset_scale: 1.0,
+            detector_offset_m: 0.0,
             report_camera_accuracy: true,
         }
     }
@@ -94,6 +100,8 @@ pub struct SyntheticSequence {
     pub frames: Vec<FrameObservation>,
     pub truth: Vec<FrameTruth>,
     pub shape: Shape,
+    /// The detectors' true keypoint offsets (`detector_offset_m`; empty when off), per detector.
+    pub detector_offsets: Vec<DetectorOffsets>,
 }
 
 fn look_at(eye: &Vector3<f64>, target: &Vector3<f64>) -> Rot {
@@ -160,6 +168,30 @@ pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
                 })
                 .collect()
         })
+        .collect();
+    // Detector keypoint definitions (3D offsets in the carrier joint's frame), from their own
+    // stream; none at all when off, so the default data are unchanged.
+    let detector_offsets: Vec<DetectorOffsets> = if cfg.detector_offset_m > 0.0 {
+        let mut offset_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0ff5_e7d3);
+        cfg.detectors
+            .iter()
+            .map(|&layout| DetectorOffsets {
+                layout,
+                offsets_m: (0..layout.len())
+                    .map(|_| {
+                        Vector3::new(n(&mut offset_rng), n(&mut offset_rng), n(&mut offset_rng)) * cfg.detector_offset_m
+                    })
+                    .collect(),
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let sources: Vec<Vec<KeypointSource>> = cfg
+        .detectors
+        .iter()
+        .zip(sources)
+        .map(|(&layout, srcs)| apply_offsets(layout, srcs, &detector_offsets))
         .collect();
     // Detector bias, from its own stream so that the other draws do not change with it.
     let mut bias_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x00b1_a5ed);
@@ -265,5 +297,10 @@ pub fn generate(model: &BodyModel, cfg: &SyntheticConfig) -> SyntheticSequence {
             camera_poses: true_poses,
         });
     }
-    SyntheticSequence { frames, truth, shape }
+    SyntheticSequence {
+        frames,
+        truth,
+        shape,
+        detector_offsets,
+    }
 }
