@@ -4,7 +4,8 @@
 //! - [`objective`]: the per-frame objective (robust reprojection, camera prior on rotation and
 //!   translation, pose/shape priors, temporal anchors, [`ground`] contact) with analytic derivatives ([`kinematics`]).
 //! - [`lm`] (ours) and [`adam`] (the paper's schedule) minimise it; [`frame_fit`] drives a frame,
-//!   [`sequence`] a whole recording (one β, temporal smoothness).
+//!   [`sequence`] a whole recording (one β, temporal smoothness, optionally the detectors'
+//!   [`keypoint_offsets`]).
 //! - [`sync`] builds frames from unsynchronised cameras; [`eval`] scores against ground truth;
 //!   [`synthetic`] makes seeded multi-view test data.
 //!
