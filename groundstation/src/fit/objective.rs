@@ -131,6 +131,9 @@ struct LayoutSources {
     shape_basis: Option<Vec<Option<Matrix3xX<f64>>>>,
 }
 
+/// Per keypoint, its landmark offset's β-basis `D` (3×S), `None` where the offset is constant.
+type ShapeBasis = [Option<Matrix3xX<f64>>];
+
 impl<'a> FrameProblem<'a> {
     pub fn new(
         model: &'a BodyModel,
@@ -277,11 +280,7 @@ impl<'a> FrameProblem<'a> {
     /// The layout's keypoint sources on this model for a body of shape `shape` (computed once
     /// per problem; mesh landmarks moved to `shape` when β is free), and their offsets' β-bases
     /// when they have them.
-    fn sources(
-        &self,
-        layout: KeypointLayout,
-        shape: &Shape,
-    ) -> (Cow<'_, [KeypointSource]>, Option<&[Option<Matrix3xX<f64>>]>) {
+    fn sources(&self, layout: KeypointLayout, shape: &Shape) -> (Cow<'_, [KeypointSource]>, Option<&ShapeBasis>) {
         let Some(ls) = self.sources.iter().find(|ls| ls.layout == layout) else {
             return (Cow::Owned(self.model.keypoint_sources(layout)), None);
         };
