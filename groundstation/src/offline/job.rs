@@ -797,7 +797,7 @@ fn finish(job: &FitJob, ctx: &SessionContext, part: FitPart, t_job: Instant) -> 
         Some(stats)
     };
     // Foxglove: the skeleton and the refined cameras in the recordings' frame and clock.
-    let image_sources = result_image_sources(&mavs, main_frames, main_fits);
+    let image_sources = result_image_sources(mavs, main_frames, main_fits);
     let result_mcap = super::result_mcap::write_result_mcap(
         &job.out.join("result.mcap"),
         &out_frames,
