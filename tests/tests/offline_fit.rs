@@ -264,46 +264,45 @@ fn a_hil_capture_becomes_fitted_motion_close_to_the_truth() {
     let cluster = dir.path().join("cluster");
     let gs_dir = bin_path("aircap-gs").unwrap().parent().unwrap().to_path_buf();
     let path = format!("{}:{}", gs_dir.display(), std::env::var("PATH").unwrap_or_default());
+    // A shipped script over (session, cluster folder) with these variables: success, output.
+    let script = |rel: &str, vars: &[(&str, String)]| {
+        let mut c = Command::new("bash");
+        c.arg(workspace_root().join(rel))
+            .arg(&session)
+            .arg(&cluster)
+            .current_dir(workspace_root())
+            .env("PATH", &path);
+        for (k, v) in vars {
+            c.env(k, v);
+        }
+        let o = c.output().unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        (o.status.success(), text)
+    };
     let shards = 3;
     // The detection pass, then the fit pass, as `deploy/slurm/submit.sh` chains them.
     for pass in ["detect", "fit"] {
         for k in 1..=shards {
-            let o = Command::new("bash")
-                .arg(workspace_root().join("deploy/slurm/fit-array.sbatch"))
-                .arg(&session)
-                .arg(&cluster)
-                .current_dir(workspace_root())
-                .env("PATH", &path)
-                .env("AIRCAP_PASS", pass)
-                .env("SLURM_ARRAY_TASK_ID", k.to_string())
-                .env("SLURM_ARRAY_TASK_COUNT", shards.to_string())
-                .env("SLURM_CPUS_PER_TASK", "2")
-                .output()
-                .unwrap();
-            let text = format!(
-                "{}{}",
-                String::from_utf8_lossy(&o.stdout),
-                String::from_utf8_lossy(&o.stderr)
+            let (ok, text) = script(
+                "deploy/slurm/fit-array.sbatch",
+                &[
+                    ("AIRCAP_PASS", pass.to_string()),
+                    ("SLURM_ARRAY_TASK_ID", k.to_string()),
+                    ("SLURM_ARRAY_TASK_COUNT", shards.to_string()),
+                    ("SLURM_CPUS_PER_TASK", "2".to_string()),
+                ],
             );
             eprintln!("{pass} shard {k}/{shards}: {text}");
-            assert!(o.status.success(), "{pass} shard {k}/{shards} failed: {text}");
+            assert!(ok, "{pass} shard {k}/{shards} failed: {text}");
         }
     }
-    let o = Command::new("bash")
-        .arg(workspace_root().join("deploy/merge.sh"))
-        .arg(&session)
-        .arg(&cluster)
-        .current_dir(workspace_root())
-        .env("PATH", &path)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let (ok, text) = script("deploy/merge.sh", &[]);
     eprintln!("merge: {text}");
-    assert!(o.status.success(), "merge failed: {text}");
+    assert!(ok, "merge failed: {text}");
     let parts = std::fs::read_dir(cluster.join("parts"))
         .unwrap()
         .filter(|e| e.as_ref().unwrap().path().join("part.bin").is_file())
